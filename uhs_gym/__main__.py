@@ -1,0 +1,5 @@
+import sys
+
+from uhs_gym.cli import main
+
+sys.exit(main())

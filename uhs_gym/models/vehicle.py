@@ -1,0 +1,147 @@
+"""Car-like (Ackermann) motion model with encoder-speed correction and laser offsets.
+
+DESIGN §2 / thesis §4.1–4.4. The state is the pose of the laser centre ``(x, y, phi)``
+in metres and radians; the control is what the encoder measures, ``u = (v_e, alpha)``:
+rear-wheel encoder speed [m/s] and steering angle [rad].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uhs_gym._validation import check_positive, check_range
+from uhs_gym.geometry import wrap_angle
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Geometry and limits of the car (metres, radians, seconds).
+
+    Attributes:
+        wheelbase: ``L``, distance between the axles [m].
+        laser_forward: ``a``, laser offset ahead of the rear axle [m].
+        laser_lateral: ``b``, laser lateral offset [m].
+        encoder_offset: ``H``, lateral offset of the encoder wheel from the axle centre [m].
+        max_steer: steering limit ``|alpha| <= max_steer`` [rad].
+        max_steer_rate: steering-rate limit [rad/s].
+        max_speed: top encoder speed [m/s]; speeds are in ``[0, max_speed]``.
+        max_accel: acceleration limit used by the ``"accel"`` action mode [m/s^2].
+
+    The defaults are the thesis' simulated car; :meth:`acfr` is the Victoria Park car.
+    """
+
+    wheelbase: float = 3.0
+    laser_forward: float = 4.0
+    laser_lateral: float = 0.4
+    encoder_offset: float = 0.75
+    max_steer: float = math.radians(30.0)
+    max_steer_rate: float = math.radians(20.0)
+    max_speed: float = 5.0
+    max_accel: float = 2.0
+
+    def __post_init__(self) -> None:
+        check_positive("wheelbase", self.wheelbase)
+        check_range("laser_forward", self.laser_forward, -100.0, 100.0)
+        check_range("laser_lateral", self.laser_lateral, -100.0, 100.0)
+        check_range("encoder_offset", self.encoder_offset, -100.0, 100.0)
+        check_range("max_steer", self.max_steer, 0.0, math.pi / 2, low_open=True, high_open=True)
+        check_positive("max_steer_rate", self.max_steer_rate)
+        check_positive("max_speed", self.max_speed)
+        check_positive("max_accel", self.max_accel)
+        # The encoder correction divides by 1 - tan(alpha) H / L; it must stay positive
+        # over the whole steering range or the model has a pole.
+        worst = math.tan(self.max_steer) * abs(self.encoder_offset) / self.wheelbase
+        if worst >= 0.95:
+            raise ValueError(
+                f"max_steer={self.max_steer!r} with encoder_offset={self.encoder_offset!r} and "
+                f"wheelbase={self.wheelbase!r} makes 1 - tan(max_steer) H / L = {1 - worst:.3f}; "
+                "it must stay above 0.05"
+            )
+
+    @classmethod
+    def acfr(cls, **overrides) -> VehicleParams:
+        """The ACFR / Victoria Park utility car."""
+        base = dict(wheelbase=2.83, laser_forward=3.78, laser_lateral=0.50, encoder_offset=0.76)
+        base.update(overrides)
+        return cls(**base)
+
+
+def centre_speed(v_e, alpha, vehicle: VehicleParams):
+    """Encoder speed -> speed of the axle centre (eq. 4.1): ``v = v_e / (1 - tan(alpha) H / L)``."""
+    return v_e / (1.0 - np.tan(alpha) * (vehicle.encoder_offset / vehicle.wheelbase))
+
+
+def motion(pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams) -> np.ndarray:
+    """Propagate poses ``(..., 3)`` by controls ``(..., 2)`` over ``dt`` seconds (DESIGN §2).
+
+    Broadcasts over leading dimensions: ``(N, 3)`` particle poses with one ``(2,)``
+    control, or ``(N, 3)`` with ``(N, 2)`` sampled controls.
+    """
+    pose = np.asarray(pose, dtype=float)
+    u = np.asarray(u, dtype=float)
+    L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
+    phi = pose[..., 2]
+    tan_a = np.tan(u[..., 1])
+    v = u[..., 0] / (1.0 - tan_a * (vehicle.encoder_offset / L))
+    w = v * tan_a / L
+    c, s = np.cos(phi), np.sin(phi)
+    out = np.empty(np.broadcast_shapes(pose.shape, u.shape[:-1] + (3,)))
+    out[..., 0] = pose[..., 0] + dt * (v * c - w * (a * s + b * c))
+    out[..., 1] = pose[..., 1] + dt * (v * s + w * (a * c - b * s))
+    out[..., 2] = wrap_angle(phi + dt * w)
+    return out
+
+
+def motion_jacobians(
+    pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians of :func:`motion`: ``F_x (..., 3, 3)`` w.r.t. the pose, ``F_u (..., 3, 2)``
+    w.r.t. the control ``(v_e, alpha)``."""
+    pose = np.asarray(pose, dtype=float)
+    u = np.asarray(u, dtype=float)
+    L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
+    h_over_l = vehicle.encoder_offset / L
+    phi = pose[..., 2]
+    v_e, alpha = u[..., 0], u[..., 1]
+    tan_a = np.tan(alpha)
+    sec2 = 1.0 + tan_a * tan_a
+    d = 1.0 - tan_a * h_over_l
+    v = v_e / d
+    w = v * tan_a / L
+    c, s = np.cos(phi), np.sin(phi)
+    shape = np.broadcast_shapes(pose.shape[:-1], u.shape[:-1])
+    fx = np.zeros(shape + (3, 3))
+    fx[..., 0, 0] = fx[..., 1, 1] = fx[..., 2, 2] = 1.0
+    fx[..., 0, 2] = dt * (-v * s - w * (a * c - b * s))
+    fx[..., 1, 2] = dt * (v * c - w * (a * s + b * c))
+    # d v / d(v_e, alpha) and d w / d(v_e, alpha)
+    dv_dve = 1.0 / d
+    dv_da = v_e * sec2 * h_over_l / (d * d)
+    dw_dve = tan_a / (L * d)
+    dw_da = v_e * sec2 / (L * d * d)
+    fu = np.zeros(shape + (3, 2))
+    for j, (dv, dw) in enumerate(((dv_dve, dw_dve), (dv_da, dw_da))):
+        fu[..., 0, j] = dt * (dv * c - dw * (a * s + b * c))
+        fu[..., 1, j] = dt * (dv * s + dw * (a * c - b * s))
+        fu[..., 2, j] = dt * dw
+    return fx, fu
+
+
+def motion_scalar(
+    x: float, y: float, phi: float, v_e: float, alpha: float, dt: float, vehicle: VehicleParams
+) -> tuple[float, float, float]:
+    """:func:`motion` for one pose with plain ``math`` (the simulator's hot path)."""
+    L = vehicle.wheelbase
+    tan_a = math.tan(alpha)
+    v = v_e / (1.0 - tan_a * vehicle.encoder_offset / L)
+    w = v * tan_a / L
+    c, s = math.cos(phi), math.sin(phi)
+    a, b = vehicle.laser_forward, vehicle.laser_lateral
+    return (
+        x + dt * (v * c - w * (a * s + b * c)),
+        y + dt * (v * s + w * (a * c - b * s)),
+        wrap_angle(phi + dt * w),
+    )

@@ -38,7 +38,7 @@ def compose_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def compose_point(a: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``a ⊕ p``: point ``p`` given in the frame of pose ``a``, expressed in ``a``'s parent frame."""
+    """``a ⊕ p``: point ``p`` given in the frame of pose ``a``, expressed in the parent frame."""
     a = np.asarray(a, dtype=float)
     p = np.asarray(p, dtype=float)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])

@@ -302,7 +302,7 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
     offs = (np.arange(per_clump) - (per_clump - 1) / 2) * min_spacing
     s_all = (s_centres[:, None] + offs[None, :]).ravel()
     pts, normal = _arc_frame(wps, False, s_all)
-    lateral = 5.0 + rng.uniform(-0.3, 0.3, len(s_all))
+    lateral = 5.0 + rng.uniform(-0.05, 0.05, len(s_all))
     lms = pts + (np.repeat(side, per_clump) * lateral)[:, None] * normal
     if noise == "zero_motion":
         motion, sensor = Gaussian(np.zeros(2)), default_sensor_noise()
@@ -399,7 +399,7 @@ def domestic(seed: int = 0, spacing: float = 1.0) -> Scenario:
     room = [(0, 0), (50, 0), (50, 50), (0, 50)]
     block = [(20, 19), (30, 19), (30, 35), (20, 35)]
     walls = [_wall(p, q, spacing) for poly in (room, block)
-             for p, q in zip(poly, poly[1:] + poly[:1])]
+             for p, q in zip(poly, poly[1:] + poly[:1], strict=False)]
     lms = np.vstack(walls) + rng.uniform(-0.05, 0.05, (sum(len(w) for w in walls), 2))
     # 12 waypoints on an ellipse round the block, counter-clockwise from the west side,
     # then back to the start: 13 in all

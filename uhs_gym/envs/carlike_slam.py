@@ -13,7 +13,7 @@ from uhs_gym._validation import check_choice, check_int, check_positive, check_r
 from uhs_gym.models.noise import NoiseModel, check_noise
 from uhs_gym.models.sensor import SensorParams
 from uhs_gym.models.vehicle import VehicleParams
-from uhs_gym.rendering import RenderLayer, Renderer
+from uhs_gym.rendering import Renderer, RenderLayer
 from uhs_gym.scenarios import Scenario, make_scenario
 from uhs_gym.simulation import World
 
@@ -34,10 +34,12 @@ class CarLikeSLAMEnv(gym.Env):
     **Observation** a flat ``Dict`` of 1-D float32 arrays (fixed shapes):
 
     - ``odometry`` (2,): measured ``(v_e [m/s], alpha [rad])`` — the true control plus
-      the world's motion noise; what a filter's ``predict`` consumes.
+      the world's motion noise; what a filter's ``predict`` consumes. Saturates at
+      ``+-(4 max_speed + 10)`` m/s and ``+-pi`` rad.
     - ``scan`` (1,): 1.0 on steps where the laser fired (every ``sensor_period``).
     - ``ranges``, ``bearings`` (K_max,): detections [m], [rad, relative to the heading],
-      nearest first; ``mask`` (K_max,) is 1.0 for valid slots.
+      nearest first; ``mask`` (K_max,) is 1.0 for valid slots. Noisy ranges saturate
+      at ``[0, 2 max_range + 10]`` m (a range is never negative).
     - ``ids`` (K_max,): true landmark index per detection, -1 for clutter or empty slots
       (only with ``expose_ids=True``, for known data association).
 
@@ -165,13 +167,17 @@ class CarLikeSLAMEnv(gym.Env):
         self._set_scenario(base)
 
         # --- spaces: fixed shapes, 1-D float32 (what SB3 accepts without warnings)
+        # Measurements saturate at finite bounds, as real sensors do: odometry at
+        # +-(4 v_max + 10) m/s and +-pi rad, ranges at [0, 2 max_range + 10] m.
         k = self.max_detections
         f32 = np.float32
-        inf = np.inf
+        self._odo_bound = 4.0 * self.vehicle.max_speed + 10.0
+        self._range_bound = 2.0 * self.sensor.max_range + 10.0
         obs_spaces = {
-            "odometry": spaces.Box(-inf, inf, (2,), f32),
+            "odometry": spaces.Box(np.array([-self._odo_bound, -np.pi], f32),
+                                   np.array([self._odo_bound, np.pi], f32), (2,), f32),
             "scan": spaces.Box(0.0, 1.0, (1,), f32),
-            "ranges": spaces.Box(-inf, inf, (k,), f32),
+            "ranges": spaces.Box(0.0, self._range_bound, (k,), f32),
             "bearings": spaces.Box(-np.pi, np.pi, (k,), f32),
             "mask": spaces.Box(0.0, 1.0, (k,), f32),
         }
@@ -292,6 +298,8 @@ class CarLikeSLAMEnv(gym.Env):
         ranges = np.zeros(k, np.float32)
         bearings = np.zeros(k, np.float32)
         mask = np.zeros(k, np.float32)
+        ob = self._odo_bound
+        odo = (min(max(odo[0], -ob), ob), min(max(odo[1], -math.pi), math.pi))
         obs = {
             "odometry": np.array(odo, dtype=np.float32),
             "scan": np.array([0.0 if scan is None else 1.0], dtype=np.float32),
@@ -305,7 +313,7 @@ class CarLikeSLAMEnv(gym.Env):
         if scan is not None:
             n = scan.z.shape[0]
             if n:
-                ranges[:n] = scan.z[:, 0]
+                np.clip(scan.z[:, 0], 0.0, self._range_bound, out=ranges[:n], casting="unsafe")
                 # float32 rounding may push a bearing just past +-pi; keep it in the space
                 np.clip(scan.z[:, 1], -np.pi, np.pi, out=bearings[:n], casting="unsafe")
                 mask[:n] = 1.0

@@ -1,0 +1,1 @@
+"""SLAM filters behind one interface, and the belief observation wrapper."""

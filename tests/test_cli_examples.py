@@ -1,0 +1,51 @@
+"""The command line and the numbered examples run (at small size) and do what they say."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300, check=False)
+
+
+def test_cli_scenarios_lists_presets():
+    out = run("uhs_gym", "scenarios")
+    assert out.returncode == 0, out.stderr
+    assert "corridor" in out.stdout and "1800" in out.stdout and "double_loop" in out.stdout
+
+
+def test_cli_demo_writes_png_and_summary(tmp_path):
+    png = tmp_path / "demo.png"
+    out = run("uhs_gym", "demo", "--scenario", "clusters", "--out", str(png), "--quiet")
+    assert out.returncode == 0, out.stderr
+    assert "route completed" in out.stdout and "landmarks seen 18/18" in out.stdout
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_env_prints_steps_per_second():
+    out = run("uhs_gym.bench", "env", "--scenarios", "loop", "--steps", "500", "--repeats", "1")
+    assert out.returncode == 0, out.stderr
+    rate = float(out.stdout.split()[-2].replace(",", ""))
+    assert rate > 0
+
+
+def load_example(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_example_01(tmp_path):
+    summary = load_example("01_drive_waypoints").main(
+        ["--scenario", "clusters", "--out", str(tmp_path / "x.png")])
+    assert summary["completed"] and summary["seen"] == summary["landmarks"]
+    import pygame
+
+    frame = pygame.surfarray.array3d(pygame.image.load(str(tmp_path / "x.png")))
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0

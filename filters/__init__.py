@@ -1,1 +1,7 @@
-"""SLAM filters behind one interface, and the belief observation wrapper."""
+"""SLAM filters behind one interface (DESIGN §7), and the belief observation wrapper."""
+
+from filters.base import Belief, SLAMFilter
+from filters.ekf import EKFSLAM
+from filters.ukf import UKFSLAM
+
+__all__ = ["Belief", "SLAMFilter", "EKFSLAM", "UKFSLAM"]

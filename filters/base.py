@@ -1,0 +1,187 @@
+"""The filter interface every SLAM filter implements, and the :class:`Belief` it exposes.
+
+DESIGN §7::
+
+    reset(pose0, cov0=None, seed=None)
+    predict(u, dt)        # u = measured (v_e [m/s], alpha [rad]), dt [s]
+    update(z, ids=None)   # z (K, 2) (range [m], bearing [rad]); ids (K,) or None
+    belief() -> Belief
+
+Input is validated here, once, before any state changes: a bad call raises a
+``ValueError`` naming the argument and leaves the filter as it was.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uhs_gym._validation import as_float_array
+from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.vehicle import VehicleParams
+
+ASSOCIATIONS = ("known", "nn", "jcbb", "ml")
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What a filter believes, in the world frame (metres, radians).
+
+    Attributes:
+        pose_mean: ``(3,)`` robot pose estimate ``(x, y, phi)``.
+        pose_cov: ``(3, 3)`` its covariance.
+        landmark_ids: ``(M,)`` landmark ids — the true ids under known association, the
+            filter's own labels otherwise.
+        landmark_means: ``(M, 2)`` landmark position estimates.
+        landmark_covs: ``(M, 2, 2)`` their marginal covariances.
+        joint_cov: ``(3 + 2M, 3 + 2M)`` full covariance (Gaussian filters) or ``None``.
+        particle_poses, particle_weights, ess: ``(N, 3)``, ``(N,)`` normalised weights
+            and effective sample size (particle filters) or ``None``.
+        counters: ``updates``, ``new_landmarks``, ``rejected`` (observations not used),
+            ``associated`` and filter-specific entries.
+    """
+
+    pose_mean: np.ndarray
+    pose_cov: np.ndarray
+    landmark_ids: np.ndarray
+    landmark_means: np.ndarray
+    landmark_covs: np.ndarray
+    joint_cov: np.ndarray | None = None
+    particle_poses: np.ndarray | None = None
+    particle_weights: np.ndarray | None = None
+    ess: float | None = None
+    counters: dict = field(default_factory=dict)
+
+    @property
+    def n_landmarks(self) -> int:
+        return int(self.landmark_ids.shape[0])
+
+
+def _check_cov(name: str, value, dim: int) -> np.ndarray:
+    cov = as_float_array(name, value, (dim, dim))
+    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
+        raise ValueError(f"{name} must be symmetric, got {cov.tolist()}")
+    if np.min(np.linalg.eigvalsh(cov)) < -1e-12 * max(1.0, np.trace(cov)):
+        raise ValueError(f"{name} must be positive semi-definite, got {cov.tolist()}")
+    return cov
+
+
+class SLAMFilter(ABC):
+    """Base class: validated inputs, counters and the shared constructor signature.
+
+    Args:
+        vehicle: the car model the filter assumes.
+        motion_noise_cov: ``Q_u`` (2, 2) on ``(v_e [m/s], alpha [rad])`` the filter assumes.
+        sensor_noise_cov: ``R`` (2, 2) on ``(range [m], bearing [rad])``, positive definite.
+        association: ``"known"`` (ids given to ``update``) or an unknown-association rule
+            the filter supports.
+    """
+
+    #: association rules this filter implements
+    supported_associations: tuple[str, ...] = ("known",)
+
+    def __init__(self, vehicle: VehicleParams | None = None, motion_noise_cov=None,
+                 sensor_noise_cov=None, association: str = "known") -> None:
+        if vehicle is None:
+            vehicle = VehicleParams()
+        if not isinstance(vehicle, VehicleParams):
+            raise ValueError(f"vehicle must be a VehicleParams, got {vehicle!r}")
+        self.vehicle = vehicle
+        if motion_noise_cov is None:
+            motion_noise_cov = np.diag([0.3**2, math.radians(3.0) ** 2])
+        if sensor_noise_cov is None:
+            sensor_noise_cov = np.diag([0.1**2, math.radians(1.0) ** 2])
+        self.motion_noise_cov = _check_cov("motion_noise_cov", motion_noise_cov, 2)
+        self.sensor_noise_cov = _check_cov("sensor_noise_cov", sensor_noise_cov, 2)
+        if np.min(np.linalg.eigvalsh(self.sensor_noise_cov)) <= 0:
+            raise ValueError("sensor_noise_cov must be positive definite, got "
+                             f"{self.sensor_noise_cov.tolist()}")
+        if association not in self.supported_associations:
+            raise ValueError(f"association must be one of {list(self.supported_associations)} "
+                             f"for {type(self).__name__}, got {association!r}")
+        self.association = association
+        self._initialised = False
+
+    # ------------------------------------------------------------------ public API
+
+    def reset(self, pose0, cov0=None, seed: int | None = None) -> None:
+        """Start from pose ``pose0`` (3,) with covariance ``cov0`` (3, 3) (default zero:
+        the map frame is the start pose); ``seed`` seeds the filter's own generator."""
+        pose0 = as_float_array("pose0", pose0, (3,))
+        cov0 = np.zeros((3, 3)) if cov0 is None else _check_cov("cov0", cov0, 3)
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        self.rng = np.random.default_rng(seed)
+        self.counters = {"updates": 0, "new_landmarks": 0, "rejected": 0, "associated": 0,
+                         "predicts": 0}
+        self.last_association = np.empty(0, dtype=np.int64)
+        self.last_innovation: tuple[np.ndarray, np.ndarray] | None = None
+        self._reset(pose0, cov0)
+        self._initialised = True
+
+    def predict(self, u, dt: float) -> None:
+        """Propagate with the measured control ``u = (v_e, alpha)`` over ``dt`` seconds."""
+        self._require_reset()
+        u = as_float_array("u", u, (2,))
+        dt = float(dt)
+        if not math.isfinite(dt) or dt < 0:
+            raise ValueError(f"dt must be finite and >= 0, got {dt!r}")
+        self._predict(u, dt)
+        self.counters["predicts"] += 1
+
+    def update(self, z, ids=None) -> None:
+        """Incorporate one scan: ``z`` (K, 2) ``(range, bearing)``; ``ids`` (K,) true
+        landmark ids for known association (negative ids — clutter — are ignored)."""
+        self._require_reset()
+        z = as_float_array("z", np.reshape(z, (-1, 2)) if np.size(z) == 0 else z, (None, 2))
+        if np.any(z[:, 0] < 0):
+            raise ValueError(f"z ranges must be >= 0, got {z[:, 0].tolist()}")
+        if ids is not None:
+            ids_arr = np.asarray(ids)
+            if ids_arr.shape != (z.shape[0],):
+                raise ValueError(f"ids must have shape ({z.shape[0]},) to match z, "
+                                 f"got {ids_arr.shape}")
+            if ids_arr.size and not np.all(np.isfinite(ids_arr.astype(float))):
+                raise ValueError(f"ids must be finite integers, got {ids_arr.tolist()}")
+            if ids_arr.size and not np.all(np.mod(ids_arr.astype(float), 1) == 0):
+                raise ValueError(f"ids must be integers, got {ids_arr.tolist()}")
+            ids_arr = ids_arr.astype(np.int64)
+        else:
+            ids_arr = None
+        if self.association == "known" and ids_arr is None and z.shape[0]:
+            raise ValueError("ids must be given to update() when association='known'")
+        z = z.copy()
+        z[:, 1] = wrap_angle(z[:, 1])
+        self._update(z, ids_arr)
+        self.counters["updates"] += 1
+
+    def belief(self) -> Belief:
+        """The current :class:`Belief`."""
+        self._require_reset()
+        return self._belief()
+
+    # ------------------------------------------------------------------ for subclasses
+
+    def _require_reset(self) -> None:
+        if not self._initialised:
+            raise RuntimeError(f"call {type(self).__name__}.reset(pose0) before using it")
+
+    @abstractmethod
+    def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
+        """Initialise the state (inputs already validated)."""
+
+    @abstractmethod
+    def _predict(self, u: np.ndarray, dt: float) -> None:
+        """Prediction step (inputs already validated)."""
+
+    @abstractmethod
+    def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        """Update step (inputs validated; bearings wrapped)."""
+
+    @abstractmethod
+    def _belief(self) -> Belief:
+        """Build the belief."""

@@ -1,0 +1,271 @@
+"""Shared machinery of the Gaussian (EKF/UKF) SLAM filters.
+
+The state is ``x = (x_v, m_1, ..., m_M)``: the robot pose (3) and M landmarks (2 each),
+with joint covariance ``P``. Both live in preallocated buffers that grow geometrically,
+so adding a landmark never reallocates per step. Subclasses provide the prediction,
+the correction of associated observations and the initialisation of new landmarks;
+association (known ids, gated nearest neighbour, JCBB) and bookkeeping live here.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from filters.association import NEW, REJECT, jcbb, nearest_neighbour, nis_matrix
+from filters.base import Belief, SLAMFilter
+from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.sensor import observe_with_jacobians
+
+
+class GaussianSLAM(SLAMFilter):
+    """Base of :class:`~filters.EKFSLAM` and :class:`~filters.UKFSLAM`.
+
+    Options (keyword arguments):
+        association: ``"known"``, ``"nn"`` (gated nearest neighbour) or ``"jcbb"``.
+        gate_accept: NIS below which an observation may be associated (chi-square, 2 dof;
+            default 4.0 as in the classic simulator).
+        gate_new: NIS above which (to every landmark) an observation starts a new landmark
+            (default 25.0); observations between the gates are rejected as ambiguous.
+        jcbb_confidence, jcbb_max_nodes: JCBB's joint chi-square confidence and its search
+            budget per group of ambiguous observations.
+        max_range: landmarks predicted beyond this range [m] are not association
+            candidates (default: no limit).
+    """
+
+    supported_associations = ("known", "nn", "jcbb")
+
+    def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 association: str = "known", gate_accept: float = 4.0, gate_new: float = 25.0,
+                 jcbb_confidence: float = 0.99, jcbb_max_nodes: int = 2000,
+                 max_range: float | None = None) -> None:
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        if not (math.isfinite(gate_accept) and gate_accept > 0):
+            raise ValueError(f"gate_accept must be > 0, got {gate_accept!r}")
+        if not (math.isfinite(gate_new) and gate_new >= gate_accept):
+            raise ValueError(f"gate_new must be >= gate_accept={gate_accept}, got {gate_new!r}")
+        if not 0.0 < jcbb_confidence < 1.0:
+            raise ValueError(f"jcbb_confidence must be in (0, 1), got {jcbb_confidence!r}")
+        if int(jcbb_max_nodes) < 1:
+            raise ValueError(f"jcbb_max_nodes must be >= 1, got {jcbb_max_nodes!r}")
+        if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
+        self.gate_accept = float(gate_accept)
+        self.gate_new = float(gate_new)
+        self.jcbb_confidence = float(jcbb_confidence)
+        self.jcbb_max_nodes = int(jcbb_max_nodes)
+        self.max_range = max_range
+
+    # ------------------------------------------------------------------ state buffers
+
+    def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
+        cap = 3 + 2 * 32
+        self._xbuf = np.zeros(cap)
+        self._Pbuf = np.zeros((cap, cap))
+        self.n = 3
+        self._xbuf[:3] = pose0
+        self._Pbuf[:3, :3] = cov0
+        self._ids = np.empty(0, dtype=np.int64)
+        self._slot: dict[int, int] = {}
+        self._next_id = 0
+
+    @property
+    def x(self) -> np.ndarray:
+        """State mean view ``(3 + 2M,)``."""
+        return self._xbuf[: self.n]
+
+    @property
+    def P(self) -> np.ndarray:
+        """Joint covariance view ``(3 + 2M, 3 + 2M)``."""
+        return self._Pbuf[: self.n, : self.n]
+
+    @property
+    def n_landmarks(self) -> int:
+        return (self.n - 3) // 2
+
+    def _grow(self, extra: int) -> None:
+        need = self.n + extra
+        cap = self._xbuf.shape[0]
+        if need <= cap:
+            return
+        new_cap = max(need, 2 * cap)
+        xb = np.zeros(new_cap)
+        pb = np.zeros((new_cap, new_cap))
+        xb[: self.n] = self.x
+        pb[: self.n, : self.n] = self.P
+        self._xbuf, self._Pbuf = xb, pb
+
+    def _append(self, means: np.ndarray, p_new: np.ndarray, p_cross: np.ndarray,
+                ids: np.ndarray) -> None:
+        """Add landmarks ``means (k, 2)`` with covariance ``p_new (2k, 2k)`` and
+        cross-covariance ``p_cross (2k, n)`` with the current state."""
+        k = means.shape[0]
+        n = self.n
+        self._grow(2 * k)
+        self._xbuf[n: n + 2 * k] = means.ravel()
+        self._Pbuf[n: n + 2 * k, :n] = p_cross
+        self._Pbuf[:n, n: n + 2 * k] = p_cross.T
+        self._Pbuf[n: n + 2 * k, n: n + 2 * k] = 0.5 * (p_new + p_new.T)
+        for off, lid in enumerate(ids.tolist()):
+            self._slot[int(lid)] = self.n_landmarks + off
+        self._ids = np.concatenate([self._ids, ids.astype(np.int64)])
+        self.n = n + 2 * k
+
+    def _cols(self, slots: np.ndarray) -> np.ndarray:
+        """State indices of the pose and of the landmarks at ``slots``."""
+        lm = (3 + 2 * np.asarray(slots, dtype=np.int64))[:, None] + np.arange(2)
+        return np.concatenate([np.arange(3), lm.ravel()])
+
+    def _apply_gain(self, nu: np.ndarray, s: np.ndarray, p_xz: np.ndarray) -> None:
+        """Kalman update ``x += K nu``, ``P -= K S K^T`` with ``K = P_xz S^-1``, in O(n^2 k):
+        ``W = P_xz L^-T`` with ``S = L L^T``, so ``K nu = W (L^-1 nu)`` and
+        ``K S K^T = W W^T`` — no n x n products, no Joseph form."""
+        chol = np.linalg.cholesky(0.5 * (s + s.T))
+        w = solve_triangular(chol, p_xz.T, lower=True, check_finite=False).T
+        v = solve_triangular(chol, nu, lower=True, check_finite=False)
+        n = self.n
+        self._xbuf[:n] += w @ v
+        self._xbuf[2] = wrap_angle(self._xbuf[2])
+        self._Pbuf[:n, :n] -= w @ w.T  # numpy evaluates A @ A.T as a symmetric rank-k update
+        self.last_innovation = (nu, s)
+
+    # ------------------------------------------------------------------ association
+
+    def _candidates(self) -> np.ndarray:
+        m = self.n_landmarks
+        if m == 0 or self.max_range is None:
+            return np.arange(m)
+        lm = self.x[3:].reshape(m, 2)
+        d = np.hypot(lm[:, 0] - self.x[0], lm[:, 1] - self.x[1])
+        return np.flatnonzero(d <= self.max_range * 1.2 + 5.0)
+
+    def _linearised(self, cand: np.ndarray):
+        """Predicted observations, Jacobians and innovation covariances of candidates."""
+        x, P = self.x, self.P
+        lm = x[3:].reshape(-1, 2)[cand]
+        zhat, hv, hm = observe_with_jacobians(x[:3], lm)
+        cols = 3 + 2 * cand
+        pvm = np.stack([P[:3, cols], P[:3, cols + 1]], axis=-1).transpose(1, 0, 2)  # (C,3,2)
+        pmm = np.empty((len(cand), 2, 2))
+        pmm[:, 0, 0] = P[cols, cols]
+        pmm[:, 0, 1] = P[cols, cols + 1]
+        pmm[:, 1, 0] = P[cols + 1, cols]
+        pmm[:, 1, 1] = P[cols + 1, cols + 1]
+        cross = hv @ pvm @ np.swapaxes(hm, 1, 2)
+        s = (hv @ P[:3, :3] @ np.swapaxes(hv, 1, 2) + cross + np.swapaxes(cross, 1, 2)
+             + hm @ pmm @ np.swapaxes(hm, 1, 2) + self.sensor_noise_cov)
+        return zhat, hv, hm, s
+
+    def _associate_unknown(self, z: np.ndarray) -> np.ndarray:
+        """Assignment per observation: a landmark slot, NEW or REJECT."""
+        cand = self._candidates()
+        if cand.size == 0:
+            return np.full(len(z), NEW, dtype=np.int64)
+        zhat, hv, hm, s = self._linearised(cand)
+        nu = z[:, None, :] - zhat[None, :, :]
+        nu[..., 1] = wrap_angle(nu[..., 1])
+        nis = nis_matrix(nu, s)
+        if self.association == "nn":
+            local = nearest_neighbour(nis, self.gate_accept, self.gate_new)
+        else:
+            P = self.P
+            r = self.sensor_noise_cov
+
+            def joint_nis(pairs):
+                obs = [i for i, _ in pairs]
+                cj = [j for _, j in pairs]
+                uniq, inv = np.unique(cj, return_inverse=True)
+                cols = self._cols(cand[uniq])
+                p = len(pairs)
+                h = np.zeros((2 * p, cols.size))
+                for row, (jj, u) in enumerate(zip(cj, inv, strict=True)):
+                    h[2 * row: 2 * row + 2, :3] = hv[jj]
+                    h[2 * row: 2 * row + 2, 3 + 2 * u: 5 + 2 * u] = hm[jj]
+                ss = h @ P[np.ix_(cols, cols)] @ h.T + np.kron(np.eye(p), r)
+                v = nu[obs, cj].ravel()
+                return float(v @ np.linalg.solve(ss, v))
+
+            local = jcbb(nis, joint_nis, self.gate_new, self.jcbb_confidence,
+                         self.jcbb_max_nodes)
+        out = local.copy()
+        hit = local >= 0
+        out[hit] = cand[local[hit]]
+        return out
+
+    # ------------------------------------------------------------------ update
+
+    def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        k = len(z)
+        self.last_association = np.full(k, -1, dtype=np.int64)
+        self.last_innovation = None
+        if k == 0:
+            return
+        if self.association == "known":
+            assign = np.full(k, REJECT, dtype=np.int64)
+            for i, lid in enumerate(ids.tolist()):
+                if lid < 0:
+                    continue
+                slot = self._slot.get(lid)
+                assign[i] = NEW if slot is None else slot
+            new_ids = ids[assign == NEW]
+            # the same new id twice in one scan: initialise from the first, use the rest later
+            if new_ids.size != np.unique(new_ids).size:
+                _, first = np.unique(new_ids, return_index=True)
+                new_pos = np.flatnonzero(assign == NEW)
+                dup = np.setdiff1d(np.arange(new_pos.size), first)
+                assign[new_pos[dup]] = REJECT
+                new_ids = ids[assign == NEW]
+        else:
+            assign = self._associate_unknown(z)
+            n_new = int(np.sum(assign == NEW))
+            new_ids = np.arange(self._next_id, self._next_id + n_new, dtype=np.int64)
+        matched = assign >= 0
+        if matched.any():
+            self._correct(z[matched], assign[matched])
+            self.last_association[matched] = self._ids[assign[matched]]
+        is_new = assign == NEW
+        if is_new.any():
+            self._initialise(z[is_new], new_ids)
+            self.last_association[is_new] = new_ids
+            if self.association != "known":
+                self._next_id += int(is_new.sum())
+        self.counters["associated"] += int(matched.sum())
+        self.counters["new_landmarks"] += int(is_new.sum())
+        self.counters["rejected"] += int(np.sum(assign == REJECT))
+
+    @abstractmethod
+    def _correct(self, z: np.ndarray, slots: np.ndarray) -> None:
+        """Update with observations ``z (k, 2)`` of the landmarks at ``slots (k,)``."""
+
+    @abstractmethod
+    def _initialise(self, z: np.ndarray, ids: np.ndarray) -> None:
+        """Add landmarks from observations ``z (k, 2)`` under labels ``ids (k,)``."""
+
+    # ------------------------------------------------------------------ belief
+
+    def landmark_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Landmark means ``(M, 2)`` and marginal covariances ``(M, 2, 2)`` (copies)."""
+        m = self.n_landmarks
+        P = self.P
+        cols = 3 + 2 * np.arange(m)
+        covs = np.empty((m, 2, 2))
+        covs[:, 0, 0] = P[cols, cols]
+        covs[:, 0, 1] = P[cols, cols + 1]
+        covs[:, 1, 0] = P[cols + 1, cols]
+        covs[:, 1, 1] = P[cols + 1, cols + 1]
+        return self.x[3:].reshape(m, 2).copy(), covs
+
+    def _belief(self) -> Belief:
+        means, covs = self.landmark_blocks()
+        return Belief(
+            pose_mean=self.x[:3].copy(), pose_cov=self.P[:3, :3].copy(),
+            landmark_ids=self._ids.copy(), landmark_means=means, landmark_covs=covs,
+            joint_cov=self.P.copy(), counters=dict(self.counters),
+        )
+
+    def symmetry_error(self) -> float:
+        """``max |P - P^T|`` — a diagnostic; stays 0 by construction."""
+        return float(np.max(np.abs(self.P - self.P.T)))

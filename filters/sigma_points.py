@@ -1,0 +1,174 @@
+"""Sigma-point rules and the unscented transform, with angle-aware moments.
+
+Two rules (thesis §4.5, Appendix D):
+
+* :class:`MerweScaled` — the scaled unscented transform (alpha, beta, kappa).
+* :class:`CentralDifference` — Stirling interpolation of second order (the central
+  difference / "second order Sterling polynomial interpolation" filter), ``h = sqrt(3)``.
+
+Angles are handled explicitly: components listed as angles are averaged as angles (a
+weighted mean of wrapped differences from the central point, exact for any weights
+summing to one) and every deviation is wrapped.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from uhs_gym.geometry import wrap_angle
+
+
+def psd_sqrt(cov: np.ndarray) -> np.ndarray:
+    """A matrix square root ``A`` with ``A A^T = cov``: Cholesky when positive definite,
+    else the symmetric eigen-decomposition (semi-definite covariances, e.g. a zero
+    initial pose covariance)."""
+    cov = 0.5 * (cov + cov.T)
+    try:
+        return np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(cov)
+        return v * np.sqrt(np.clip(w, 0.0, None))
+
+
+def _wrap_cols(d: np.ndarray, angles: Sequence[int]) -> np.ndarray:
+    for a in angles:
+        d[..., a] = wrap_angle(d[..., a])
+    return d
+
+
+class SigmaRule(ABC):
+    """A deterministic sampling rule: ``2n + 1`` points for an ``n``-dimensional Gaussian."""
+
+    @abstractmethod
+    def spread(self, n: int) -> float:
+        """Distance (in standard deviations) of the outer points from the mean."""
+
+    @abstractmethod
+    def mean_weights(self, n: int) -> np.ndarray:
+        """Weights ``(2n + 1,)`` of the mean."""
+
+    def points(self, mean: np.ndarray, cov: np.ndarray,
+               angles: Sequence[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+        """Sigma points ``(2n + 1, n)`` and the square root ``A`` used (``A A^T = cov``)."""
+        n = mean.shape[0]
+        a = psd_sqrt(cov)
+        c = self.spread(n)
+        pts = np.empty((2 * n + 1, n))
+        pts[0] = mean
+        pts[1: n + 1] = mean + c * a.T
+        pts[n + 1:] = mean - c * a.T
+        return _wrap_cols(pts, angles), a
+
+    def transform(self, mean: np.ndarray, cov: np.ndarray,
+                  fn: Callable[[np.ndarray], np.ndarray], in_angles: Sequence[int] = (),
+                  out_angles: Sequence[int] = ()):
+        """Unscented transform of ``y = fn(x)``, ``fn`` vectorised over rows.
+
+        Returns ``(y_mean, P_yy, P_xy)``.
+        """
+        pts, a = self.points(mean, cov, in_angles)
+        y = np.asarray(fn(pts), dtype=float)
+        return self.moments(pts, a, y, out_angles)
+
+    def moments(self, pts: np.ndarray, a: np.ndarray, y: np.ndarray,
+                out_angles: Sequence[int] = ()):
+        """``(y_mean, P_yy, P_xy)`` from propagated sigma points ``y (2n + 1, m)``."""
+        n = pts.shape[1]
+        wm = self.mean_weights(n)
+        dy0 = _wrap_cols(y - y[0], out_angles)
+        y_mean = y[0] + wm @ dy0
+        _wrap_cols(y_mean[None], out_angles)
+        return (y_mean,) + self._covariances(a, y, y_mean, out_angles)
+
+    @abstractmethod
+    def _covariances(self, a, y, y_mean, out_angles):
+        """``(P_yy, P_xy)``."""
+
+
+class MerweScaled(SigmaRule):
+    """Scaled unscented transform (van der Merwe): ``lambda = alpha^2 (n + kappa) - n``.
+
+    Defaults ``alpha=1, beta=2, kappa=0`` keep every weight non-negative for the small
+    dimensions used here (a tiny alpha gives huge opposite-signed weights that cost
+    precision on angles).
+    """
+
+    def __init__(self, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0) -> None:
+        if not (math.isfinite(alpha) and 0 < alpha <= 1):
+            raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
+        if not math.isfinite(beta):
+            raise ValueError(f"beta must be finite, got {beta!r}")
+        if not math.isfinite(kappa):
+            raise ValueError(f"kappa must be finite, got {kappa!r}")
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+
+    def _lambda(self, n: int) -> float:
+        lam = self.alpha**2 * (n + self.kappa) - n
+        if n + lam <= 0:
+            raise ValueError(f"alpha={self.alpha}, kappa={self.kappa} give n + lambda <= 0 "
+                             f"for n={n}")
+        return lam
+
+    def spread(self, n: int) -> float:
+        return math.sqrt(n + self._lambda(n))
+
+    def mean_weights(self, n: int) -> np.ndarray:
+        lam = self._lambda(n)
+        w = np.full(2 * n + 1, 0.5 / (n + lam))
+        w[0] = lam / (n + lam)
+        return w
+
+    def _covariances(self, a, y, y_mean, out_angles):
+        n = a.shape[0]
+        wc = self.mean_weights(n)
+        wc[0] += 1.0 - self.alpha**2 + self.beta
+        d = _wrap_cols(y - y_mean, out_angles)
+        p_yy = (d * wc[:, None]).T @ d
+        # x deviations of the points are +-spread * columns of A
+        c = self.spread(n)
+        dx = np.concatenate([np.zeros((1, n)), c * a.T, -c * a.T])
+        p_xy = (dx * wc[:, None]).T @ d
+        return 0.5 * (p_yy + p_yy.T), p_xy
+
+
+class CentralDifference(SigmaRule):
+    """Second-order Stirling interpolation (central difference), step ``h`` (``sqrt(3)``
+    is optimal for Gaussian priors)."""
+
+    def __init__(self, h: float = math.sqrt(3.0)) -> None:
+        if not (math.isfinite(h) and h > 1.0):
+            raise ValueError(f"h must be > 1, got {h!r}")
+        self.h = float(h)
+
+    def spread(self, n: int) -> float:
+        return self.h
+
+    def mean_weights(self, n: int) -> np.ndarray:
+        h2 = self.h**2
+        w = np.full(2 * n + 1, 0.5 / h2)
+        w[0] = (h2 - n) / h2
+        return w
+
+    def _covariances(self, a, y, y_mean, out_angles):
+        n = a.shape[0]
+        h2 = self.h**2
+        dp = _wrap_cols(y[1: n + 1] - y[0], out_angles)
+        dm = _wrap_cols(y[n + 1:] - y[0], out_angles)
+        first = dp - dm                 # y_i+ - y_i-
+        second = dp + dm                # y_i+ + y_i- - 2 y_0
+        p_yy = first.T @ first / (4 * h2) + second.T @ second * ((h2 - 1) / (4 * h2 * h2))
+        p_xy = a @ first / (2 * self.h)
+        return 0.5 * (p_yy + p_yy.T), p_xy
+
+
+def make_rule(name: str, **kwargs) -> SigmaRule:
+    """``"merwe"`` -> :class:`MerweScaled`, ``"cdkf"`` -> :class:`CentralDifference`."""
+    if name == "merwe":
+        return MerweScaled(**kwargs)
+    if name == "cdkf":
+        return CentralDifference(**kwargs)
+    raise ValueError(f"sigma_points must be one of ['merwe', 'cdkf'], got {name!r}")

@@ -3,5 +3,6 @@
 from filters.base import Belief, SLAMFilter
 from filters.ekf import EKFSLAM
 from filters.ukf import UKFSLAM
+from filters.wrappers import SLAMBelief
 
-__all__ = ["Belief", "SLAMFilter", "EKFSLAM", "UKFSLAM"]
+__all__ = ["Belief", "SLAMFilter", "EKFSLAM", "UKFSLAM", "SLAMBelief"]

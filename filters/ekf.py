@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from filters.gaussian import GaussianSLAM
+from filters.gaussian import GaussianSLAM, block_diag_repeat, unique_slots
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import (
     inverse_observe,
@@ -47,19 +47,19 @@ class EKFSLAM(GaussianSLAM):
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
         n = self.n
-        xv = self._xbuf[:3].copy()
+        xv = self._x[:3].copy()
         fx, fu = motion_jacobians(xv, u, dt, self.vehicle)
-        P = self._Pbuf
+        P = self._P
         pvv = fx @ P[:3, :3] @ fx.T + fu @ self.motion_noise_cov @ fu.T
         if n > 3:
             pvm = fx @ P[:3, 3:n]
             P[:3, 3:n] = pvm
             P[3:n, :3] = pvm.T
         P[:3, :3] = 0.5 * (pvv + pvv.T)
-        self._xbuf[:3] = motion(xv, u, dt, self.vehicle)
+        self._x[:3] = motion(xv, u, dt, self.vehicle)
 
     def _correct(self, z: np.ndarray, slots: np.ndarray) -> None:
-        uniq, inv = np.unique(slots, return_inverse=True)
+        uniq, inv = unique_slots(slots)
         cols = self._cols(uniq)
         x = self.x
         lm = x[3:].reshape(-1, 2)[slots]
@@ -67,7 +67,7 @@ class EKFSLAM(GaussianSLAM):
         h = _stack_h(hv, hm, inv, uniq.size)
         p_xs = self.P[:, cols]
         p_xz = p_xs @ h.T
-        s = h @ p_xz[cols] + np.kron(np.eye(len(z)), self.sensor_noise_cov)
+        s = h @ p_xz[cols] + block_diag_repeat(self.sensor_noise_cov, len(z))
         nu = z - zhat
         nu[:, 1] = wrap_angle(nu[:, 1])
         self._apply_gain(nu.ravel(), s, p_xz)

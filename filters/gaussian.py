@@ -13,12 +13,28 @@ import math
 from abc import abstractmethod
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg.blas import dgemm
+from scipy.linalg.lapack import dpotrf, dtrtrs
 
 from filters.association import NEW, REJECT, jcbb, nearest_neighbour, nis_matrix
 from filters.base import Belief, SLAMFilter
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import observe_with_jacobians
+
+
+def block_diag_repeat(block: np.ndarray, k: int) -> np.ndarray:
+    """``blockdiag(block, ..., block)`` with ``k`` copies of a 2x2 block, ``(2k, 2k)``."""
+    out = np.zeros((k, 2, k, 2))
+    idx = np.arange(k)
+    out[idx, :, idx, :] = block
+    return out.reshape(2 * k, 2 * k)
+
+
+def unique_slots(slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(slots, return_inverse=True)``, short-cut when already distinct."""
+    if len(set(slots.tolist())) == len(slots):
+        return slots, np.arange(len(slots))
+    return np.unique(slots, return_inverse=True)
 
 
 class GaussianSLAM(SLAMFilter):
@@ -59,60 +75,58 @@ class GaussianSLAM(SLAMFilter):
         self.jcbb_max_nodes = int(jcbb_max_nodes)
         self.max_range = max_range
 
-    # ------------------------------------------------------------------ state buffers
+    # ------------------------------------------------------------------ state
 
     def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
-        cap = 3 + 2 * 32
-        self._xbuf = np.zeros(cap)
-        self._Pbuf = np.zeros((cap, cap))
-        self.n = 3
-        self._xbuf[:3] = pose0
-        self._Pbuf[:3, :3] = cov0
+        self._x = pose0.copy()
+        self._P = cov0.copy()
         self._ids = np.empty(0, dtype=np.int64)
         self._slot: dict[int, int] = {}
         self._next_id = 0
+        self._since_symmetrise = 0
+
+    @property
+    def n(self) -> int:
+        """State dimension ``3 + 2M``."""
+        return self._x.shape[0]
 
     @property
     def x(self) -> np.ndarray:
-        """State mean view ``(3 + 2M,)``."""
-        return self._xbuf[: self.n]
+        """State mean ``(3 + 2M,)`` (the filter's own array; do not modify)."""
+        return self._x
 
     @property
     def P(self) -> np.ndarray:
-        """Joint covariance view ``(3 + 2M, 3 + 2M)``."""
-        return self._Pbuf[: self.n, : self.n]
+        """Joint covariance ``(3 + 2M, 3 + 2M)`` (the filter's own array; do not modify)."""
+        return self._P
 
     @property
     def n_landmarks(self) -> int:
         return (self.n - 3) // 2
 
-    def _grow(self, extra: int) -> None:
-        need = self.n + extra
-        cap = self._xbuf.shape[0]
-        if need <= cap:
-            return
-        new_cap = max(need, 2 * cap)
-        xb = np.zeros(new_cap)
-        pb = np.zeros((new_cap, new_cap))
-        xb[: self.n] = self.x
-        pb[: self.n, : self.n] = self.P
-        self._xbuf, self._Pbuf = xb, pb
-
     def _append(self, means: np.ndarray, p_new: np.ndarray, p_cross: np.ndarray,
                 ids: np.ndarray) -> None:
         """Add landmarks ``means (k, 2)`` with covariance ``p_new (2k, 2k)`` and
-        cross-covariance ``p_cross (2k, n)`` with the current state."""
+        cross-covariance ``p_cross (2k, n)`` with the current state.
+
+        ``P`` is kept as one C-contiguous array so that the update can run BLAS in place;
+        growing it copies O(n^2), which happens only on steps that map new landmarks.
+        """
         k = means.shape[0]
         n = self.n
-        self._grow(2 * k)
-        self._xbuf[n: n + 2 * k] = means.ravel()
-        self._Pbuf[n: n + 2 * k, :n] = p_cross
-        self._Pbuf[:n, n: n + 2 * k] = p_cross.T
-        self._Pbuf[n: n + 2 * k, n: n + 2 * k] = 0.5 * (p_new + p_new.T)
+        x = np.empty(n + 2 * k)
+        x[:n] = self._x
+        x[n:] = means.ravel()
+        P = np.empty((n + 2 * k, n + 2 * k))
+        P[:n, :n] = self._P
+        P[n:, :n] = p_cross
+        P[:n, n:] = p_cross.T
+        P[n:, n:] = 0.5 * (p_new + p_new.T)
+        m0 = self.n_landmarks
         for off, lid in enumerate(ids.tolist()):
-            self._slot[int(lid)] = self.n_landmarks + off
+            self._slot[int(lid)] = m0 + off
         self._ids = np.concatenate([self._ids, ids.astype(np.int64)])
-        self.n = n + 2 * k
+        self._x, self._P = x, P
 
     def _cols(self, slots: np.ndarray) -> np.ndarray:
         """State indices of the pose and of the landmarks at ``slots``."""
@@ -123,13 +137,29 @@ class GaussianSLAM(SLAMFilter):
         """Kalman update ``x += K nu``, ``P -= K S K^T`` with ``K = P_xz S^-1``, in O(n^2 k):
         ``W = P_xz L^-T`` with ``S = L L^T``, so ``K nu = W (L^-1 nu)`` and
         ``K S K^T = W W^T`` — no n x n products, no Joseph form."""
-        chol = np.linalg.cholesky(0.5 * (s + s.T))
-        w = solve_triangular(chol, p_xz.T, lower=True, check_finite=False).T
-        v = solve_triangular(chol, nu, lower=True, check_finite=False)
-        n = self.n
-        self._xbuf[:n] += w @ v
-        self._xbuf[2] = wrap_angle(self._xbuf[2])
-        self._Pbuf[:n, :n] -= w @ w.T  # numpy evaluates A @ A.T as a symmetric rank-k update
+        chol, info = dpotrf(0.5 * (s + s.T), lower=1, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"innovation covariance is not positive definite "
+                                        f"(LAPACK dpotrf info={info})")
+        # one triangular solve for [P_xz^T | nu]: W^T = L^-1 P_xz^T (2k, n), v = L^-1 nu
+        rhs = np.empty((nu.shape[0], p_xz.shape[0] + 1), order="F")
+        rhs[:, :-1] = p_xz.T
+        rhs[:, -1] = nu
+        sol, info = dtrtrs(chol, rhs, lower=1, overwrite_b=1)
+        wt, v = sol[:, :-1], sol[:, -1]
+        self._x += v @ wt
+        self._x[2] = wrap_angle(self._x[2])
+        # P -= W W^T in place: P is symmetric, so its C-ordered buffer is also P^T in
+        # Fortran order and dgemm can overwrite it without a temporary.
+        out = dgemm(-1.0, wt, wt, beta=1.0, c=self._P.T, trans_a=1, overwrite_c=1)
+        if not np.shares_memory(out, self._P):  # pragma: no cover - BLAS declined in place
+            self._P = np.ascontiguousarray(out.T)
+        self._since_symmetrise += 1
+        if self._since_symmetrise >= 64:
+            # gemm sums (i, j) and (j, i) in different orders: wash out the round-off drift
+            self._P += self._P.T
+            self._P *= 0.5
+            self._since_symmetrise = 0
         self.last_innovation = (nu, s)
 
     # ------------------------------------------------------------------ association
@@ -267,5 +297,5 @@ class GaussianSLAM(SLAMFilter):
         )
 
     def symmetry_error(self) -> float:
-        """``max |P - P^T|`` — a diagnostic; stays 0 by construction."""
+        """``max |P - P^T|`` — a diagnostic (round-off level, washed out every 64 updates)."""
         return float(np.max(np.abs(self.P - self.P.T)))

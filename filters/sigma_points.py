@@ -92,12 +92,14 @@ class SigmaRule(ABC):
 class MerweScaled(SigmaRule):
     """Scaled unscented transform (van der Merwe): ``lambda = alpha^2 (n + kappa) - n``.
 
-    Defaults ``alpha=1, beta=2, kappa=0`` keep every weight non-negative for the small
-    dimensions used here (a tiny alpha gives huge opposite-signed weights that cost
-    precision on angles).
+    Defaults ``alpha=1, beta=0, kappa=0`` (points at ``+-sqrt(n)`` standard deviations,
+    zero central weight) keep every mean and covariance weight non-negative in any
+    dimension, so covariances stay PSD; a tiny alpha gives huge opposite-signed weights
+    that cost precision on angles, and ``beta=2`` over-weights the central point when
+    ``alpha=1`` (it matched a Monte Carlo of the range/bearing "banana" worse).
     """
 
-    def __init__(self, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0) -> None:
+    def __init__(self, alpha: float = 1.0, beta: float = 0.0, kappa: float = 0.0) -> None:
         if not (math.isfinite(alpha) and 0 < alpha <= 1):
             raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
         if not math.isfinite(beta):

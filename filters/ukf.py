@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from filters.gaussian import GaussianSLAM
+from filters.gaussian import GaussianSLAM, block_diag_repeat, unique_slots
 from filters.sigma_points import SigmaRule, make_rule
 from uhs_gym.models.sensor import inverse_observe, observe
 from uhs_gym.models.vehicle import motion
@@ -59,8 +59,8 @@ class UKFSLAM(GaussianSLAM):
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
         n = self.n
-        P = self._Pbuf
-        xv = self._xbuf[:3].copy()
+        P = self._P
+        xv = self._x[:3].copy()
         pvv = P[:3, :3].copy()
         mean = np.concatenate([xv, np.zeros(2)])
         cov = np.zeros((5, 5))
@@ -79,10 +79,10 @@ class UKFSLAM(GaussianSLAM):
             P[:3, 3:n] = pvm
             P[3:n, :3] = pvm.T
         P[:3, :3] = pvv_new
-        self._xbuf[:3] = xv_new
+        self._x[:3] = xv_new
 
     def _correct(self, z: np.ndarray, slots: np.ndarray) -> None:
-        uniq, inv = np.unique(slots, return_inverse=True)
+        uniq, inv = unique_slots(slots)
         cols = self._cols(uniq)
         P = self.P
         p_ss = P[np.ix_(cols, cols)]
@@ -95,7 +95,7 @@ class UKFSLAM(GaussianSLAM):
 
         zhat, p_zz, p_sz = self.rule.transform(s_mean, p_ss, h, in_angles=(2,),
                                                out_angles=tuple(range(1, 2 * k, 2)))
-        s = p_zz + np.kron(np.eye(k), self.sensor_noise_cov)
+        s = p_zz + block_diag_repeat(self.sensor_noise_cov, k)
         p_xz = regress(P[:, cols], p_ss, p_sz)
         nu = (z.ravel() - zhat).reshape(k, 2)
         nu[:, 1] = (nu[:, 1] + np.pi) % (2 * np.pi) - np.pi
@@ -108,7 +108,7 @@ class UKFSLAM(GaussianSLAM):
         mean = np.concatenate([self.x[:3], z.ravel()])
         cov = np.zeros((3 + 2 * k, 3 + 2 * k))
         cov[:3, :3] = pvv
-        cov[3:, 3:] = np.kron(np.eye(k), self.sensor_noise_cov)
+        cov[3:, 3:] = block_diag_repeat(self.sensor_noise_cov, k)
 
         def g(pts):
             return inverse_observe(pts[:, None, :3], pts[:, 3:].reshape(-1, k, 2)).reshape(

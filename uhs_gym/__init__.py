@@ -13,6 +13,7 @@ from gymnasium.envs.registration import register, registry
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models import Gaussian, Mixture, SensorParams, StudentT, VehicleParams
 from uhs_gym.scenarios import Scenario, list_scenarios, make_scenario, register_scenario
+from uhs_gym.slam_env import make_slam_env
 
 __version__ = "0.1.0"
 
@@ -30,4 +31,5 @@ __all__ = [
     "make_scenario",
     "register_scenario",
     "wrap_angle",
+    "make_slam_env",
 ]

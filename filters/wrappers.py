@@ -161,7 +161,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._path.append(belief.pose_mean[:2].copy())
         info = dict(info)
         info["belief"] = belief
-        if self.env.unwrapped.render_mode is not None:
+        if self.env.unwrapped.render_mode == "human":
             self._draw(belief)
         return self._encode(belief), info
 
@@ -225,6 +225,18 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             ellipse_means=b.landmark_means, ellipse_covs=b.landmark_covs,
             pose=b.pose_mean, color=(200, 0, 160))
         self.env.unwrapped.set_render_layer("belief", layer)
+
+    def render(self):
+        """Draw the env with this filter's estimate on top."""
+        if self._belief is not None:
+            self._draw(self._belief)
+        return self.env.render()
+
+    def save_frame(self, path: str) -> None:
+        """Write the current frame, estimate included, to ``path`` as PNG."""
+        if self._belief is not None:
+            self._draw(self._belief)
+        self.env.unwrapped.save_frame(path)
 
     @property
     def belief(self) -> Belief | None:

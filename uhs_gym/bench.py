@@ -1,15 +1,21 @@
-"""Benchmarks that print figures: ``python -m uhs_gym.bench env``.
+"""Benchmarks that print figures: ``python -m uhs_gym.bench {env,filters}``.
 
-Timings, not assertions: run on an idle machine, one process per benchmark.
+Timings, not assertions: run on an idle machine. The benchmark measures one core: it
+re-executes itself with ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL) unless
+``--threads`` says otherwise, because multi-threaded BLAS on the small matrices of a
+SLAM step costs more in synchronisation than it gains.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
 import numpy as np
+
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def bench_env(scenarios: list[str], steps: int, repeats: int) -> list[tuple[str, float]]:
@@ -39,16 +45,95 @@ def bench_env(scenarios: list[str], steps: int, repeats: int) -> list[tuple[str,
     return rows
 
 
+def _mapped_filter(cls, n_landmarks: int, rng: np.random.Generator, **options):
+    from uhs_gym.models import observe
+
+    f = cls(**options)
+    f.reset(np.zeros(3), np.diag([0.01, 0.01, 1e-3]), seed=0)
+    lms = rng.uniform(-60, 60, (n_landmarks, 2))
+    z = observe(np.zeros(3), lms)
+    for start in range(0, n_landmarks, 50):  # map them in a few scans
+        f.update(z[start: start + 50], np.arange(start, min(start + 50, n_landmarks)))
+    return f, lms
+
+
+def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
+                     repeats: int = 3, **options) -> float:
+    """Best-of-``repeats`` seconds per ``predict`` + ``update`` with ``n_obs`` known
+    observations of already-mapped landmarks, with ``n_landmarks`` in the map."""
+    from uhs_gym.models import observe
+
+    best = np.inf
+    for rep in range(repeats):
+        rng = np.random.default_rng(rep)
+        f, lms = _mapped_filter(cls, n_landmarks, rng, **options)
+        ids_all = rng.integers(0, n_landmarks, (steps, n_obs))
+        u = np.array([1.0, 0.05])
+        noise = rng.normal(0, [0.05, 0.005], (steps, n_obs, 2))
+        t0 = time.perf_counter()
+        for k in range(steps):
+            f.predict(u, 0.025)
+            ids = np.unique(ids_all[k])
+            z = observe(f.x[:3] if hasattr(f, "x") else f.belief().pose_mean, lms[ids])
+            f.update(z + noise[k, : len(ids)], ids)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def bench_filters(sizes: list[int], steps: int, repeats: int) -> list[tuple[str, int, float]]:
+    """Time per step (predict + update of a 5-observation scan) vs mapped landmarks."""
+    from filters import EKFSLAM, UKFSLAM
+
+    rows = []
+    for name, cls, opts in (("EKF-SLAM", EKFSLAM, {}),
+                            ("UKF-SLAM (merwe)", UKFSLAM, {}),
+                            ("UKF-SLAM (cdkf)", UKFSLAM, {"sigma_points": "cdkf"})):
+        times = {}
+        for m in sizes:
+            t = time_filter_step(cls, m, steps=steps, repeats=repeats, **opts)
+            times[m] = t
+            rows.append((name, m, t))
+            print(f"filters  {name:<18} M={m:<5d} {1e3 * t:8.3f} ms/step", flush=True)
+        if 100 in times and 400 in times:
+            print(f"filters  {name:<18} t(M=400)/t(M=100) = {times[400] / times[100]:.1f}",
+                  flush=True)
+    return rows
+
+
+def _single_thread(argv: list[str]) -> None:
+    """Re-execute with single-threaded BLAS unless already configured."""
+    if os.environ.get("UHS_BENCH_CHILD") or all(v in os.environ for v in _THREAD_VARS):
+        return
+    env = dict(os.environ, UHS_BENCH_CHILD="1")
+    for v in _THREAD_VARS:
+        env.setdefault(v, "1")
+    os.execve(sys.executable, [sys.executable, "-m", "uhs_gym.bench", *argv], env)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m uhs_gym.bench", description=__doc__)
+    parser.add_argument("--threads", action="store_true",
+                        help="keep the BLAS thread settings of the environment")
     sub = parser.add_subparsers(dest="what", required=True)
     p = sub.add_parser("env", help="raw environment steps per second")
     p.add_argument("--scenarios", nargs="+", default=["loop", "corridor"])
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--repeats", type=int, default=3)
+    p = sub.add_parser("filters", help="filter time per step vs map size")
+    p.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 400, 800])
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
+    if not args.threads:
+        _single_thread(argv)
+    print(f"# uhs_gym.bench {args.what}: python {sys.version.split()[0]}, numpy "
+          f"{np.__version__}, BLAS threads {os.environ.get('OPENBLAS_NUM_THREADS', 'default')}",
+          flush=True)
     if args.what == "env":
         bench_env(args.scenarios, args.steps, args.repeats)
+    elif args.what == "filters":
+        bench_filters(args.sizes, args.steps, args.repeats)
     return 0
 
 

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
-import time
 from pathlib import Path
 
 
@@ -23,38 +23,35 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-    from tqdm import tqdm
+    """SLAM demo: drive the route with the waypoint controller while a filter maps."""
+    from uhs_gym.metrics import chi2_band, run_episode
+    from uhs_gym.slam_env import make_slam_env
 
-    import uhs_gym  # noqa: F401  (registers the env)
-    from agents.waypoint import WaypointController
-
-    env = gym.make("CarLikeSLAM-v0", scenario=args.scenario, render_mode="rgb_array",
-                   scenario_seed=args.seed)
-    base = env.unwrapped
-    ctrl = WaypointController.from_env(env)
-    obs, info = env.reset(seed=args.seed)
-    steps, reward, t0 = 0, 0.0, time.perf_counter()
-    with tqdm(total=base.max_steps, desc=f"demo {args.scenario}", unit="step",
-              disable=args.quiet, mininterval=0.5) as bar:
-        while True:
-            action, _ = ctrl.predict(obs)
-            obs, r, terminated, truncated, info = env.step(action)
-            reward += r
-            steps += 1
-            bar.update(1)
-            if terminated or truncated or ctrl.done:
-                break
-    wall = time.perf_counter() - t0
+    options = {"association": args.association}
+    env = make_slam_env(args.scenario, filter=args.filter, render_mode="rgb_array",
+                        scenario_seed=args.seed, filter_options=options,
+                        expose_ids=args.association == "known")
+    rec = run_episode(env, seed=args.seed, progress=not args.quiet)
+    s = rec.summary
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    base.save_frame(str(out))
-    status = "route completed" if ctrl.done else f"stopped ({info['event'] or 'time limit'})"
-    print(f"{args.scenario}: {status} in {steps} steps ({info['time']:.1f} s simulated, "
-          f"{wall:.2f} s wall), landmarks seen {info['n_seen']}/{base.n_landmarks}, "
-          f"return {reward:.1f}; frame written to {out}")
+    env.save_frame(str(out))
+    lo, hi = chi2_band(3, 1)
+    status = "route completed" if s["completed"] else f"stopped ({s['terminated_by'] or 'time'})"
+    print(f"{args.scenario} + {type(env.filter).__name__} ({args.association} association): "
+          f"{status} in {s['steps']} steps ({s['sim_seconds']:.1f} s simulated, "
+          f"{s['wall_seconds']:.2f} s wall, {s['ms_per_step']:.3f} ms/step)")
+    print(f"  position RMSE {s['position_rmse']:.3f} m, final error "
+          f"{s['final_position_error']:.3f} m, orientation RMSE "
+          f"{math.degrees(s['orientation_rmse']):.2f} deg")
+    print(f"  mean pose NEES {s['mean_nees']:.2f} (3 dof; single-step 95% band "
+          f"[{lo:.2f}, {hi:.2f}]), NIS per dof {s['mean_nis_per_dof']:.2f}")
+    print(f"  map: {int(s['mapped'])} landmarks mapped ({int(s['spurious'])} spurious) of "
+          f"{s['landmarks_true']}, RMSE {s['map_rmse']:.3f} m, "
+          f"{100 * s['map_in_2sigma']:.0f}% inside their 2-sigma ellipse")
+    print(f"  frame (true path green, estimate magenta, 2-sigma ellipses) written to {out}")
     env.close()
-    return 0 if ctrl.done else 1
+    return 0 if s["completed"] else 1
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -69,8 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the scenario presets")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_scenarios)
-    p = sub.add_parser("demo", help="drive a scenario with the waypoint controller, save a PNG")
+    p = sub.add_parser("demo", help="SLAM demo: waypoint controller + filter, PNG + summary")
     p.add_argument("--scenario", default="loop")
+    p.add_argument("--filter", default="ukf", help="ekf, ukf, ...")
+    p.add_argument("--association", default="known", help="known, nn or jcbb")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="demo.png", help="PNG path for the final frame")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -154,7 +154,7 @@ def _json_default(obj):
 
 def run_episode(env, filter=None, controller=None, seed: int | None = 0,
                 max_steps: int | None = None, stop_when_done: bool = True,
-                map_match: str | None = None) -> EpisodeRecord:
+                map_match: str | None = None, progress: bool = False) -> EpisodeRecord:
     """Drive one episode and record estimation metrics every step.
 
     Args:
@@ -168,6 +168,7 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
         stop_when_done: stop once the controller reports ``done`` (route finished).
         map_match: ``"ids"`` or ``"nearest"`` for the map metrics (default: ``"ids"``
             under known association, else ``"nearest"``).
+        progress: show a tqdm progress bar.
     """
     from filters.wrappers import SLAMBelief
 
@@ -195,6 +196,13 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
                                              "step_seconds")}
     limit = max_steps if max_steps is not None else math.inf
     steps = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = max_steps if max_steps is not None else wrapped.unwrapped.max_steps
+        bar = tqdm(total=total, unit="step", mininterval=0.5,
+                   desc=f"{type(filt).__name__} on {wrapped.unwrapped.scenario.name}")
     t_start = time.perf_counter()
     while steps < limit:
         action, _ = controller.predict(obs, deterministic=True)
@@ -221,9 +229,13 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
         rows["n_landmarks"].append(b.n_landmarks)
         rows["ess"].append(math.nan if b.ess is None else float(b.ess))
         rows["step_seconds"].append(dt_step)
+        if bar is not None:
+            bar.update(1)
         if terminated or truncated or (stop_when_done and getattr(controller, "done", False)):
             break
     wall = time.perf_counter() - t_start
+    if bar is not None:
+        bar.close()
     arrays = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
     final = info["belief"]
     mm = map_metrics(final, info["true_landmarks"], by=map_match)

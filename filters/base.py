@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from uhs_gym.models.vehicle import VehicleParams
 ASSOCIATIONS = ("known", "nn", "jcbb", "ml")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Belief:
     """What a filter believes, in the world frame (metres, radians).
 
@@ -58,6 +58,21 @@ class Belief:
     @property
     def n_landmarks(self) -> int:
         return int(self.landmark_ids.shape[0])
+
+    def __eq__(self, other: object) -> bool:
+        """Field-wise equality (arrays compared exactly)."""
+        if not isinstance(other, Belief):
+            return NotImplemented
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # mutable arrays inside: not hashable
 
 
 def _check_cov(name: str, value, dim: int) -> np.ndarray:

@@ -23,7 +23,10 @@ def test_cli_demo_writes_png_and_summary(tmp_path):
     png = tmp_path / "demo.png"
     out = run("uhs_gym", "demo", "--scenario", "clusters", "--out", str(png), "--quiet")
     assert out.returncode == 0, out.stderr
-    assert "route completed" in out.stdout and "landmarks seen 18/18" in out.stdout
+    assert "route completed" in out.stdout and "18 landmarks mapped (0 spurious) of 18" in \
+        out.stdout
+    rmse = float(out.stdout.split("position RMSE ")[1].split(" m")[0])
+    assert rmse < 1.0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -100,6 +100,39 @@ def bench_filters(sizes: list[int], steps: int, repeats: int) -> list[tuple[str,
     return rows
 
 
+def bench_particles(particles: list[int], n_landmarks: int, steps: int,
+                    repeats: int) -> None:
+    """FastSLAM rows: time per step with 5 known observations, and the per-particle
+    cost per observation; dense vs tree store, and the tree's payoff at M = 5000."""
+    from filters import FastSLAM1, FastSLAM2
+
+    for cls in (FastSLAM1, FastSLAM2):
+        for n in particles:
+            for store in ("dense", "tree"):
+                t = time_filter_step(cls, n_landmarks, steps=steps, repeats=repeats,
+                                     n_particles=n, store=store)
+                print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<5d} {store:<5} "
+                      f"{1e3 * t:8.3f} ms/step  {1e6 * t / (5 * n):6.2f} us/particle/obs",
+                      flush=True)
+    from uhs_gym.models import observe
+
+    for store in ("dense", "tree"):
+        rng = np.random.default_rng(0)
+        f, lms = _mapped_filter(FastSLAM1, 5000, rng, n_particles=100, store=store,
+                                resample_threshold=1.0)  # resample after every scan
+        t0 = time.perf_counter()
+        for _ in range(100):
+            f.predict(np.array([1.0, 0.0]), 0.05)
+            ids = rng.choice(5000, 5, replace=False)
+            f.update(observe(f.belief().pose_mean, lms[ids]), ids)
+        t = (time.perf_counter() - t0) / 100
+        if store == "tree":
+            f.store.collect()
+        print(f"filters  FastSLAM1  N=100   M=5000  {store:<5} {1e3 * t:8.3f} ms/step with "
+              f"resampling, landmark memory {f.store.nbytes() / 2**20:7.2f} MiB after "
+              f"{f.resample_count} resamplings", flush=True)
+
+
 def _single_thread(argv: list[str]) -> None:
     """Re-execute with single-threaded BLAS unless already configured."""
     if os.environ.get("UHS_BENCH_CHILD") or all(v in os.environ for v in _THREAD_VARS):
@@ -122,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p = sub.add_parser("filters", help="filter time per step vs map size")
     p.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 400, 800])
+    p.add_argument("--particles", nargs="+", type=int, default=[100, 1000])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
@@ -134,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         bench_env(args.scenarios, args.steps, args.repeats)
     elif args.what == "filters":
         bench_filters(args.sizes, args.steps, args.repeats)
+        bench_particles(args.particles, 200, max(args.steps // 2, 20), args.repeats)
     return 0
 
 

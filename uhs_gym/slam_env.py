@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-FILTER_NAMES = ("ekf", "ukf")
+FILTER_NAMES = ("ekf", "ukf", "fastslam1", "fastslam2")
 
 
 def _filter_classes() -> dict[str, type]:
@@ -52,8 +52,9 @@ def make_filter(name: str, env, **options: Any):
     options.setdefault("sensor_noise_cov", r)
     options.setdefault("vehicle", env.unwrapped.vehicle)
     cls = classes[name]
-    if "max_range" in getattr(cls, "option_names", ("max_range",)):
-        options.setdefault("max_range", env.unwrapped.sensor.max_range)
+    options.setdefault("max_range", env.unwrapped.sensor.max_range)
+    if name.startswith("fastslam"):
+        options.setdefault("fov_deg", env.unwrapped.sensor.fov_deg)
     if options.get("association", "known") == "known" and not env.unwrapped.expose_ids:
         raise ValueError("association='known' needs expose_ids=True; pass association='nn' "
                          "or 'jcbb' (or 'ml' for particle filters)")
@@ -62,12 +63,13 @@ def make_filter(name: str, env, **options: Any):
 
 def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int = 8,
                   flatten: bool = False, expose=None, filter_options: dict | None = None,
-                  **env_kwargs: Any):
+                  n_particles: int | None = None, **env_kwargs: Any):
     """``CarLikeSLAM-v0`` wrapped in :class:`filters.SLAMBelief` running ``filter``.
 
     Args:
         scenario: preset name or :class:`~uhs_gym.Scenario`.
-        filter: ``"ekf"``, ``"ukf"`` (and the particle/hybrid filters when available).
+        filter: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``.
+        n_particles: particle count of a particle filter.
         k_nearest, flatten, expose: passed to :class:`filters.SLAMBelief`.
         filter_options: the filter's own options (``association``, ``sigma_points``, ...).
         **env_kwargs: ``gym.make`` keyword arguments of the env.
@@ -84,5 +86,10 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
     from filters.wrappers import SLAMBelief
 
     env = gym.make("CarLikeSLAM-v0", scenario=scenario, **env_kwargs)
-    filt = make_filter(filter, env, **dict(filter_options or {}))
+    options = dict(filter_options or {})
+    if n_particles is not None:
+        if filter in ("ekf", "ukf"):
+            raise ValueError(f"n_particles applies to particle filters, not filter={filter!r}")
+        options["n_particles"] = n_particles
+    filt = make_filter(filter, env, **options)
     return SLAMBelief(env, filt, k_nearest=k_nearest, expose=expose, flatten=flatten)

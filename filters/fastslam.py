@@ -1,0 +1,639 @@
+"""FastSLAM 1.0 and 2.0: Rao-Blackwellised particle filters, vectorised over particles.
+
+Thesis §2.3.2, §3.1, §3.5–3.7, Appendices B–C; DESIGN §7 and §10. Every particle holds a
+pose and its own map of independent 2-D landmark EKFs in a
+:mod:`~filters.landmark_store` (dense arrays, or a shared persistent tree). Predict,
+weighting, landmark updates, association and resampling are numpy operations over the
+particle axis; the only Python loops are over the few observations of a scan.
+
+Association (``association=``):
+
+* ``"known"`` — ids from the env; an id maps to the same slot in every particle.
+* ``"ml"`` — per particle, maximum likelihood over its landmarks within the sensor's
+  reach; an observation whose best likelihood is below ``p0`` starts a new landmark
+  (thesis §3.6.1–3.6.2). ``ml_sample=True`` draws the association at random in
+  proportion to the likelihoods instead (new landmark weighted by ``p0``).
+
+Landmark existence (thesis §3.6.3): log-odds ``+logodds_hit`` when associated,
+``-logodds_miss`` when inside the sensor footprint and not seen; below ``logodds_min``
+the landmark is removed from that particle, so clutter does not stay in the map.
+Landmarks correspond across particles by a *label*: the id under known association;
+under ``"ml"`` the label given when the landmark was created (all particles that create
+a landmark from the same observation share it), which resampling preserves.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from filters.base import Belief, SLAMFilter
+from filters.landmark_store import DenseStore, LandmarkStore, TreeStore
+from filters.resampling import (
+    RESAMPLERS,
+    effective_sample_size,
+    normalise_log_weights,
+    resample_indices,
+)
+from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.sensor import inverse_observe, inverse_observe_jacobians, observe
+from uhs_gym.models.vehicle import motion, motion_jacobians
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+# ---------------------------------------------------------------------- batched 2x2 algebra
+
+def inv2(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse and determinant of ``(..., 2, 2)`` matrices (closed form)."""
+    a, b, c, d = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]
+    det = a * d - b * c
+    inv = np.empty_like(s)
+    inv[..., 0, 0] = d / det
+    inv[..., 0, 1] = -b / det
+    inv[..., 1, 0] = -c / det
+    inv[..., 1, 1] = a / det
+    return inv, det
+
+
+def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``log N(nu; 0, S)`` for ``nu (..., 2)``, ``S (..., 2, 2)``."""
+    s_inv, det = inv2(s)
+    d2 = np.einsum("...i,...ij,...j->...", nu, s_inv, nu)
+    return -0.5 * (d2 + np.log(det)) - LOG_2PI
+
+
+def landmark_jacobian(pose: np.ndarray, lm: np.ndarray):
+    """``z_hat (..., 2)``, ``H_m (..., 2, 2)`` and ``H_x (..., 2, 3)`` of ``h``."""
+    dx = lm[..., 0] - pose[..., 0]
+    dy = lm[..., 1] - pose[..., 1]
+    q = dx * dx + dy * dy
+    r = np.sqrt(q)
+    zhat = np.stack([r, wrap_angle(np.arctan2(dy, dx) - pose[..., 2])], axis=-1)
+    hm = np.empty(dx.shape + (2, 2))
+    hm[..., 0, 0] = dx / r
+    hm[..., 0, 1] = dy / r
+    hm[..., 1, 0] = -dy / q
+    hm[..., 1, 1] = dx / q
+    hx = np.zeros(dx.shape + (2, 3))
+    hx[..., :, :2] = -hm
+    hx[..., 1, 2] = -1.0
+    return zhat, hm, hx
+
+
+def sym(a: np.ndarray) -> np.ndarray:
+    return 0.5 * (a + np.swapaxes(a, -1, -2))
+
+
+class FastSLAM(SLAMFilter):
+    """Base of :class:`FastSLAM1` and :class:`FastSLAM2` (same options).
+
+    Options:
+        n_particles: N >= 1.
+        association: ``"known"`` or ``"ml"``.
+        resampling: ``"systematic"`` (default), ``"stratified"`` or ``"multinomial"``.
+        resample_threshold: resample when ESS < this fraction of N (default 0.75).
+        store: ``"dense"`` or ``"tree"`` (shared persistent landmark tree, §3.7).
+        new_landmark_nis: ``p0`` as the likelihood of an innovation at this squared
+            Mahalanobis distance under ``S = 2 R`` (default 9.21, chi-square 99 %, 2 dof).
+        ml_sample: draw associations in proportion to likelihood.
+        existence: use log-odds existence with negative evidence (default: on for
+            ``"ml"``, off for ``"known"``).
+        logodds_hit, logodds_miss, logodds_min: existence evidence and removal threshold.
+        logodds_max: log-odds are clamped here, so a landmark that stops being seen (a
+            duplicate, a moved object) is removed within a bounded number of scans.
+        logodds_confirm: with existence on, only landmarks at or above this log-odds
+            (seen again after creation) appear in the belief and the exported Gaussian;
+            a new landmark starts at 0.
+        merge_nis: with existence on, two landmarks of one particle closer than this
+            squared Mahalanobis distance after a scan are duplicates and the younger one
+            is removed. The covariance is the sum of theirs plus the laser noise in
+            Cartesian at the landmark (``G_z R G_z^T``): points the sensor cannot tell
+            apart are one landmark.
+        max_range, fov_deg: the sensor footprint for association candidates and
+            negative evidence [m], [deg] (default: unlimited range, 360 deg).
+        belief_map: landmarks in :meth:`belief`: ``"best"`` particle's map or the
+            weighted ``"mean"`` per label.
+
+    The belief's ``ess`` is the effective sample size of the last scan's weights,
+    before any resampling (after resampling the weights are uniform).
+    """
+
+    supported_associations = ("known", "ml")
+
+    def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 n_particles: int = 100, association: str = "known",
+                 resampling: str = "systematic", resample_threshold: float = 0.75,
+                 store: str = "dense", new_landmark_nis: float = 9.21, ml_sample: bool = False,
+                 existence: bool | None = None, logodds_hit: float = 1.0,
+                 logodds_miss: float = 0.6, logodds_min: float = -1.5,
+                 logodds_max: float = 4.0, logodds_confirm: float = 0.5,
+                 merge_nis: float = 4.0,
+                 max_range: float | None = None, fov_deg: float = 360.0,
+                 belief_map: str = "best") -> None:
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) \
+                or n_particles < 1:
+            raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
+        if resampling not in RESAMPLERS:
+            raise ValueError(f"resampling must be one of {list(RESAMPLERS)}, "
+                             f"got {resampling!r}")
+        if not 0.0 <= resample_threshold <= 1.0:
+            raise ValueError(f"resample_threshold must be in [0, 1], "
+                             f"got {resample_threshold!r}")
+        if store not in ("dense", "tree"):
+            raise ValueError(f"store must be one of ['dense', 'tree'], got {store!r}")
+        if not (math.isfinite(new_landmark_nis) and new_landmark_nis > 0):
+            raise ValueError(f"new_landmark_nis must be > 0, got {new_landmark_nis!r}")
+        if not (logodds_hit >= 0 and logodds_miss >= 0 and
+                logodds_min < 0 < logodds_max and logodds_min < logodds_confirm < logodds_max):
+            raise ValueError(
+                "need logodds_hit, logodds_miss >= 0 and logodds_min < 0 < logodds_max with "
+                f"logodds_confirm between; got hit={logodds_hit!r}, miss={logodds_miss!r}, "
+                f"min={logodds_min!r}, max={logodds_max!r}, confirm={logodds_confirm!r}")
+        if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
+        if not 0.0 < fov_deg <= 360.0:
+            raise ValueError(f"fov_deg must be in (0, 360], got {fov_deg!r}")
+        if belief_map not in ("best", "mean"):
+            raise ValueError(f"belief_map must be one of ['best', 'mean'], got {belief_map!r}")
+        self.n_particles = int(n_particles)
+        self.resampling = resampling
+        self.resample_threshold = float(resample_threshold)
+        self.store_kind = store
+        self.ml_sample = bool(ml_sample)
+        self.existence = (association == "ml") if existence is None else bool(existence)
+        self.logodds_hit = float(logodds_hit)
+        self.logodds_miss = float(logodds_miss)
+        self.logodds_min = float(logodds_min)
+        self.logodds_max = float(logodds_max)
+        self.logodds_confirm = float(logodds_confirm)
+        if not (math.isfinite(merge_nis) and merge_nis >= 0):
+            raise ValueError(f"merge_nis must be >= 0, got {merge_nis!r}")
+        self.merge_nis = float(merge_nis)
+        self.max_range = max_range
+        self.half_fov = math.radians(fov_deg) / 2.0
+        self.belief_map = belief_map
+        s0 = 2.0 * self.sensor_noise_cov
+        self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)
+        self._chol_q = np.linalg.cholesky(self.motion_noise_cov + 1e-300 * np.eye(2)) \
+            if np.all(np.linalg.eigvalsh(self.motion_noise_cov) > 0) else \
+            np.sqrt(np.maximum(self.motion_noise_cov, 0.0))
+
+    # ------------------------------------------------------------------ state
+
+    def _make_store(self) -> LandmarkStore:
+        n = self.n_particles
+        return DenseStore(n) if self.store_kind == "dense" else TreeStore(n)
+
+    def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
+        n = self.n_particles
+        self.poses = np.tile(pose0, (n, 1))
+        if np.any(cov0):
+            a = np.linalg.cholesky(cov0 + 1e-12 * np.eye(3))
+            self.poses += self.rng.standard_normal((n, 3)) @ a.T
+            self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        self.logw = np.full(n, -math.log(n))
+        self.store = self._make_store()
+        self.n_slots = 0
+        self._slot_of_id: dict[int, int] = {}
+        self._next_label = 0
+        self.resample_count = 0
+        self.last_ess = float(n)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return normalise_log_weights(self.logw)[1]
+
+    # ------------------------------------------------------------------ predict
+
+    def _sample_controls(self, u: np.ndarray) -> np.ndarray:
+        return u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
+
+    # ------------------------------------------------------------------ update
+
+    def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        k = len(z)
+        n = self.n_particles
+        rows = np.arange(n)
+        # at most k new slots this scan: size ``used`` once
+        used = np.zeros((n, self.n_slots + k), dtype=bool)
+        plans = []  # per observation: (z, slots (N,), is_new (N,), label or labels)
+        n_new_obs = 0
+        assoc_best = np.full(k, -1, dtype=np.int64)
+        for i in range(k):
+            zi = z[i]
+            if self.association == "known":
+                lid = int(ids[i])
+                if lid < 0:
+                    self.counters["rejected"] += 1
+                    continue
+                slot = self._slot_of_id.get(lid)
+                if slot is None:
+                    slot = self.n_slots
+                    self._slot_of_id[lid] = slot
+                    self.n_slots += 1
+                    self.store.ensure(slot)
+                    n_new_obs += 1
+                slots = np.full(n, slot, dtype=np.int64)
+                lm = self.store.get(slot)
+                is_new = ~lm["active"]
+                labels = np.full(n, lid, dtype=np.int64)
+                self._weigh_known(zi, lm, is_new)
+            else:
+                slots, is_new, labels = self._associate_ml(zi, used)
+                if is_new.any():
+                    n_new_obs += 1
+            used[rows, slots] = True
+            plans.append((zi, slots, is_new, labels))
+        self._finish_proposal()
+        best = int(np.argmax(self.logw))
+        for j, (zi, slots, is_new, labels) in enumerate(plans):
+            self._update_landmarks(zi, slots, is_new, labels)
+            assoc_best[j] = labels[best]
+        if self.existence and self.n_slots:
+            self._negative_evidence(used)
+            if self.merge_nis > 0 and plans:
+                self._merge_duplicates(np.stack([p[1] for p in plans], axis=1))
+        self.logw, w = normalise_log_weights(self.logw)
+        self.last_ess = effective_sample_size(w)
+        if self.last_ess < self.resample_threshold * n:
+            idx = resample_indices(w, self.rng, self.resampling)
+            self._resample(idx)
+            self.resample_count += 1
+        self.last_association = assoc_best[: len(plans)]
+        self.counters["new_landmarks"] += n_new_obs
+        self.counters["associated"] += len(plans) - n_new_obs
+
+    def _associate_ml(self, zi: np.ndarray, used: np.ndarray):
+        """Maximum-likelihood association of one observation in every particle."""
+        n = self.n_particles
+        c = self.n_slots
+        logw_add = np.full(n, self.log_p0)
+        slots = np.full(n, -1, dtype=np.int64)
+        if c:
+            lm = self.store.get_all(c)
+            ll = self._loglik_all(zi, lm)
+            ll[~lm["active"] | used[:, :c]] = -np.inf
+            if self.max_range is not None:
+                pose = self._association_pose()
+                d = np.hypot(lm["means"][..., 0] - pose[:, None, 0],
+                             lm["means"][..., 1] - pose[:, None, 1])
+                ll[d > self.max_range * 1.2 + 5.0] = -np.inf
+            full = np.concatenate([ll, np.full((n, 1), self.log_p0)], axis=1)
+            if self.ml_sample:
+                choice = np.argmax(full + self.rng.gumbel(size=full.shape), axis=1)
+            else:
+                choice = np.argmax(full, axis=1)
+            chosen_ll = full[np.arange(n), choice]
+            is_new = choice == c
+            slots = np.where(is_new, -1, choice)
+            logw_add = chosen_ll
+            old = ~is_new
+            if old.any():
+                self._propose(zi, lm, slots, old)
+        else:
+            is_new = np.ones(n, dtype=bool)
+            lm = None
+        self.logw += logw_add
+        labels = np.full(n, -1, dtype=np.int64)
+        if is_new.any():
+            labels[is_new] = self._next_label
+            self._next_label += 1
+            free = np.zeros((n, c), dtype=bool) if lm is None else \
+                (~lm["active"] & ~used[:, :c])
+            has_free = free.any(axis=1) if c else np.zeros(n, dtype=bool)
+            first_free = np.argmax(free, axis=1) if c else np.zeros(n, dtype=np.int64)
+            new_slots = np.where(has_free, first_free, c)
+            slots = np.where(is_new, new_slots, slots)
+            if np.any(is_new & ~has_free):
+                self.n_slots = c + 1
+                self.store.ensure(c)
+        if lm is not None:
+            old = ~is_new
+            labels[old] = lm["labels"][np.arange(n)[old], slots[old]]
+        return slots, is_new, labels
+
+    def _negative_evidence(self, used: np.ndarray) -> None:
+        """Log-odds down for landmarks in the footprint that were not seen; remove the
+        ones that fall below ``logodds_min``."""
+        c = self.n_slots
+        lm = self.store.get_all(c)
+        pose = self.poses
+        dx = lm["means"][..., 0] - pose[:, None, 0]
+        dy = lm["means"][..., 1] - pose[:, None, 1]
+        inside = lm["active"] & ~used[:, :c]
+        if self.max_range is not None:
+            inside &= dx * dx + dy * dy <= self.max_range**2
+        if self.half_fov < math.pi:
+            inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - pose[:, None, 2])) <= self.half_fov
+        r, s = np.nonzero(inside)
+        if r.size == 0:
+            return
+        lo = lm["logodds"][r, s] - self.logodds_miss
+        self.store.set_many(r, s, logodds=lo, active=lo >= self.logodds_min)
+
+    def _merge_duplicates(self, touched: np.ndarray) -> None:
+        """Remove the younger of two landmarks of a particle that are statistically the
+        same point; only pairs involving a landmark touched this scan (``(N, k)`` slots)
+        are checked."""
+        c = self.n_slots
+        lm = self.store.get_all(c)
+        n, k = touched.shape
+        r = np.arange(n)[:, None]
+        mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]  # (N, k, ...)
+        d = mu_t[:, :, None, :] - lm["means"][:, None, :, :]  # (N, k, C, 2)
+        # the laser's own resolution at the touched landmark, in Cartesian: G_z R G_z^T
+        z = observe(self.poses[:, None, :], mu_t)
+        _, gz = inverse_observe_jacobians(self.poses[:, None, :], z)
+        r_cart = gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)
+        s_inv, _ = inv2((sig_t + r_cart)[:, :, None] + lm["covs"][:, None])
+        d2 = np.einsum("nkci,nkcij,nkcj->nkc", d, s_inv, d)
+        same = (d2 < self.merge_nis) & lm["active"][:, None, :] & \
+            lm["active"][r, touched][:, :, None]
+        same[np.arange(n)[:, None], np.arange(k)[None, :], touched] = False  # itself
+        if not same.any():
+            return
+        rows, obs, other = np.nonzero(same)
+        mine = touched[rows, obs]
+        # the younger (larger label) of the pair goes
+        lab = lm["labels"]
+        victim = np.where(lab[rows, other] > lab[rows, mine], other, mine)
+        pairs = np.unique(np.stack([rows, victim], axis=1), axis=0)
+        self.store.set_many(pairs[:, 0], pairs[:, 1], active=np.zeros(len(pairs), bool))
+
+    def _update_landmarks(self, zi, slots, is_new, labels) -> None:
+        """Landmark EKF updates (associated) and initialisations (new) from the poses."""
+        n = self.n_particles
+        rows = np.arange(n)
+        old = ~is_new
+        if old.any():
+            uniform = slots.min() == slots.max()
+            lm = self.store.get(int(slots[0]) if uniform else np.where(old, slots, 0))
+            r = rows[old]
+            mu, sig = lm["means"][old], lm["covs"][old]
+            zhat, hm, _ = landmark_jacobian(self.poses[r], mu)
+            s = hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
+            s_inv, _ = inv2(s)
+            gain = sig @ np.swapaxes(hm, -1, -2) @ s_inv
+            nu = zi - zhat
+            nu[:, 1] = wrap_angle(nu[:, 1])
+            mu = mu + np.einsum("nij,nj->ni", gain, nu)
+            sig = sym(sig - gain @ s @ np.swapaxes(gain, -1, -2))
+            self.store.set(r, slots[old], means=mu, covs=sig,
+                           logodds=np.minimum(lm["logodds"][old] + self.logodds_hit,
+                                              self.logodds_max))
+        if is_new.any():
+            r = rows[is_new]
+            pose = self.poses[r]
+            zr = np.broadcast_to(zi, (r.size, 2))
+            _, gz = inverse_observe_jacobians(pose, zr)
+            self.store.set(r, slots[is_new], means=inverse_observe(pose, zr),
+                           covs=sym(gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)),
+                           logodds=np.zeros(r.size), active=np.ones(r.size, dtype=bool),
+                           labels=labels[is_new])
+
+    def _resample(self, idx: np.ndarray) -> None:
+        self.poses = self.poses[idx]
+        self.store.resample(idx)
+        self.logw = np.full(self.n_particles, -math.log(self.n_particles))
+
+    # ------------------------------------------------------------------ hooks (FS1 / FS2)
+
+    def _association_pose(self) -> np.ndarray:
+        return self.poses
+
+    def _loglik_all(self, zi, lm) -> np.ndarray:  # pragma: no cover - overridden
+        raise TypeError
+
+    def _weigh_known(self, zi, lm, is_new) -> None:  # pragma: no cover - overridden
+        raise TypeError
+
+    def _propose(self, zi, lm, slots, rows_mask) -> None:
+        """FastSLAM 2.0's proposal step for the associated rows (FS1: nothing)."""
+
+    def _finish_proposal(self) -> None:
+        """FastSLAM 2.0 samples its poses here (FS1: nothing)."""
+
+    def _pose_spread_cov(self) -> np.ndarray:
+        return np.zeros((self.n_particles, 3, 3))
+
+    # ------------------------------------------------------------------ belief / export
+
+    def _reported(self, lm: dict[str, np.ndarray]) -> np.ndarray:
+        """Landmarks that are part of the estimate: active and, with existence on,
+        confirmed (tentative ones may be clutter)."""
+        if not self.existence:
+            return lm["active"]
+        return lm["active"] & (lm["logodds"] >= self.logodds_confirm)
+
+    def _pose_moments(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = self.poses
+        ref = p[0, 2]
+        dphi = wrap_angle(p[:, 2] - ref)
+        mean = np.array([w @ p[:, 0], w @ p[:, 1], wrap_angle(ref + w @ dphi)])
+        d = np.stack([p[:, 0] - mean[0], p[:, 1] - mean[1], wrap_angle(p[:, 2] - mean[2])], 1)
+        cov = (d * w[:, None]).T @ d + np.einsum("n,nij->ij", w, self._pose_spread_cov())
+        return mean, sym(cov)
+
+    def _belief(self) -> Belief:
+        logw, w = normalise_log_weights(self.logw)
+        mean, cov = self._pose_moments(w)
+        if self.belief_map == "best" or self.n_slots == 0:
+            best = int(np.argmax(w))
+            lm = self.store.get_particle(best, self.n_slots)
+            act = self._reported(lm)
+            ids, means, covs = lm["labels"][act], lm["means"][act], lm["covs"][act]
+        else:
+            ids, means, covs, _ = self._label_moments(w)
+        return Belief(
+            pose_mean=mean, pose_cov=cov, landmark_ids=ids.astype(np.int64),
+            landmark_means=means.copy(), landmark_covs=covs.copy(), joint_cov=None,
+            particle_poses=self.poses.copy(), particle_weights=w, ess=self.last_ess,
+            counters={**self.counters, "resamples": self.resample_count},
+        )
+
+    def _label_moments(self, w: np.ndarray, min_weight: float = 0.5):
+        """Per label present in particles holding >= ``min_weight`` of the weight:
+        ``(labels (K,), weighted means (K, 2), covs (K, 2, 2), per-particle means
+        (N, K, 2), per-particle covs (N, K, 2, 2))`` — absent particles get the mean and
+        covariance of the present ones."""
+        c = self.n_slots
+        lm = self.store.get_all(c)
+        act = self._reported(lm)
+        labels = np.unique(lm["labels"][act])
+        if labels.size == 0:
+            e = np.empty(0, dtype=np.int64)
+            return e, np.empty((0, 2)), np.empty((0, 2, 2)), None
+        # slot of each label in each particle (labels are unique within a particle)
+        match = (lm["labels"][:, :, None] == labels[None, None, :]) & act[:, :, None]
+        present = match.any(axis=1)  # (N, K)
+        share = w @ present
+        keep = share >= min_weight
+        labels, match, present = labels[keep], match[:, :, keep], present[:, keep]
+        slot = np.argmax(match, axis=1)  # (N, K)
+        r = np.arange(self.n_particles)[:, None]
+        mu = lm["means"][r, slot]  # (N, K, 2)
+        sig = lm["covs"][r, slot]
+        wp = w[:, None] * present
+        wp = wp / wp.sum(axis=0, keepdims=True)
+        mu_bar = np.einsum("nk,nki->ki", wp, mu)
+        sig_bar = np.einsum("nk,nkij->kij", wp, sig)
+        mu = np.where(present[..., None], mu, mu_bar[None])
+        sig = np.where(present[..., None, None], sig, sig_bar[None])
+        d = mu - mu_bar[None]
+        cov = np.einsum("n,nkij->kij", w, sig) + np.einsum("n,nki,nkj->kij", w, d, d)
+        mu_all = np.einsum("n,nki->ki", w, mu)
+        return labels, mu_all, sym(cov), (mu, sig)
+
+    def posterior_gaussian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Moment-matched Gaussian over ``(pose, landmarks)`` (thesis eq. 3.16–3.19).
+
+        ``s_n = (x_v^n, m_1^n .. m_K^n)``, ``C_n = blockdiag(P_v^n, Sigma_1^n ..)``;
+        mean ``sum w_n s_n`` (heading as a circular mean) and covariance
+        ``sum w_n (C_n + d_n d_n^T)``. Landmarks correspond across particles by label
+        and are included when present in particles holding at least half the weight.
+        Returns ``(mean (3 + 2K,), cov (3 + 2K, 3 + 2K), labels (K,))``.
+        """
+        self._require_reset()
+        _, w = normalise_log_weights(self.logw)
+        pose_mean, _ = self._pose_moments(w)
+        labels, _, _, per = self._label_moments(w)
+        n = self.n_particles
+        k = labels.size
+        s = np.zeros((n, 3 + 2 * k))
+        s[:, :3] = self.poses
+        blocks = np.zeros((n, 3 + 2 * k, 3 + 2 * k))
+        blocks[:, :3, :3] = self._pose_spread_cov()
+        if k:
+            mu, sig = per
+            s[:, 3:] = mu.reshape(n, 2 * k)
+            idx = np.arange(k)
+            b = blocks[:, 3:, 3:].reshape(n, k, 2, k, 2)
+            b[:, idx, :, idx, :] = np.swapaxes(sig, 0, 1)
+            blocks[:, 3:, 3:] = b.reshape(n, 2 * k, 2 * k)
+        mean = w @ s
+        mean[:3] = pose_mean
+        d = s - mean
+        d[:, 2] = wrap_angle(d[:, 2])
+        cov = np.einsum("n,nij->ij", w, blocks) + (d * w[:, None]).T @ d
+        return mean, sym(cov), labels
+
+
+class FastSLAM1(FastSLAM):
+    """FastSLAM 1.0: poses sampled from the motion model, weights from the landmark
+    innovation likelihood ``N(z; h(x_n, mu), H_m Sigma H_m^T + R)``.
+
+    Example:
+        >>> import numpy as np
+        >>> from filters import FastSLAM1
+        >>> f = FastSLAM1(n_particles=50)
+        >>> f.reset(np.zeros(3), seed=1)
+        >>> f.predict([2.0, 0.0], 0.1)
+        >>> f.update(np.array([[10.0, 0.2]]), ids=[3])
+        >>> f.belief().particle_poses.shape
+        (50, 3)
+    """
+
+    def _predict(self, u: np.ndarray, dt: float) -> None:
+        self.poses = motion(self.poses, self._sample_controls(u), dt, self.vehicle)
+
+    def _loglik_all(self, zi, lm):
+        zhat, hm, _ = landmark_jacobian(self.poses[:, None, :], lm["means"])
+        s = hm @ lm["covs"] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
+        nu = zi - zhat
+        nu[..., 1] = wrap_angle(nu[..., 1])
+        return gauss_loglik(nu, s)
+
+    def _weigh_known(self, zi, lm, is_new) -> None:
+        old = ~is_new
+        add = np.full(self.n_particles, self.log_p0)
+        if old.any():
+            zhat, hm, _ = landmark_jacobian(self.poses[old], lm["means"][old])
+            s = hm @ lm["covs"][old] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
+            nu = zi - zhat
+            nu[:, 1] = wrap_angle(nu[:, 1])
+            add[old] = gauss_loglik(nu, s)
+        self.logw += add
+
+
+class FastSLAM2(FastSLAM):
+    """FastSLAM 2.0: the pose proposal includes the observations (thesis §3.5).
+
+    Between scans each particle carries a Gaussian ``N(x_hat, P_v)``: prediction moves
+    ``x_hat`` with the measured control and propagates ``P_v = F_x P_v F_x^T + F_u Q
+    F_u^T``. At a scan, each observation of a mapped landmark weights the particle by
+    ``N(z; h(x_hat, mu), H_v P_v H_v^T + H_m Sigma H_m^T + R)`` — the motion term
+    included — and then conditions the proposal (Kalman form, no ``P_v^-1`` needed when
+    ``P_v`` is singular): ``K = P_v H_v^T S^-1``, ``x_hat += K nu``, ``P_v -= K S K^T``.
+    Observations are taken sequentially (the chain rule of the joint likelihood). The
+    pose is then sampled from the proposal and landmarks are updated from it.
+    """
+
+    def _reset(self, pose0, cov0) -> None:
+        super()._reset(pose0, cov0)
+        self.poses = np.tile(pose0, (self.n_particles, 1))  # x_hat: means, not samples
+        self.pose_covs = np.tile(cov0, (self.n_particles, 1, 1))
+
+    def _predict(self, u: np.ndarray, dt: float) -> None:
+        fx, fu = motion_jacobians(self.poses, u, dt, self.vehicle)
+        self.pose_covs = sym(fx @ self.pose_covs @ np.swapaxes(fx, -1, -2)
+                             + fu @ self.motion_noise_cov @ np.swapaxes(fu, -1, -2))
+        self.poses = motion(self.poses, u, dt, self.vehicle)
+
+    def _full_innovation(self, zi, pose, pcov, mu, sig):
+        zhat, hm, hx = landmark_jacobian(pose, mu)
+        s = (hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
+             + hx @ pcov @ np.swapaxes(hx, -1, -2))
+        nu = zi - zhat
+        nu[..., 1] = wrap_angle(nu[..., 1])
+        return nu, s, hx
+
+    def _loglik_all(self, zi, lm):
+        nu, s, _ = self._full_innovation(zi, self.poses[:, None, :],
+                                         self.pose_covs[:, None, :, :], lm["means"],
+                                         lm["covs"])
+        return gauss_loglik(nu, s)
+
+    def _condition(self, rows, nu, s, hx) -> None:
+        p = self.pose_covs[rows]
+        s_inv, _ = inv2(s)
+        gain = p @ np.swapaxes(hx, -1, -2) @ s_inv  # (R, 3, 2)
+        x = self.poses[rows] + np.einsum("nij,nj->ni", gain, nu)
+        x[:, 2] = wrap_angle(x[:, 2])
+        self.poses[rows] = x
+        self.pose_covs[rows] = sym(p - gain @ s @ np.swapaxes(gain, -1, -2))
+
+    def _weigh_known(self, zi, lm, is_new) -> None:
+        old = ~is_new
+        add = np.full(self.n_particles, self.log_p0)
+        if old.any():
+            r = np.flatnonzero(old)
+            nu, s, hx = self._full_innovation(zi, self.poses[r], self.pose_covs[r],
+                                              lm["means"][r], lm["covs"][r])
+            add[r] = gauss_loglik(nu, s)
+            self._condition(r, nu, s, hx)
+        self.logw += add
+
+    def _propose(self, zi, lm, slots, rows_mask) -> None:
+        r = np.flatnonzero(rows_mask)
+        nu, s, hx = self._full_innovation(zi, self.poses[r], self.pose_covs[r],
+                                          lm["means"][r, slots[r]], lm["covs"][r, slots[r]])
+        self._condition(r, nu, s, hx)
+
+    def _finish_proposal(self) -> None:
+        # sample x ~ N(x_hat, P_v) (eigen square root: P_v may be singular)
+        w, v = np.linalg.eigh(self.pose_covs)
+        a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+        eps = self.rng.standard_normal((self.n_particles, 3))
+        self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
+        self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        self.pose_covs = np.zeros_like(self.pose_covs)
+
+    def _resample(self, idx: np.ndarray) -> None:
+        super()._resample(idx)
+        self.pose_covs = self.pose_covs[idx]
+
+    def _pose_spread_cov(self) -> np.ndarray:
+        return self.pose_covs

@@ -1,0 +1,350 @@
+"""Per-particle landmark maps: a dense array store and a shared persistent tree.
+
+A store holds, for ``N`` particles and ``C`` landmark slots, each landmark's mean
+``(2,)`` [m], covariance ``(2, 2)`` [m^2], existence log-odds, an ``active`` flag and a
+``label`` (which landmark it is, shared across particles). Both stores expose the same
+vectorised operations — never a Python loop over particles:
+
+* ``get(slots)`` with one slot per particle -> arrays ``(N, ...)``;
+* ``set(rows, slots, ...)`` writes one slot in each listed particle;
+* ``get_all()`` -> arrays ``(N, C, ...)``;
+* ``resample(idx)`` keeps particles ``idx``.
+
+:class:`DenseStore` keeps ``(N, C, ...)`` arrays; resampling gathers them by index, so
+no two particles ever share storage. :class:`TreeStore` is the log(M) FastSLAM
+representation (thesis §3.7): each particle's map is a persistent tree whose leaves are
+blocks of landmarks; particles share subtrees, resampling copies only root indices, and
+a write copies just the leaf block and the nodes on its path (path copying), so blocks
+are immutable once shared. Unreachable blocks are reclaimed by a vectorised
+mark-and-compact pass.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+FIELDS = ("means", "covs", "logodds", "active", "labels")
+
+
+def _empty(n: int, c: int) -> dict[str, np.ndarray]:
+    return {
+        "means": np.zeros((n, c, 2)),
+        "covs": np.zeros((n, c, 2, 2)),
+        "logodds": np.zeros((n, c)),
+        "active": np.zeros((n, c), dtype=bool),
+        "labels": np.full((n, c), -1, dtype=np.int64),
+    }
+
+
+class LandmarkStore(ABC):
+    """Interface shared by the dense and the tree store."""
+
+    n: int
+    capacity: int
+
+    @abstractmethod
+    def get(self, slots) -> dict[str, np.ndarray]:
+        """Slot ``slots[i]`` of particle ``i`` for every particle (or one slot for all):
+        arrays ``(N, ...)``."""
+
+    @abstractmethod
+    def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        """Write ``values`` (any of ``FIELDS``, leading dim ``len(rows)``) into slot
+        ``slots[i]`` of particle ``rows[i]`` (``rows`` distinct)."""
+
+    @abstractmethod
+    def get_all(self, limit: int) -> dict[str, np.ndarray]:
+        """Slots ``0..limit-1`` of every particle: arrays ``(N, limit, ...)``."""
+
+    @abstractmethod
+    def resample(self, idx: np.ndarray) -> None:
+        """Keep particles ``idx`` ``(N,)`` (with repeats)."""
+
+    @abstractmethod
+    def grow(self, capacity: int) -> None:
+        """Make room for at least ``capacity`` slots."""
+
+    @abstractmethod
+    def nbytes(self) -> int:
+        """Bytes of landmark storage held."""
+
+    def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        """Like :meth:`set` for arbitrary ``(row, slot)`` pairs (rows may repeat): applied
+        in rounds of distinct rows, as many rounds as the most pairs in one particle."""
+        rows = np.asarray(rows, dtype=np.int64)
+        order = np.argsort(rows, kind="stable")
+        rows, slots = rows[order], np.asarray(slots)[order]
+        values = {k: np.asarray(v)[order] for k, v in values.items()}
+        # rank of each pair within its particle
+        start = np.searchsorted(rows, rows, side="left")
+        rank = np.arange(rows.size) - start
+        for r in range(int(rank.max()) + 1 if rank.size else 0):
+            sel = rank == r
+            self.set(rows[sel], slots[sel], **{k: v[sel] for k, v in values.items()})
+
+    @abstractmethod
+    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
+        """Slots ``0..limit-1`` of particle ``row``: arrays ``(limit, ...)``."""
+
+    def ensure(self, slot: int) -> None:
+        """Grow geometrically so that ``slot`` exists."""
+        if slot >= self.capacity:
+            self.grow(max(slot + 1, 2 * self.capacity))
+
+
+class DenseStore(LandmarkStore):
+    """``(N, C, ...)`` arrays; resampling copies every particle's whole map."""
+
+    def __init__(self, n: int, capacity: int = 16) -> None:
+        self.n = n
+        self.capacity = capacity
+        self.data = _empty(n, capacity)
+
+    def get(self, slots) -> dict[str, np.ndarray]:
+        if np.ndim(slots) == 0:  # one slot for every particle: a strided copy
+            s = int(slots)
+            return {k: v[:, s].copy() for k, v in self.data.items()}
+        r = np.arange(self.n)
+        return {k: v[r, slots] for k, v in self.data.items()}
+
+    def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        for k, v in values.items():
+            self.data[k][rows, slots] = v
+
+    def get_all(self, limit: int) -> dict[str, np.ndarray]:
+        return {k: v[:, :limit] for k, v in self.data.items()}
+
+    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
+        return {k: v[row, :limit] for k, v in self.data.items()}
+
+    def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        for k, v in values.items():
+            self.data[k][rows, slots] = v
+
+    def resample(self, idx: np.ndarray) -> None:
+        # fancy indexing copies: afterwards no two particles share landmark storage
+        self.data = {k: v[idx] for k, v in self.data.items()}
+
+    def grow(self, capacity: int) -> None:
+        if capacity <= self.capacity:
+            return
+        new = _empty(self.n, capacity)
+        for k, v in self.data.items():
+            new[k][:, : self.capacity] = v
+        self.data = new
+        self.capacity = capacity
+
+    def nbytes(self) -> int:
+        return int(sum(v.nbytes for v in self.data.values()))
+
+
+class TreeStore(LandmarkStore):
+    """Persistent tree of landmark blocks shared among particles (path copying).
+
+    Slot ``s`` lives in leaf block ``s // block`` at offset ``s % block``; leaf blocks
+    hang under internal nodes of ``fanout`` children, ``depth`` levels deep (grown by
+    adding a root level). Node and block pools are shared by all particles; index -1
+    is an empty subtree (reads as inactive slots).
+
+    Args:
+        n: particles.
+        block: landmarks per leaf block.
+        fanout: children per internal node.
+    """
+
+    def __init__(self, n: int, capacity: int = 16, block: int = 8, fanout: int = 8) -> None:
+        if block < 1 or fanout < 2:
+            raise ValueError(f"block must be >= 1 and fanout >= 2, got {block}, {fanout}")
+        self.n = n
+        self.block = block
+        self.fanout = fanout
+        self.depth = 1  # internal levels above the leaves
+        self._leaves = _empty(0, block)  # pool: (L, block, ...)
+        self._n_leaves = 0
+        self._nodes = np.full((0, fanout), -1, dtype=np.int64)  # pool of internal nodes
+        self._n_nodes = 0
+        self.roots = np.full(n, -1, dtype=np.int64)
+        while block * fanout**self.depth < capacity:
+            self.depth += 1
+        self._live_after_gc = 0
+
+    @property
+    def capacity(self) -> int:
+        return self.block * self.fanout**self.depth
+
+    # ------------------------------------------------------------------ pools
+
+    def _alloc_leaves(self, k: int) -> np.ndarray:
+        need = self._n_leaves + k
+        cap = self._leaves["means"].shape[0]
+        if need > cap:
+            new_cap = max(need, 2 * cap, 16)
+            grown = _empty(new_cap, self.block)
+            for key, v in self._leaves.items():
+                grown[key][: self._n_leaves] = v[: self._n_leaves]
+            self._leaves = grown
+        ids = np.arange(self._n_leaves, need)
+        self._n_leaves = need
+        return ids
+
+    def _alloc_nodes(self, k: int) -> np.ndarray:
+        need = self._n_nodes + k
+        cap = self._nodes.shape[0]
+        if need > cap:
+            grown = np.full((max(need, 2 * cap, 16), self.fanout), -1, dtype=np.int64)
+            grown[: self._n_nodes] = self._nodes[: self._n_nodes]
+            self._nodes = grown
+        ids = np.arange(self._n_nodes, need)
+        self._n_nodes = need
+        return ids
+
+    def _digits(self, slots: np.ndarray) -> list[np.ndarray]:
+        """Child index per internal level (root first) for leaf ``slots // block``."""
+        leaf = slots // self.block
+        out = []
+        for level in range(self.depth - 1, -1, -1):
+            out.append((leaf // self.fanout**level) % self.fanout)
+        return out
+
+    # ------------------------------------------------------------------ reads
+
+    def _leaf_ids(self, roots: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        node = roots.copy()
+        for digit in self._digits(slots):
+            ok = node >= 0
+            nxt = np.full_like(node, -1)
+            nxt[ok] = self._nodes[node[ok], digit[ok]]
+            node = nxt
+        return node
+
+    def get(self, slots) -> dict[str, np.ndarray]:
+        slots = np.broadcast_to(np.asarray(slots, dtype=np.int64), (self.n,))
+        leaf = self._leaf_ids(self.roots, slots)
+        off = slots % self.block
+        out = _empty(self.n, 1)
+        out = {k: v[:, 0] for k, v in out.items()}
+        ok = leaf >= 0
+        for k, v in self._leaves.items():
+            out[k][ok] = v[leaf[ok], off[ok]]
+        return out
+
+    def get_all(self, limit: int) -> dict[str, np.ndarray]:
+        n_blocks = -(-limit // self.block)
+        out = _empty(self.n, n_blocks * self.block)
+        blocks = np.arange(n_blocks)
+        leaf = self._leaf_ids(np.repeat(self.roots, n_blocks),
+                              np.tile(blocks * self.block, self.n)).reshape(self.n, n_blocks)
+        ok = leaf >= 0
+        for k, v in self._leaves.items():
+            dst = out[k].reshape((self.n, n_blocks, self.block) + v.shape[2:])
+            dst[ok] = v[leaf[ok]]
+        return {k: v[:, :limit] for k, v in out.items()}
+
+    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
+        n_blocks = -(-limit // self.block)
+        blocks = np.arange(n_blocks)
+        leaf = self._leaf_ids(np.full(n_blocks, self.roots[row]), blocks * self.block)
+        out = _empty(n_blocks, self.block)
+        ok = leaf >= 0
+        for k, v in self._leaves.items():
+            out[k][ok] = v[leaf[ok]]
+        return {k: v.reshape((n_blocks * self.block,) + v.shape[2:])[:limit]
+                for k, v in out.items()}
+
+    # ------------------------------------------------------------------ writes
+
+    def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size == 0:
+            return
+        slots = np.broadcast_to(np.asarray(slots, dtype=np.int64), rows.shape)
+        self.ensure(int(slots.max()))
+        digits = self._digits(slots)
+        # walk down, remembering the path
+        path = [self.roots[rows]]
+        node = path[0]
+        for digit in digits:
+            ok = node >= 0
+            nxt = np.full_like(node, -1)
+            nxt[ok] = self._nodes[node[ok], digit[ok]]
+            path.append(nxt)
+            node = nxt
+        old_leaf = path[-1]
+        # copy the leaf blocks (or start empty ones) and write
+        new_leaf = self._alloc_leaves(rows.size)
+        had = old_leaf >= 0
+        for k, v in self._leaves.items():
+            if had.any():
+                v[new_leaf[had]] = v[old_leaf[had]]
+            if (~had).any():
+                v[new_leaf[~had]] = _empty(1, self.block)[k][0]
+        off = slots % self.block
+        for k, val in values.items():
+            self._leaves[k][new_leaf, off] = val
+        # copy the internal nodes bottom-up with the new child pointer
+        child = new_leaf
+        for level in range(self.depth - 1, -1, -1):
+            old = path[level]
+            new = self._alloc_nodes(rows.size)
+            ok = old >= 0
+            self._nodes[new[ok]] = self._nodes[old[ok]]
+            self._nodes[new[~ok]] = -1
+            self._nodes[new, digits[level]] = child
+            child = new
+        self.roots[rows] = child
+        # reclaim when garbage could be half the pool (amortised O(1) per write)
+        if self._n_leaves > 2 * self._live_after_gc + 4 * self.n:
+            self.collect()
+
+    def grow(self, capacity: int) -> None:
+        while self.capacity < capacity:
+            # a new root level: the old tree becomes child 0
+            new = self._alloc_nodes(self.n)
+            self._nodes[new] = -1
+            self._nodes[new, 0] = self.roots
+            self.roots = np.where(self.roots >= 0, new, -1)
+            self.depth += 1
+
+    def resample(self, idx: np.ndarray) -> None:
+        # an index copy per particle: blocks are shared, never written in place
+        self.roots = self.roots[idx]
+
+    # ------------------------------------------------------------------ memory
+
+    def collect(self) -> None:
+        """Drop unreachable nodes and blocks (mark level by level, then compact)."""
+        live_nodes = []
+        frontier = np.unique(self.roots[self.roots >= 0])
+        for _ in range(self.depth):
+            live_nodes.append(frontier)
+            children = self._nodes[frontier].ravel()
+            frontier = np.unique(children[children >= 0])
+        live_leaves = frontier
+        node_map = np.full(self._nodes.shape[0], -1, dtype=np.int64)
+        all_live = np.concatenate(live_nodes) if live_nodes else np.empty(0, np.int64)
+        node_map[all_live] = np.arange(all_live.size)
+        leaf_map = np.full(self._leaves["means"].shape[0], -1, dtype=np.int64)
+        leaf_map[live_leaves] = np.arange(live_leaves.size)
+        # rewrite pointers: internal levels point at nodes, the last level at leaves
+        new_nodes = np.full((max(all_live.size, 16), self.fanout), -1, dtype=np.int64)
+        pos = 0
+        for level, ids in enumerate(live_nodes):
+            ch = self._nodes[ids]
+            mapping = leaf_map if level == self.depth - 1 else node_map
+            new_nodes[pos: pos + ids.size] = np.where(ch >= 0, mapping[np.maximum(ch, 0)], -1)
+            pos += ids.size
+        self._nodes = new_nodes
+        self._n_nodes = all_live.size
+        self._leaves = {k: np.concatenate([v[live_leaves], np.zeros((16,) + v.shape[1:],
+                                                                    v.dtype)])
+                        for k, v in self._leaves.items()}
+        self._leaves["labels"][live_leaves.size:] = -1
+        self._n_leaves = live_leaves.size
+        self.roots = np.where(self.roots >= 0, node_map[np.maximum(self.roots, 0)], -1)
+        self._live_after_gc = live_leaves.size
+
+    def nbytes(self) -> int:
+        leaves = sum(v[: self._n_leaves].nbytes for v in self._leaves.values())
+        return int(leaves + self._nodes[: self._n_nodes].nbytes + self.roots.nbytes)

@@ -1,0 +1,291 @@
+"""FastSLAM 1.0/2.0: proposal, weights, resampling, association, existence, tree store."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uhs_gym
+from agents import WaypointController
+from filters import FastSLAM1, FastSLAM2, SLAMBelief
+from filters.fastslam import gauss_loglik
+from filters.landmark_store import DenseStore, TreeStore
+from filters.resampling import effective_sample_size, resample_indices
+from uhs_gym.metrics import map_metrics, run_episode
+from uhs_gym.models import observe
+from uhs_gym.slam_env import make_filter
+
+R = np.diag([0.1**2, math.radians(1.0) ** 2])
+
+
+@pytest.mark.parametrize("method", ["systematic", "stratified"])
+def test_resampling_counts_follow_weights(method):
+    rng = np.random.default_rng(0)
+    w = rng.dirichlet(np.ones(50))
+    counts = np.zeros(50)
+    for _ in range(200):
+        idx = resample_indices(w, rng, method)
+        c = np.bincount(idx, minlength=50)
+        # low-variance schemes: each count within 1 (systematic) / 2 (stratified) of N w
+        assert np.all(np.abs(c - 50 * w) < (1.0 if method == "systematic" else 2.0) + 1e-9)
+        counts += c
+    np.testing.assert_allclose(counts / 200, 50 * w, atol=0.3)  # unbiased
+    assert effective_sample_size(np.full(10, 0.1)) == pytest.approx(10)
+
+
+def test_gaussian_loglik_matches_scipy():
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(5, 2, 2))
+    s = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(2)
+    nu = rng.normal(size=(5, 2))
+    ref = [multivariate_normal(np.zeros(2), s[i]).logpdf(nu[i]) for i in range(5)]
+    np.testing.assert_allclose(gauss_loglik(nu, s), ref)
+
+
+def test_fastslam2_weight_is_the_predictive_density_of_z():
+    # one particle, pose ~ N(x_hat, P_v), landmark ~ N(mu, Sigma): the weight factor is
+    # the density of z under the linearised joint — compare with Monte Carlo
+    f = FastSLAM2(n_particles=1, sensor_noise_cov=R)
+    f.reset(np.zeros(3), np.diag([0.2**2, 0.2**2, math.radians(2) ** 2]))
+    f.update(np.array([[20.0, 0.3]]), ids=[0])  # maps the landmark (pose gets sampled)
+    mu = f.store.get(0)["means"][0]
+    sig = f.store.get(0)["covs"][0]
+    f.pose_covs[:] = np.diag([0.1**2, 0.1**2, math.radians(1.5) ** 2])
+    x_hat = f.poses[0].copy()
+    rng = np.random.default_rng(0)
+    n = 400_000
+    xs = rng.multivariate_normal(x_hat, f.pose_covs[0], n)
+    ms = rng.multivariate_normal(mu, sig, n)
+    zs = observe(xs, ms) + rng.multivariate_normal(np.zeros(2), R, n)
+    nu, s, _ = f._full_innovation(np.zeros(2), x_hat[None], f.pose_covs[:1], mu[None],
+                                  sig[None])
+    zhat = -nu[0]
+    np.testing.assert_allclose(zs.mean(axis=0), zhat, atol=5e-3)
+    emp = np.cov(zs.T)
+    sd = np.sqrt(np.diag(s[0]))
+    np.testing.assert_allclose(emp, s[0], atol=0.03 * np.outer(sd, sd).max(), rtol=0.05)
+
+
+def _impoverishment(cls, steps=1600):
+    env = gym.make("CarLikeSLAM-v0", scenario="dense_road", max_detections=32,
+                   scenario_kwargs=dict(noise="zero_sensor"))
+    f = make_filter("fastslam1" if cls is FastSLAM1 else "fastslam2", env, n_particles=100)
+    w = SLAMBelief(env, f)
+    ctrl = WaypointController.from_env(w)
+    obs, _ = w.reset(seed=0)
+    ess, err = [], []
+    for _ in range(steps):
+        before = f.counters["updates"]
+        obs, *_, info = w.step(ctrl.predict(obs)[0])
+        if f.counters["updates"] > before:
+            ess.append(f.last_ess)
+        err.append(np.hypot(*(info["belief"].pose_mean[:2] - info["true_pose"][:2])))
+    q = len(err) // 4
+    return np.array(ess), np.mean(err[:q]), np.mean(err[-q:])
+
+
+def test_sample_impoverishment_fastslam1_collapses_fastslam2_does_not():
+    # large motion noise, (almost) noise-free laser: thesis §5.1.3
+    ess1, early1, late1 = _impoverishment(FastSLAM1)
+    ess2, early2, late2 = _impoverishment(FastSLAM2)
+    assert np.median(ess1) < 5 and np.mean(ess1 < 10) > 0.9      # FS1: ESS collapses
+    assert np.median(ess2) > 50 and np.mean(ess2 < 10) < 0.05    # FS2: stays healthy
+    assert late1 > 2 * early1                                    # FS1's error grows
+    assert late2 < late1 / 2
+
+
+@pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
+def test_tracks_loop_with_known_association(cls):
+    name = "fastslam1" if cls is FastSLAM1 else "fastslam2"
+    rec = run_episode(uhs_gym.make_slam_env("loop", filter=name, n_particles=50), seed=0)
+    assert rec.summary["completed"] and rec.summary["mapped"] == 75
+    assert rec.summary["position_rmse"] < 1.0 and rec.summary["map_rmse"] < 1.0
+
+
+def _final_rmse(name, seeds, **kw):
+    fin = [run_episode(uhs_gym.make_slam_env("loop", filter=name, **kw), seed=s)
+           .summary["final_position_error"] for s in seeds]
+    return float(np.sqrt(np.mean(np.square(fin))))
+
+
+@pytest.mark.slow
+def test_fastslam2_final_error_monte_carlo():
+    """12 seeds on ``loop``, known association, N = 100. Measured: FastSLAM2 0.072 m,
+    FastSLAM1 0.115 m, EKF-SLAM 0.037 m final position RMSE — FastSLAM2 beats FastSLAM1
+    but *not* EKF-SLAM here (the thesis' claim does not hold in this near-linear,
+    matched-noise setting); this test asserts what holds."""
+    seeds = range(12)
+    fs2 = _final_rmse("fastslam2", seeds, n_particles=100)
+    fs1 = _final_rmse("fastslam1", seeds, n_particles=100)
+    assert fs2 < fs1
+
+
+def _clutter_run(existence, seed, steps=None):
+    env = uhs_gym.make_slam_env("random", filter="fastslam2", n_particles=50,
+                                expose_ids=False, clutter_rate=2.0,
+                                filter_options=dict(association="ml", existence=existence))
+    run_episode(env, seed=seed, max_steps=steps)
+    return map_metrics(env.belief, env.unwrapped.landmarks, by="nearest", max_distance=2.0)
+
+
+def test_clutter_does_not_become_landmarks_with_negative_evidence():
+    spurious = [_clutter_run(True, s)["spurious"] for s in range(2)]
+    assert np.mean(spurious) < 0.03 * 64
+    without = _clutter_run(False, 0, steps=800)["spurious"]
+    with_ne = _clutter_run(True, 0, steps=800)["spurious"]
+    assert without > 10 * max(with_ne, 1)
+
+
+def _run_store(store, seed=3, steps=600, association="known"):
+    env = uhs_gym.make_slam_env("loop", filter="fastslam2", n_particles=30,
+                                expose_ids=association == "known",
+                                filter_options=dict(store=store, association=association,
+                                                    ml_sample=association == "ml"))
+    return run_episode(env, seed=seed, max_steps=steps), env.belief
+
+
+@pytest.mark.parametrize("association", ["known", "ml"])
+def test_dense_and_tree_stores_give_identical_results(association):
+    rd, bd = _run_store("dense", association=association)
+    rt, bt = _run_store("tree", association=association)
+    np.testing.assert_array_equal(rd.steps["est_pose"], rt.steps["est_pose"])
+    np.testing.assert_array_equal(bd.landmark_means, bt.landmark_means)
+    np.testing.assert_array_equal(bd.landmark_covs, bt.landmark_covs)
+    np.testing.assert_array_equal(bd.particle_weights, bt.particle_weights)
+
+
+def test_tree_store_memory_after_100_resamplings_with_5000_landmarks():
+    sizes = {}
+    for store in ("dense", "tree"):
+        f = FastSLAM1(n_particles=100, store=store, resample_threshold=1.0)
+        f.reset(np.zeros(3), seed=0)
+        rng = np.random.default_rng(0)
+        lms = rng.uniform(-500, 500, (5000, 2))
+        z_all = observe(np.zeros(3), lms)
+        for start in range(0, 5000, 250):
+            f.update(z_all[start: start + 250], np.arange(start, start + 250))
+        for _ in range(100):
+            f.predict([1.0, 0.0], 0.05)
+            ids = rng.choice(5000, 5, replace=False)
+            f.update(observe(f.belief().pose_mean, lms[ids]), ids)
+        assert f.resample_count >= 100
+        if store == "tree":
+            f.store.collect()  # what the particles still reference
+        sizes[store] = f.store.nbytes()
+    assert sizes["tree"] < 0.25 * sizes["dense"], sizes
+
+
+@pytest.mark.parametrize("store", [DenseStore, TreeStore])
+def test_resampled_particles_do_not_alias(store):
+    s = store(4)
+    s.ensure(40)
+    s.set(np.arange(4), np.full(4, 7), means=np.arange(8.0).reshape(4, 2),
+          active=np.ones(4, bool))
+    s.resample(np.array([0, 0, 0, 1]))
+    s.set(np.array([1]), np.array([7]), means=np.array([[99.0, 99.0]]))
+    got = s.get(np.full(4, 7))["means"]
+    np.testing.assert_array_equal(got, [[0, 1], [99, 99], [0, 1], [2, 3]])
+    if store is DenseStore:
+        d = s.data["means"]
+        assert not np.shares_memory(d[0], d[1])
+
+
+def test_store_random_operations_agree():
+    rng = np.random.default_rng(0)
+    n = 12
+    d, t = DenseStore(n), TreeStore(n, block=4, fanout=4)
+    for _ in range(300):
+        op = rng.integers(3)
+        if op == 0:
+            rows = np.unique(rng.integers(0, n, rng.integers(1, n)))
+            slots = rng.integers(0, 200, rows.size)
+            vals = dict(means=rng.normal(size=(rows.size, 2)), logodds=rng.normal(size=rows.size),
+                        active=rng.random(rows.size) < 0.8, labels=rng.integers(0, 50, rows.size))
+            for s in (d, t):
+                s.ensure(int(slots.max()))
+                s.set(rows, slots, **vals)
+        elif op == 1:
+            idx = rng.integers(0, n, n)
+            d.resample(idx)
+            t.resample(idx)
+        else:
+            slots = rng.integers(0, 200, n)
+            for s in (d, t):
+                s.ensure(199)
+            a, b = d.get(slots), t.get(slots)
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k])
+    a, b = d.get_all(200), t.get_all(200)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(d.get_particle(3, 150)["means"], t.get_particle(3, 150)["means"])
+
+
+def test_posterior_gaussian_is_the_moment_match_of_the_particles():
+    f = FastSLAM2(n_particles=20, sensor_noise_cov=R)
+    f.reset(np.zeros(3), seed=4)
+    lms = np.array([[10.0, 3.0], [5.0, -8.0]])
+    for k in range(30):
+        f.predict([2.0, 0.05], 0.1)
+        f.update(observe(f.belief().pose_mean, lms) + np.random.default_rng(k).normal(
+            0, [0.05, 0.005], (2, 2)), ids=[0, 1])
+    f.logw = np.log(np.random.default_rng(9).dirichlet(np.ones(20)))  # uneven weights
+    mean, cov, labels = f.posterior_gaussian()
+    assert labels.tolist() == [0, 1] and mean.shape == (7,) and cov.shape == (7, 7)
+    w = np.exp(f.logw)
+    lm = f.store.get_all(2)
+    s = np.concatenate([f.poses, lm["means"].reshape(20, 4)], axis=1)
+    ref_mean = w @ s
+    ref_mean[2] = np.angle(np.sum(w * np.exp(1j * f.poses[:, 2])))
+    d = s - ref_mean
+    d[:, 2] = uhs_gym.wrap_angle(d[:, 2])
+    blocks = np.zeros((20, 7, 7))
+    blocks[:, :3, :3] = f.pose_covs
+    blocks[:, 3:5, 3:5] = lm["covs"][:, 0]
+    blocks[:, 5:7, 5:7] = lm["covs"][:, 1]
+    ref_cov = np.einsum("n,nij->ij", w, blocks) + (d * w[:, None]).T @ d
+    np.testing.assert_allclose(mean, ref_mean, atol=1e-6)
+    np.testing.assert_allclose(cov, ref_cov, atol=1e-9)
+    assert np.linalg.eigvalsh(cov).min() > -1e-12
+
+
+def test_determinism_and_the_filters_own_generator():
+    a = run_episode(uhs_gym.make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
+    b = run_episode(uhs_gym.make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
+    c = run_episode(uhs_gym.make_slam_env("clusters", filter="ekf"), seed=2)
+    np.testing.assert_array_equal(a.steps["est_pose"], b.steps["est_pose"])
+    np.testing.assert_array_equal(a.steps["true_pose"], c.steps["true_pose"])
+
+
+def test_wrapper_fills_particle_slots():
+    env = uhs_gym.make_slam_env("loop", filter="fastslam2", n_particles=30)
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        obs, *_, info = env.step(np.array([0.0, 0.0], np.float32))
+    assert obs["has_particles"][0] == 1 and 0 < obs["ess"][0] <= 1
+    assert np.all(obs["particle_spread"] > 0)
+    assert info["belief"].particle_poses.shape == (30, 3)
+
+
+@pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
+def test_bad_input(cls):
+    with pytest.raises(ValueError, match="n_particles"):
+        cls(n_particles=0)
+    with pytest.raises(ValueError, match="store"):
+        cls(store="btree")
+    with pytest.raises(ValueError, match="association"):
+        cls(association="jcbb")
+    f = cls(n_particles=10)
+    f.reset(np.zeros(3), seed=0)
+    f.update(np.array([[5.0, 0.1]]), ids=[0])
+    before = f.belief()
+    for call, name in ((lambda: f.predict([np.nan, 0], 0.1), "u"),
+                       (lambda: f.predict([1, 0], -1.0), "dt"),
+                       (lambda: f.update(np.zeros((2, 3)), ids=[0, 1]), "z"),
+                       (lambda: f.update(np.array([[1.0, np.inf]]), ids=[0]), "z")):
+        with pytest.raises(ValueError, match=name):
+            call()
+        assert f.belief() == before

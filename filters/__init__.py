@@ -3,7 +3,9 @@
 from filters.base import Belief, SLAMFilter
 from filters.ekf import EKFSLAM
 from filters.fastslam import FastSLAM1, FastSLAM2
+from filters.hybrid import HybridSLAM, UnscentedHybridSLAM
 from filters.ukf import UKFSLAM
 from filters.wrappers import SLAMBelief
 
-__all__ = ["Belief", "SLAMFilter", "EKFSLAM", "UKFSLAM", "FastSLAM1", "FastSLAM2", "SLAMBelief"]
+__all__ = ["Belief", "SLAMFilter", "EKFSLAM", "UKFSLAM", "FastSLAM1", "FastSLAM2", "HybridSLAM",
+           "UnscentedHybridSLAM", "SLAMBelief"]

@@ -128,6 +128,16 @@ class GaussianSLAM(SLAMFilter):
         self._ids = np.concatenate([self._ids, ids.astype(np.int64)])
         self._x, self._P = x, P
 
+    def _set_state(self, x: np.ndarray, P: np.ndarray, ids: np.ndarray) -> None:
+        """Replace the whole state (used by the hybrid filters' fusion)."""
+        n = len(x)
+        if P.shape != (n, n) or len(ids) != (n - 3) // 2:
+            raise ValueError(f"inconsistent state: x {x.shape}, P {P.shape}, ids {len(ids)}")
+        self._x = np.array(x, dtype=float)
+        self._P = np.ascontiguousarray(0.5 * (P + P.T))
+        self._ids = np.asarray(ids, dtype=np.int64).copy()
+        self._slot = {int(lid): i for i, lid in enumerate(self._ids.tolist())}
+
     def _cols(self, slots: np.ndarray) -> np.ndarray:
         """State indices of the pose and of the landmarks at ``slots``."""
         lm = (3 + 2 * np.asarray(slots, dtype=np.int64))[:, None] + np.arange(2)

@@ -41,8 +41,10 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
       and 0 for Gaussian filters).
 
     ``expose`` selects a subset of these keys. The full :class:`~filters.Belief` is in
-    ``info["belief"]``; the estimated path, landmark ellipses (and particles) are drawn
-    through the env's render layers.
+    ``info["belief"]``; on a step where a hybrid filter fused a submap, ``info["fusion"]``
+    holds the event (index, time, fused, rejected, new, loop_closures). The estimated
+    path, landmark ellipses, particles and fusion points are drawn through the env's
+    render layers.
 
     Args:
         env: a ``CarLikeSLAM-v0`` env (possibly wrapped).
@@ -118,6 +120,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                                   else self._dict_space)
         self._seed_rng = np.random.default_rng()
         self._path: list[np.ndarray] = []
+        self._fusion_index = 0
         self._belief: Belief | None = None
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -130,6 +133,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         filter_seed = int(self._seed_rng.integers(2**31 - 1))
         self.filter.reset(info["true_pose"], seed=filter_seed)
         self._path = []
+        self._fusion_index = 0
         self._feed(obs)
         return self._finish(obs, info)
 
@@ -161,6 +165,11 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._path.append(belief.pose_mean[:2].copy())
         info = dict(info)
         info["belief"] = belief
+        fusion = getattr(self.filter, "last_fusion", None)
+        if fusion is not None and fusion["index"] != self._fusion_index:
+            # a hybrid filter fused a submap on this step
+            self._fusion_index = fusion["index"]
+            info["fusion"] = dict(fusion)
         if self.env.unwrapped.render_mode == "human":
             self._draw(belief)
         return self._encode(belief), info
@@ -225,6 +234,10 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             ellipse_means=b.landmark_means, ellipse_covs=b.landmark_covs,
             pose=b.pose_mean, color=(200, 0, 160))
         self.env.unwrapped.set_render_layer("belief", layer)
+        fusions = getattr(self.filter, "fusion_positions", None)
+        if fusions:
+            self.env.unwrapped.set_render_layer("fusions", RenderLayer(
+                points=np.array(fusions), color=(255, 120, 0), point_radius=3))
 
     def render(self):
         """Draw the env with this filter's estimate on top."""

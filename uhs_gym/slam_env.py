@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-FILTER_NAMES = ("ekf", "ukf", "fastslam1", "fastslam2")
+FILTER_NAMES = ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs")
 
 
 def _filter_classes() -> dict[str, type]:
@@ -53,7 +53,7 @@ def make_filter(name: str, env, **options: Any):
     options.setdefault("vehicle", env.unwrapped.vehicle)
     cls = classes[name]
     options.setdefault("max_range", env.unwrapped.sensor.max_range)
-    if name.startswith("fastslam"):
+    if name.startswith("fastslam") or name in ("hybrid", "uhs"):
         options.setdefault("fov_deg", env.unwrapped.sensor.fov_deg)
     if options.get("association", "known") == "known" and not env.unwrapped.expose_ids:
         raise ValueError("association='known' needs expose_ids=True; pass association='nn' "
@@ -63,13 +63,16 @@ def make_filter(name: str, env, **options: Any):
 
 def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int = 8,
                   flatten: bool = False, expose=None, filter_options: dict | None = None,
-                  n_particles: int | None = None, **env_kwargs: Any):
+                  n_particles: int | None = None, submap: dict | None = None,
+                  **env_kwargs: Any):
     """``CarLikeSLAM-v0`` wrapped in :class:`filters.SLAMBelief` running ``filter``.
 
     Args:
         scenario: preset name or :class:`~uhs_gym.Scenario`.
-        filter: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``.
-        n_particles: particle count of a particle filter.
+        filter: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``, ``"hybrid"``,
+            ``"uhs"``.
+        n_particles: particle count of a particle or hybrid filter.
+        submap: the hybrid filters' schedule, e.g. ``{"submap_steps": 80}``.
         k_nearest, flatten, expose: passed to :class:`filters.SLAMBelief`.
         filter_options: the filter's own options (``association``, ``sigma_points``, ...).
         **env_kwargs: ``gym.make`` keyword arguments of the env.
@@ -91,5 +94,13 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
         if filter in ("ekf", "ukf"):
             raise ValueError(f"n_particles applies to particle filters, not filter={filter!r}")
         options["n_particles"] = n_particles
+    if submap is not None:
+        if filter not in ("hybrid", "uhs"):
+            raise ValueError(f"submap applies to the hybrid filters, not filter={filter!r}")
+        unknown = set(submap) - {"submap_steps", "submap_distance", "min_ess", "max_spread"}
+        if unknown:
+            raise ValueError(f"submap keys must be among submap_steps, submap_distance, "
+                             f"min_ess, max_spread; got {sorted(unknown)}")
+        options.update(submap)
     filt = make_filter(filter, env, **options)
     return SLAMBelief(env, filt, k_nearest=k_nearest, expose=expose, flatten=flatten)

@@ -1,0 +1,252 @@
+"""HybridSLAM and Unscented HybridSLAM: local FastSLAM submaps fused into a global map.
+
+Thesis Chapter 3 (§3.2, §3.4, §3.5); DESIGN §7 and §10. One implementation, two
+configurations: :class:`HybridSLAM` (global :class:`~filters.EKFSLAM`, linear fusion,
+local :class:`~filters.FastSLAM1` by default) and :class:`UnscentedHybridSLAM` (global
+:class:`~filters.UKFSLAM`, unscented fusion, local :class:`~filters.FastSLAM2`). The
+global and local filters are parts, not copies::
+
+    submap k starts ─► local FastSLAM in the frame of x_o (zero uncertainty)
+         │                predict / update every step and scan
+         │   schedule: k steps, d metres, ESS < min_ess N, or path spread > max_spread
+         ▼
+    moment-match particles ─► N(L, P_L) over (x_v, l_1..l_K)        (eq. 3.16–3.19)
+         ▼
+    fuse into global X = (x_o, m_1..m_M):  identity constraints m_i = x_o ⊕ l_j
+         (chi-square gated; failures not fused), append new x_o ⊕ l_j,
+         pose x_o <- x_o ⊕ x_v, marginalise L               (CLSF / map joining)
+         ▼
+    submap k+1 starts at the new x_o
+
+Between fusions the exposed belief is the global map composed with the current local
+estimate: pose ``x_o ⊕ x_v`` with covariance ``J_a P_oo J_a^T + J_b P_v J_b^T``, the
+global landmarks, and (known association) the submap's new landmarks composed into the
+global frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from filters.base import Belief, SLAMFilter
+from filters.ekf import EKFSLAM
+from filters.fastslam import FastSLAM, FastSLAM1, FastSLAM2
+from filters.fusion import FusionResult, fuse_submap
+from filters.gaussian import GaussianSLAM
+from filters.ukf import UKFSLAM
+from uhs_gym.geometry import (
+    compose_point,
+    compose_point_jacobians,
+    compose_pose,
+    compose_pose_jacobians,
+)
+
+LOCAL_FILTERS = {"fastslam1": FastSLAM1, "fastslam2": FastSLAM2}
+
+
+class HybridSLAM(SLAMFilter):
+    """Global EKF-SLAM map + local FastSLAM submaps (HybridSLAM).
+
+    Options:
+        n_particles: particles of the local FastSLAM.
+        local: ``"fastslam1"`` (default here) or ``"fastslam2"``.
+        submap_steps: end a submap after this many control steps (default 80 = 2 s).
+        submap_distance: ... or after this many metres driven (default: off).
+        min_ess: ... or when the local ESS at a scan falls below this fraction of N
+            (default 0.1: particle diversity degraded).
+        max_spread: ... or when the particles' position spread (1 sigma) exceeds this
+            [m] (default: off).
+        fusion_gate: chi-square gate of each identity constraint (2 dof, default 13.82,
+            99.9 %); pairs that fail are not fused and counted as ``fusion_rejected``.
+        loop_closure_time: a landmark fused after not being seen for more than this
+            many seconds counts as a loop-closure event (default 30 s).
+        association: ``"known"`` (local FastSLAM and fusion by id) or ``"nn"`` (local
+            ``"ml"`` association; fusion by gated nearest neighbour).
+        local_options, global_options: passed to the local / global filter.
+        max_range, fov_deg: the sensor footprint (for the local filter).
+
+    Submaps end only on scan steps, after the scan's update. The schedule is explicit
+    because the thesis leaves it open: shorter submaps approach the global filter,
+    longer ones the particle filter.
+    """
+
+    supported_associations = ("known", "nn")
+    global_cls: type[GaussianSLAM] = EKFSLAM
+    fusion_form = "linear"
+    default_local = "fastslam1"
+
+    def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 n_particles: int = 100, local: str | None = None, submap_steps: int = 80,
+                 submap_distance: float | None = None, min_ess: float = 0.1,
+                 max_spread: float | None = None, fusion_gate: float = 13.82,
+                 loop_closure_time: float = 30.0, association: str = "known",
+                 local_options: dict | None = None, global_options: dict | None = None,
+                 max_range: float | None = None, fov_deg: float = 360.0) -> None:
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        local = local or self.default_local
+        if local not in LOCAL_FILTERS:
+            raise ValueError(f"local must be one of {sorted(LOCAL_FILTERS)}, got {local!r}")
+        if isinstance(submap_steps, bool) or not isinstance(submap_steps, (int, np.integer)) \
+                or submap_steps < 1:
+            raise ValueError(f"submap_steps must be an integer >= 1, got {submap_steps!r}")
+        if submap_distance is not None and not (math.isfinite(submap_distance)
+                                                and submap_distance > 0):
+            raise ValueError(f"submap_distance must be > 0 or None, got {submap_distance!r}")
+        if not 0.0 <= min_ess <= 1.0:
+            raise ValueError(f"min_ess must be in [0, 1], got {min_ess!r}")
+        if max_spread is not None and not (math.isfinite(max_spread) and max_spread > 0):
+            raise ValueError(f"max_spread must be > 0 or None, got {max_spread!r}")
+        if not (math.isfinite(fusion_gate) and fusion_gate > 0):
+            raise ValueError(f"fusion_gate must be > 0, got {fusion_gate!r}")
+        if not (math.isfinite(loop_closure_time) and loop_closure_time >= 0):
+            raise ValueError(f"loop_closure_time must be >= 0, got {loop_closure_time!r}")
+        common = dict(vehicle=self.vehicle, motion_noise_cov=self.motion_noise_cov,
+                      sensor_noise_cov=self.sensor_noise_cov)
+        lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
+                     association="known" if association == "known" else "ml")
+        lopts.update(local_options or {})
+        self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
+        gopts = dict(association="known" if association == "known" else "nn",
+                     max_range=max_range)
+        gopts.update(global_options or {})
+        self.global_: GaussianSLAM = self.global_cls(**common, **gopts)
+        self.n_particles = self.local.n_particles
+        self.submap_steps = int(submap_steps)
+        self.submap_distance = submap_distance
+        self.min_ess = float(min_ess)
+        self.max_spread = max_spread
+        self.fusion_gate = float(fusion_gate)
+        self.loop_closure_time = float(loop_closure_time)
+
+    # ------------------------------------------------------------------ cycle
+
+    def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
+        self.global_.reset(pose0, cov0)
+        self.time = 0.0
+        self._last_seen: dict[int, float] = {}
+        self.fusion_positions: list[np.ndarray] = []
+        self.last_fusion: dict | None = None
+        for key in ("fusions", "fused", "fusion_rejected", "fusion_new", "loop_closures"):
+            self.counters[key] = 0
+        self._start_submap()
+
+    def _start_submap(self) -> None:
+        self.local.reset(np.zeros(3), seed=int(self.rng.integers(2**31 - 1)))
+        self._steps = 0
+        self._distance = 0.0
+
+    def _predict(self, u: np.ndarray, dt: float) -> None:
+        self.local.predict(u, dt)
+        self._steps += 1
+        self._distance += abs(float(u[0])) * dt
+        self.time += dt
+
+    def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        self.local.update(z, ids)
+        self.last_association = self.local.last_association
+        if ids is not None:
+            self.counters["rejected"] += int(np.sum(ids < 0))
+        if self._submap_done():
+            self.fuse()
+
+    def _submap_done(self) -> bool:
+        if self._steps >= self.submap_steps:
+            return True
+        if self.submap_distance is not None and self._distance >= self.submap_distance:
+            return True
+        if self.local.last_ess < self.min_ess * self.n_particles:
+            return True
+        if self.max_spread is not None:
+            spread = np.sqrt(np.trace(np.cov(self.local.poses[:, :2].T,
+                                              aweights=self.local.weights)))
+            if spread > self.max_spread:
+                return True
+        return False
+
+    def fuse(self) -> FusionResult:
+        """End the current submap now: fuse it into the global map and start a new one."""
+        self._require_reset()
+        x_l, P_l, labels = self.local.posterior_gaussian()
+        g = self.global_
+        rule = getattr(g, "rule", None)
+        res = fuse_submap(g.x, g.P, g._ids, x_l, P_l, labels, form=self.fusion_form,
+                          rule=rule, gate=self.fusion_gate,
+                          association="ids" if self.association == "known" else "nn",
+                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g._next_id)
+        g._set_state(res.x, res.P, res.ids)
+        if self.association != "known":
+            g._next_id += res.new
+        # loop closures: fused landmarks not seen for loop_closure_time seconds
+        closures = 0
+        for lid in res.matched_ids.tolist():
+            last = self._last_seen.get(lid)
+            if last is not None and self.time - last > self.loop_closure_time:
+                closures += 1
+        for lid in np.concatenate([res.matched_ids, res.ids[len(res.ids) - res.new:]]).tolist():
+            self._last_seen[int(lid)] = self.time
+        c = self.counters
+        c["fusions"] += 1
+        c["fused"] += res.fused
+        c["fusion_rejected"] += res.rejected
+        c["fusion_new"] += res.new
+        c["new_landmarks"] += res.new
+        c["associated"] += res.fused
+        c["loop_closures"] += closures
+        self.last_fusion = dict(index=c["fusions"], time=self.time, fused=res.fused,
+                                rejected=res.rejected, new=res.new, loop_closures=closures)
+        self.fusion_positions.append(res.x[:2].copy())
+        self._start_submap()
+        return res
+
+    # ------------------------------------------------------------------ belief
+
+    def _belief(self) -> Belief:
+        g = self.global_
+        xo, poo = g.x[:3], g.P[:3, :3]
+        _, w = self.local.weights, self.local.weights
+        v_mean, v_cov = self.local._pose_moments(w)
+        ja, jb = compose_pose_jacobians(xo, v_mean)
+        pose = compose_pose(xo, v_mean)
+        cov = ja @ poo @ ja.T + jb @ v_cov @ jb.T
+        ids, means, covs = g._ids.copy(), *g.landmark_blocks()
+        if self.association == "known" and self.local.n_slots:
+            lb = self.local._belief()
+            fresh = ~np.isin(lb.landmark_ids, ids)
+            if fresh.any():
+                lm = lb.landmark_means[fresh]
+                pa, pp = compose_point_jacobians(xo, lm)
+                ids = np.concatenate([ids, lb.landmark_ids[fresh]])
+                means = np.concatenate([means, compose_point(xo, lm)])
+                covs = np.concatenate([covs, pa @ poo @ np.swapaxes(pa, 1, 2)
+                                       + pp @ lb.landmark_covs[fresh] @ np.swapaxes(pp, 1, 2)])
+        particles = compose_pose(xo, self.local.poses)
+        return Belief(
+            pose_mean=pose, pose_cov=0.5 * (cov + cov.T), landmark_ids=ids,
+            landmark_means=means, landmark_covs=covs, joint_cov=None,
+            particle_poses=particles, particle_weights=w, ess=self.local.last_ess,
+            counters={**self.counters, "submap_steps": self._steps},
+        )
+
+
+class UnscentedHybridSLAM(HybridSLAM):
+    """Global UKF-SLAM map + local FastSLAM 2.0 submaps, fused with the unscented
+    transform (Unscented HybridSLAM, thesis §3.4). Options as :class:`HybridSLAM`;
+    ``global_options`` may choose ``sigma_points="cdkf"``.
+
+    Example:
+        >>> import numpy as np
+        >>> from filters import UnscentedHybridSLAM
+        >>> f = UnscentedHybridSLAM(n_particles=20, submap_steps=4)
+        >>> f.reset(np.zeros(3), seed=0)
+        >>> for _ in range(4):
+        ...     f.predict([2.0, 0.0], 0.025)
+        >>> f.update(np.array([[10.0, 0.2]]), ids=[5])
+        >>> f.belief().counters["fusions"], f.belief().landmark_ids.tolist()
+        (1, [5])
+    """
+
+    global_cls = UKFSLAM
+    fusion_form = "unscented"
+    default_local = "fastslam2"

@@ -1,0 +1,199 @@
+"""HybridSLAM / Unscented HybridSLAM: fusion against exact Gaussian conditioning, against
+a single EKF run, gating, consistency and bookkeeping."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uhs_gym
+from filters import EKFSLAM, UKFSLAM, HybridSLAM, SLAMBelief, UnscentedHybridSLAM
+from filters.fusion import fuse_submap
+from filters.sigma_points import MerweScaled
+from uhs_gym.metrics import chi2_band, run_episode
+
+
+def _random_gaussian(rng, n, scale):
+    a = rng.normal(size=(n, n)) * scale
+    return a @ a.T + 0.01 * scale**2 * np.eye(n)
+
+
+def _linear_case(rng):
+    """Global (x_o, m_0, m_1) with an exactly known origin heading, local (x_v, l_0, l_1,
+    l_2) where l_0 <-> m_0 and l_1 <-> m_1 (by id) and l_2 is new."""
+    x_g = np.array([5.0, -2.0, 0.7, 9.0, 4.0, 1.0, 12.0])
+    P_g = _random_gaussian(rng, 7, 0.3)
+    P_g[2, :] = P_g[:, 2] = 0.0  # heading of x_o known exactly: composition is linear
+    x_l = np.array([3.0, 1.0, 0.2, 5.5, 3.8, 6.0, 11.0, -2.0, 4.0])
+    P_l = _random_gaussian(rng, 9, 0.2)
+    return x_g, P_g, np.array([10, 20]), x_l, P_l, np.array([10, 20, 30])
+
+
+def _exact_reference(x_g, P_g, x_l, P_l):
+    """Condition the stacked Gaussian on A z = b exactly, then map linearly."""
+    phi = x_g[2]
+    rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+    mu = np.concatenate([x_g, x_l])
+    P = np.zeros((16, 16))
+    P[:7, :7], P[7:, 7:] = P_g, P_l
+    # constraints m_i - (x_o[:2] + R l_j) = 0 for (m_0, l_0) and (m_1, l_1)
+    A = np.zeros((4, 16))
+    for k, (mc, lc) in enumerate(((3, 10), (5, 12))):
+        A[2 * k: 2 * k + 2, mc: mc + 2] = np.eye(2)
+        A[2 * k: 2 * k + 2, 0:2] = -np.eye(2)
+        A[2 * k: 2 * k + 2, lc: lc + 2] = -rot
+    # A z = 0 exactly (the heading is fixed, so x_o ⊕ l is affine in z)
+    gain = P @ A.T @ np.linalg.inv(A @ P @ A.T)
+    mu_c = mu - gain @ (A @ mu)
+    P_c = P - gain @ A @ P
+    # output: pose' = x_o ⊕ x_v, m_0, m_1, new = x_o ⊕ l_2
+    T = np.zeros((9, 16))
+    T[0:2, 0:2] = np.eye(2)
+    T[0:2, 7:9] = rot
+    T[2, 2] = T[2, 9] = 1.0
+    T[3:7, 3:7] = np.eye(4)
+    T[7:9, 0:2] = np.eye(2)
+    T[7:9, 14:16] = rot
+    return T @ mu_c, T @ P_c @ T.T
+
+
+@pytest.mark.parametrize("form", ["linear", "unscented"])
+def test_fusion_is_the_exact_kalman_solution_in_the_linear_gaussian_case(form):
+    rng = np.random.default_rng(0)
+    x_g, P_g, ids_g, x_l, P_l, ids_l = _linear_case(rng)
+    # make the constraint consistent-ish so the gate accepts it
+    x_l[3:5] = np.linalg.solve(np.array([[math.cos(0.7), -math.sin(0.7)],
+                                         [math.sin(0.7), math.cos(0.7)]]), x_g[3:5] - x_g[:2])
+    x_l[5:7] = np.linalg.solve(np.array([[math.cos(0.7), -math.sin(0.7)],
+                                         [math.sin(0.7), math.cos(0.7)]]), x_g[5:7] - x_g[:2])
+    x_l[3:7] += 0.05
+    res = fuse_submap(x_g, P_g, ids_g, x_l, P_l, ids_l, form=form, rule=MerweScaled())
+    ref_mean, ref_cov = _exact_reference(x_g, P_g, x_l, P_l)
+    assert res.fused == 2 and res.new == 1 and res.rejected == 0
+    assert res.ids.tolist() == [10, 20, 30]
+    np.testing.assert_allclose(res.x, ref_mean, atol=1e-8)
+    np.testing.assert_allclose(res.P, ref_cov, atol=1e-8)
+
+
+def test_grossly_wrong_local_landmark_is_rejected_and_leaves_the_map_alone():
+    rng = np.random.default_rng(1)
+    x_g, P_g, ids_g, x_l, P_l, ids_l = _linear_case(rng)
+    P_g[3:, 3:] = np.eye(4) * 0.01  # well-mapped global landmarks, uncorrelated
+    P_g[:3, 3:] = P_g[3:, :3] = 0.0
+    x_l[3:5] += 25.0  # l_0 (id 10) is 25 m off
+    res = fuse_submap(x_g, P_g, ids_g, x_l, P_l, ids_l, form="linear")
+    assert res.rejected >= 1 and 0 in res.rejected_local.tolist()
+    assert 10 not in res.matched_ids.tolist()
+    np.testing.assert_allclose(res.x[3:5], x_g[3:5])  # m_0 unchanged
+    np.testing.assert_allclose(res.P[3:5, 3:5], P_g[3:5, 3:5], atol=1e-12)
+
+
+def _straight_run(filt, steps=800):
+    scen = uhs_gym.Scenario(
+        landmarks=np.array([[x, s * 6.0] for x in range(5, 80, 7) for s in (-1, 1)]),
+        waypoints=[[100.0, 0.0]], start_pose=[0.0, 0.0, 0.0],
+        sensor=uhs_gym.SensorParams(max_range=25.0))
+    tiny_q = np.diag([1e-4, 1e-8])
+    env = gym.make("CarLikeSLAM-v0", scenario=scen,
+                   motion_noise=uhs_gym.Gaussian(np.sqrt(np.diag(tiny_q))))
+    w = SLAMBelief(env, filt)
+    obs, info = w.reset(seed=0)
+    for _ in range(steps):
+        obs, *_, info = w.step(np.array([-0.2, 0.0], np.float32))
+    return info["belief"]
+
+
+@pytest.mark.parametrize("hybrid_cls, single_cls", [(HybridSLAM, EKFSLAM),
+                                                    (UnscentedHybridSLAM, UKFSLAM)])
+def test_hybrid_equals_single_filter_on_near_linear_data(hybrid_cls, single_cls):
+    q = np.diag([1e-4, 1e-8])
+    b_h = _straight_run(hybrid_cls(motion_noise_cov=q, n_particles=50, submap_steps=40))
+    b_s = _straight_run(single_cls(motion_noise_cov=q))
+    assert b_h.counters["fusions"] >= 15
+    common, ih, is_ = np.intersect1d(b_h.landmark_ids, b_s.landmark_ids, return_indices=True)
+    assert len(common) >= 18
+    np.testing.assert_allclose(b_h.landmark_means[ih], b_s.landmark_means[is_], atol=0.02)
+    np.testing.assert_allclose(b_h.landmark_covs[ih], b_s.landmark_covs[is_], rtol=0.25,
+                               atol=2e-5)
+    np.testing.assert_allclose(b_h.pose_mean, b_s.pose_mean, atol=0.02)
+
+
+def test_fusion_keeps_covariance_psd_and_maps_every_seen_landmark():
+    env = uhs_gym.make_slam_env("loop", filter="uhs", n_particles=40)
+    rec = run_episode(env, seed=1)
+    g = env.filter.global_
+    P = g.P
+    assert np.max(np.abs(P - P.T)) < 1e-12
+    assert np.linalg.eigvalsh(P).min() >= -1e-9 * np.trace(P)
+    seen = set(np.flatnonzero(env.unwrapped._seen).tolist())
+    assert set(g._ids.tolist()) == seen and len(g._ids) == len(seen)
+    c = rec.summary
+    assert c["counter_fusions"] > 50 and c["counter_loop_closures"] > 0
+    assert c["position_rmse"] < 1.0
+
+
+def test_wrapper_reports_fusion_events():
+    env = uhs_gym.make_slam_env("loop", filter="hybrid", n_particles=20,
+                                submap={"submap_steps": 16})
+    obs, _ = env.reset(seed=0)
+    events = []
+    for _ in range(100):
+        obs, *_, info = env.step(np.array([0.0, 0.0], np.float32))
+        if "fusion" in info:
+            events.append(info["fusion"])
+    assert len(events) == 6  # every 16 steps, at scans (every 8)
+    assert all(e["fused"] + e["new"] > 0 for e in events[1:])
+    assert info["belief"].counters["fusions"] == 6
+
+
+def _mc(name, seeds, steps=None, **kw):
+    recs = [run_episode(uhs_gym.make_slam_env("loop", filter=name, **kw), seed=s,
+                        max_steps=steps) for s in seeds]
+    rmse = np.mean([r.summary["position_rmse"] for r in recs])
+    n = min(len(r.steps["nees"]) for r in recs)
+    nees = np.array([r.steps["nees"][8:n] for r in recs]).mean(axis=0)
+    return rmse, nees
+
+
+def _check_ranking_and_consistency(seeds, steps, min_inside):
+    uhs, uhs_nees = _mc("uhs", seeds, steps, n_particles=100)
+    hs, _ = _mc("hybrid", seeds, steps, n_particles=100)
+    fs2, _ = _mc("fastslam2", seeds, steps, n_particles=100)
+    fs1, _ = _mc("fastslam1", seeds, steps, n_particles=100)
+    assert uhs <= fs2
+    assert uhs < fs1 and hs < fs1
+    lo, hi = chi2_band(3, len(seeds))
+    assert np.mean((uhs_nees >= lo) & (uhs_nees <= hi)) >= min_inside
+
+
+def test_ranking_and_nees_small_monte_carlo():
+    _check_ranking_and_consistency(range(3), 2400, min_inside=0.85)
+
+
+@pytest.mark.slow
+def test_ranking_and_nees_20_seeds_full_loop():
+    _check_ranking_and_consistency(range(20), None, min_inside=0.9)
+
+
+def test_determinism_and_bad_input():
+    a = run_episode(uhs_gym.make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
+    b = run_episode(uhs_gym.make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
+    np.testing.assert_array_equal(a.steps["est_pose"], b.steps["est_pose"])
+    f = UnscentedHybridSLAM(n_particles=10)
+    f.reset(np.zeros(3), seed=0)
+    f.update(np.array([[5.0, 0.1]]), ids=[0])
+    before = f.belief()
+    for call, name in ((lambda: f.predict([np.nan, 0], 0.1), "u"),
+                       (lambda: f.predict([1, 0], -1.0), "dt"),
+                       (lambda: f.update(np.zeros((2, 3)), ids=[0, 1]), "z")):
+        with pytest.raises(ValueError, match=name):
+            call()
+        assert f.belief() == before
+    for bad, name in ((dict(n_particles=0), "n_particles"), (dict(submap_steps=0), "submap_steps"),
+                      (dict(local="ekf"), "local"), (dict(min_ess=2.0), "min_ess"),
+                      (dict(association="jcbb"), "association")):
+        with pytest.raises(ValueError, match=name):
+            HybridSLAM(**bad)
+    with pytest.raises(ValueError, match="submap"):
+        uhs_gym.make_slam_env("loop", filter="ekf", submap={"submap_steps": 10})

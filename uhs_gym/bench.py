@@ -54,20 +54,28 @@ def _mapped_filter(cls, n_landmarks: int, rng: np.random.Generator, **options):
     z = observe(np.zeros(3), lms)
     for start in range(0, n_landmarks, 50):  # map them in a few scans
         f.update(z[start: start + 50], np.arange(start, min(start + 50, n_landmarks)))
+    if hasattr(f, "fuse"):  # hybrid filters: move the map into the global filter
+        f.fuse()
     return f, lms
 
 
 def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
-                     repeats: int = 3, **options) -> float:
+                     repeats: int = 3, window: int | None = None, **options) -> float:
     """Best-of-``repeats`` seconds per ``predict`` + ``update`` with ``n_obs`` known
-    observations of already-mapped landmarks, with ``n_landmarks`` in the map."""
+    observations of already-mapped landmarks, with ``n_landmarks`` in the map.
+    ``window``: observe only a window of that many landmarks that slides by one every
+    few steps (what a robot sees while it drives), instead of any landmark."""
     from uhs_gym.models import observe
 
     best = np.inf
     for rep in range(repeats):
         rng = np.random.default_rng(rep)
         f, lms = _mapped_filter(cls, n_landmarks, rng, **options)
-        ids_all = rng.integers(0, n_landmarks, (steps, n_obs))
+        if window is None:
+            ids_all = rng.integers(0, n_landmarks, (steps, n_obs))
+        else:
+            start = (np.arange(steps) // 4)[:, None]
+            ids_all = (start + rng.integers(0, window, (steps, n_obs))) % n_landmarks
         u = np.array([1.0, 0.05])
         noise = rng.normal(0, [0.05, 0.005], (steps, n_obs, 2))
         t0 = time.perf_counter()
@@ -133,6 +141,30 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
               f"{f.resample_count} resamplings", flush=True)
 
 
+def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
+    """HybridSLAM / UHS rows (N = 100): time per step including the amortised fusions,
+    and a full ``loop`` run with UHS against real time."""
+    from filters import HybridSLAM, UnscentedHybridSLAM
+    from uhs_gym.metrics import run_episode
+    from uhs_gym.slam_env import make_slam_env
+
+    for cls in (HybridSLAM, UnscentedHybridSLAM):
+        for m in sizes:
+            t = time_filter_step(cls, m, steps=steps, repeats=repeats, window=20,
+                                 n_particles=100)
+            print(f"filters  {cls.__name__:<19} N=100 M={m:<5d} {1e3 * t:8.3f} ms/step "
+                  "(5 obs from a sliding window of 20; fusion every 80 steps, amortised)",
+                  flush=True)
+    env = make_slam_env("loop", filter="uhs", n_particles=100)
+    t0 = time.perf_counter()
+    rec = run_episode(env, seed=0)
+    wall = time.perf_counter() - t0
+    sim = rec.summary["sim_seconds"]
+    print(f"filters  UnscentedHybridSLAM full loop: {rec.summary['steps']} steps, {sim:.0f} s "
+          f"simulated in {wall:.2f} s wall = {sim / wall:.1f}x real time "
+          f"(position RMSE {rec.summary['position_rmse']:.3f} m)", flush=True)
+
+
 def _single_thread(argv: list[str]) -> None:
     """Re-execute with single-threaded BLAS unless already configured."""
     if os.environ.get("UHS_BENCH_CHILD") or all(v in os.environ for v in _THREAD_VARS):
@@ -169,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.what == "filters":
         bench_filters(args.sizes, args.steps, args.repeats)
         bench_particles(args.particles, 200, max(args.steps // 2, 20), args.repeats)
+        bench_hybrid([200, 800], max(args.steps, 160), args.repeats)
     return 0
 
 

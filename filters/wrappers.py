@@ -255,3 +255,15 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def belief(self) -> Belief | None:
         """The belief after the last reset/step."""
         return self._belief
+
+
+def find_slam_wrapper(env: gym.Env) -> SLAMBelief:
+    """The :class:`SLAMBelief` in ``env``'s wrapper chain (Gymnasium 1.x wrappers do not
+    forward attributes)."""
+    e = env
+    while True:
+        if isinstance(e, SLAMBelief):
+            return e
+        if not hasattr(e, "env"):
+            raise ValueError(f"no SLAMBelief wrapper in {env}")
+        e = e.env

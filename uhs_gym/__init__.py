@@ -19,6 +19,13 @@ __version__ = "0.1.0"
 
 if "CarLikeSLAM-v0" not in registry:
     register(id="CarLikeSLAM-v0", entry_point="uhs_gym.envs.carlike_slam:CarLikeSLAMEnv")
+# active-SLAM tasks (agents/tasks.py; imported only when made)
+if "CarLikeSLAM-Explore-v0" not in registry:
+    register(id="CarLikeSLAM-Explore-v0", entry_point="agents.tasks:make_explore",
+             disable_env_checker=True)
+if "CarLikeSLAM-LoopClose-v0" not in registry:
+    register(id="CarLikeSLAM-LoopClose-v0", entry_point="agents.tasks:make_loop_close",
+             disable_env_checker=True)
 
 __all__ = [
     "Gaussian",

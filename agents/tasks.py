@@ -1,0 +1,76 @@
+"""Registered active-SLAM tasks (``CarLikeSLAM-Explore-v0``, ``CarLikeSLAM-LoopClose-v0``).
+
+Both draw a new ``random`` landmark field from the reset seed every episode, run a
+filter (``filter="ekf"`` by default: the fastest) in :class:`filters.SLAMBelief` and
+reward with :class:`agents.rewards.ActiveSLAMReward`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+
+from agents.rewards import ActiveSLAMReward
+
+
+def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1600,
+                 k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
+                 reward_kwargs: dict | None = None, **env_kwargs):
+    """Explore: map as much of a random field as possible in ``max_steps`` steps while
+    keeping the pose uncertainty bounded (the potential-based information term pays for
+    both)."""
+    from uhs_gym.slam_env import make_slam_env
+
+    env_kwargs.setdefault("randomize_field", True)
+    # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
+    env_kwargs.setdefault("collision_radius", 0.25)
+    env = make_slam_env("random", filter=filter, k_nearest=k_nearest, flatten=flatten,
+                        n_particles=n_particles, max_steps=max_steps,
+                        scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
+    return ActiveSLAMReward(env, **(reward_kwargs or {}))
+
+
+class ReturnBonus(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """At the end of the episode: ``-w_return * distance(true pose, start)`` and
+    ``-w_final * 1/2 log det(final position covariance)`` (logged in ``reward_terms``)."""
+
+    def __init__(self, env: gym.Env, w_return: float = 1.0, w_final: float = 1.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, w_return=w_return, w_final=w_final)
+        gym.Wrapper.__init__(self, env)
+        for name, v in (("w_return", w_return), ("w_final", w_final)):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        self.w_return, self.w_final = float(w_return), float(w_final)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._start = info["true_pose"][:2].copy()
+        return obs, info
+
+    def step(self, action):
+        obs, r, terminated, truncated, info = self.env.step(action)
+        terms = dict(info.get("reward_terms", {}))
+        terms["return"] = terms["final_uncertainty"] = 0.0
+        if terminated or truncated:
+            dist = float(np.hypot(*(info["true_pose"][:2] - self._start)))
+            sign, logdet = np.linalg.slogdet(info["belief"].pose_cov[:2, :2])
+            terms["return"] = -self.w_return * dist
+            terms["final_uncertainty"] = -self.w_final * 0.5 * (logdet if sign > 0 else -50.0)
+            r += terms["return"] + terms["final_uncertainty"]
+        info = dict(info)
+        info["reward_terms"] = terms
+        return obs, r, terminated, truncated, info
+
+
+def make_loop_close(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 2400,
+                    k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
+                    reward_kwargs: dict | None = None, w_return: float = 1.0,
+                    w_final: float = 1.0, **env_kwargs):
+    """LoopClose: explore, then come back to the start and reduce the final pose
+    uncertainty (an end-of-episode bonus on top of the Explore reward)."""
+    env = make_explore(filter=filter, n_landmarks=n_landmarks, max_steps=max_steps,
+                       k_nearest=k_nearest, flatten=flatten, n_particles=n_particles,
+                       reward_kwargs=reward_kwargs, **env_kwargs)
+    return ReturnBonus(env, w_return=w_return, w_final=w_final)

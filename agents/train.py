@@ -1,0 +1,131 @@
+"""Train an active-SLAM policy with Stable-Baselines3.
+
+    python -m agents.train --algo ppo --task CarLikeSLAM-Explore-v0 --timesteps 200000 \\
+        --filter ekf --n-envs 2 --out runs/ppo_explore
+
+Writes ``OUT/model.zip``, ``OUT/config.json`` (the command, seeds, versions),
+``OUT/checkpoints/``, ``OUT/eval/`` (evaluation callback logs) and TensorBoard logs in
+``OUT/tb/`` when ``tensorboard`` is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+
+import uhs_gym  # noqa: F401  (registers the tasks)
+
+ALGOS = ("ppo", "sac")
+
+
+def _sb3():
+    try:
+        import stable_baselines3 as sb3
+    except ImportError as exc:  # pragma: no cover - exercised only without the extra
+        raise ImportError("training needs the 'rl' extra: pip install -c constraints.txt "
+                          "-e '.[rl]'") from exc
+    return sb3
+
+
+def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = None):
+    """A picklable env factory for SB3's vectorised envs."""
+    kwargs = dict(env_kwargs or {})
+
+    def _make():
+        from stable_baselines3.common.monitor import Monitor
+
+        env = gym.make(task, filter=filter, **kwargs)
+        env.reset(seed=seed)
+        return Monitor(env)
+
+    return _make
+
+
+def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [make_env_fn(task, filter, seed + k, env_kwargs) for k in range(n_envs)]
+    if n_envs > 1:
+        return SubprocVecEnv(fns, start_method="fork" if sys.platform != "win32" else "spawn")
+    return DummyVecEnv(fns)
+
+
+def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0", timesteps: int = 100_000,
+          filter: str = "ekf", n_envs: int = 1, seed: int = 0, out: str | Path = "runs/train",
+          env_kwargs: dict | None = None, eval_freq: int = 10_000, eval_episodes: int = 5,
+          algo_kwargs: dict | None = None, verbose: int = 0):
+    """Train and save; returns the SB3 model."""
+    sb3 = _sb3()
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    if timesteps < 1 or n_envs < 1:
+        raise ValueError(f"timesteps and n_envs must be >= 1, got {timesteps}, {n_envs}")
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    venv = make_vec(task, filter, n_envs, seed, env_kwargs)
+    eval_env = make_vec(task, filter, 1, seed + 10_000, env_kwargs)
+    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
+    cls = sb3.PPO if algo == "ppo" else sb3.SAC
+    kwargs = dict(algo_kwargs or {})
+    model = cls("MultiInputPolicy", venv, seed=seed, verbose=verbose, tensorboard_log=tb,
+                device="cpu", **kwargs)
+    callbacks = [
+        EvalCallback(eval_env, n_eval_episodes=eval_episodes,
+                     eval_freq=max(eval_freq // n_envs, 1), log_path=str(out / "eval"),
+                     best_model_save_path=str(out / "best"), deterministic=True),
+        CheckpointCallback(save_freq=max(5 * eval_freq // n_envs, 1),
+                           save_path=str(out / "checkpoints"), name_prefix="model"),
+    ]
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=False)
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    config = dict(algo=algo, task=task, timesteps=timesteps, filter=filter, n_envs=n_envs,
+                  seed=seed, env_kwargs=env_kwargs or {}, algo_kwargs=kwargs,
+                  wall_seconds=wall, command=" ".join(sys.argv), python=platform.python_version(),
+                  sb3=sb3.__version__)
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    venv.close()
+    eval_env.close()
+    return model
+
+
+def load_model(path: str | Path):
+    """Load a saved model; the algorithm comes from ``config.json`` beside it."""
+    sb3 = _sb3()
+    path = Path(path)
+    cfg = path.parent / "config.json"
+    algo = json.loads(cfg.read_text())["algo"] if cfg.exists() else "ppo"
+    return (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--task", default="CarLikeSLAM-Explore-v0")
+    p.add_argument("--timesteps", type=int, default=100_000)
+    p.add_argument("--filter", default="ekf")
+    p.add_argument("--n-envs", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-freq", type=int, default=10_000)
+    p.add_argument("--out", default="runs/train")
+    p.add_argument("--env-kwargs", default="{}", help="JSON dict of task keyword arguments")
+    args = p.parse_args(argv)
+    train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed, args.out,
+          json.loads(args.env_kwargs), args.eval_freq, verbose=1)
+    print(f"saved {Path(args.out) / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -52,3 +52,17 @@ def test_example_01(tmp_path):
 
     frame = pygame.surfarray.array3d(pygame.image.load(str(tmp_path / "x.png")))
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
+
+
+def test_example_02_small(tmp_path):
+    import pytest
+
+    pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
+    out = tmp_path / "ppo"
+    results = load_example("02_train_ppo_explore").main(
+        ["--timesteps", "1024", "--n-envs", "1", "--episodes", "1", "--eval-freq", "512",
+         "--out", str(out), "--env-kwargs", '{"max_steps": 100}'])
+    assert set(results) == {"PPO (trained)", "random", "lawnmower", "greedy_info", "frontier"}
+    assert (out / "model.zip").exists() and (out / "evaluation.md").exists()
+    assert (out / "learning_curve.png").exists()
+    assert not (out / "checkpoints").exists()

@@ -165,6 +165,45 @@ def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
           f"(position RMSE {rec.summary['position_rmse']:.3f} m)", flush=True)
 
 
+def bench_rl(steps: int, repeats: int) -> None:
+    """Full-stack steps/s (env + EKF belief + reward) on Explore-v0 (random field, 100
+    landmarks): single process, and SB3's SubprocVecEnv with 2 workers."""
+    import gymnasium as gym
+
+    import uhs_gym  # noqa: F401
+
+    env = gym.make("CarLikeSLAM-Explore-v0", filter="ekf", max_steps=10**7)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, 2)).astype(np.float32)
+    actions[:, 0] = -0.2  # keep inside the arena: slow, random steering
+    best = 0.0
+    for rep in range(repeats):
+        env.reset(seed=rep)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            _, _, term, trunc, _ = env.step(actions[k])
+            if term or trunc:
+                env.reset()
+        best = max(best, steps / (time.perf_counter() - t0))
+    print(f"rl  Explore-v0 + EKF belief + reward, 1 process      {best:>9,.0f} steps/s",
+          flush=True)
+    try:
+        from agents.train import make_vec
+    except ImportError:  # pragma: no cover
+        return
+    venv = make_vec("CarLikeSLAM-Explore-v0", "ekf", 2, seed=0,
+                    env_kwargs={"max_steps": 10**7})
+    venv.reset()
+    batch = np.tile(actions[:, None, :], (1, 2, 1))
+    t0 = time.perf_counter()
+    for k in range(steps // 2):
+        venv.step(batch[k])
+    rate = 2 * (steps // 2) / (time.perf_counter() - t0)
+    venv.close()
+    print(f"rl  Explore-v0 + EKF belief + reward, 2 subprocesses {rate:>9,.0f} steps/s "
+          "(total over both workers)", flush=True)
+
+
 def _single_thread(argv: list[str]) -> None:
     """Re-execute with single-threaded BLAS unless already configured."""
     if os.environ.get("UHS_BENCH_CHILD") or all(v in os.environ for v in _THREAD_VARS):
@@ -190,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--particles", nargs="+", type=int, default=[100, 1000])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
+    p = sub.add_parser("rl", help="full-stack steps/s for RL (env + belief + reward)")
+    p.add_argument("--steps", type=int, default=10000)
+    p.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args(argv)
     if not args.threads:
         _single_thread(argv)
@@ -198,6 +240,8 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     if args.what == "env":
         bench_env(args.scenarios, args.steps, args.repeats)
+    elif args.what == "rl":
+        bench_rl(args.steps, args.repeats)
     elif args.what == "filters":
         bench_filters(args.sizes, args.steps, args.repeats)
         bench_particles(args.particles, 200, max(args.steps // 2, 20), args.repeats)

@@ -1,0 +1,76 @@
+"""Real data: the ACFR car-park loader and replay (data from ../shared/data)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from filters import EKFSLAM, UKFSLAM
+from uhs_gym.datasets import load_acfr_car_park, load_table, replay_acfr
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ACFR = DATA / "acfr_car_park"
+needs_acfr = pytest.mark.skipif(not ACFR.is_dir(),
+                                reason=f"dataset directory {ACFR} not present")
+
+Q = np.diag([0.3**2, math.radians(2.0) ** 2])
+R = np.diag([0.1**2, math.radians(1.0) ** 2])
+
+
+@needs_acfr
+def test_acfr_loader_row_counts():
+    d = load_acfr_car_park(ACFR)
+    assert d.odometry.shape == (5001, 3) and d.gps.shape == (626, 3)
+    assert d.beacons.shape == (15, 2) and d.scan_times.shape == (586,)
+    assert d.detections.shape == (892, 5) and d.gt_pose.shape == (626, 4)
+    assert d.start_pose[2] == pytest.approx(-2.2, abs=0.01)  # about -126 deg
+
+
+def test_malformed_files_name_file_and_line(tmp_path):
+    bad = tmp_path / "odometry.txt"
+    bad.write_text("# header\n1.0 2.0 3.0\n1.1 2.0\n")
+    with pytest.raises(ValueError, match=r"odometry.txt:3: expected 3 columns"):
+        load_table(bad, 3)
+    bad.write_text("1.0 2.0 abc\n")
+    with pytest.raises(ValueError, match=r"odometry.txt:1: non-numeric"):
+        load_table(bad, 3)
+    bad.write_text("1.0 2.0 nan\n")
+    with pytest.raises(ValueError, match=r"odometry.txt:1: non-finite"):
+        load_table(bad, 3)
+    with pytest.raises(FileNotFoundError, match="nothere"):
+        load_table(tmp_path / "nothere.txt", 3)
+
+
+@needs_acfr
+def test_acfr_backwards_time_is_reported(tmp_path):
+    for f in ACFR.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes()) if f.suffix == ".txt" else None
+    lines = (tmp_path / "gps.txt").read_text().splitlines()
+    data_rows = [i for i, line in enumerate(lines) if line and not line.startswith("#")]
+    i, j = data_rows[5], data_rows[6]
+    lines[i], lines[j] = lines[j], lines[i]
+    (tmp_path / "gps.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match="gps.txt: time goes backwards"):
+        load_acfr_car_park(tmp_path)
+
+
+@needs_acfr
+def test_ukf_slam_on_acfr_known_association_beats_dead_reckoning():
+    d = load_acfr_car_park(ACFR)
+    dr = replay_acfr(d, None)
+    ukf = replay_acfr(d, UKFSLAM(vehicle=d.vehicle, motion_noise_cov=Q, sensor_noise_cov=R))
+    assert ukf.position_rmse < 1.0
+    assert ukf.position_rmse < 0.3 * dr.position_rmse
+    assert ukf.beacons_mapped == 15 and ukf.beacon_rmse < 1.0
+
+
+@needs_acfr
+def test_ekf_slam_on_acfr_unknown_association_with_jcbb():
+    # measured: JCBB 0.72 m RMSE, 25 landmarks mapped (15 beacons + near-range clutter);
+    # gated NN 1.08 m with 34
+    d = load_acfr_car_park(ACFR)
+    res = replay_acfr(d, EKFSLAM(vehicle=d.vehicle, motion_noise_cov=Q, sensor_noise_cov=R,
+                                 association="jcbb", max_range=30.0), association="unknown")
+    assert res.position_rmse < 1.0
+    assert 15 <= res.beacons_mapped <= 30 and res.beacon_rmse < 1.0

@@ -25,6 +25,7 @@ a landmark from the same observation share it), which resampling preserves.
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 
 import numpy as np
 
@@ -404,11 +405,13 @@ class FastSLAM(SLAMFilter):
     def _association_pose(self) -> np.ndarray:
         return self.poses
 
-    def _loglik_all(self, zi, lm) -> np.ndarray:  # pragma: no cover - overridden
-        raise TypeError
+    @abstractmethod
+    def _loglik_all(self, zi, lm) -> np.ndarray:
+        """Association log-likelihoods ``(N, C)`` of one observation."""
 
-    def _weigh_known(self, zi, lm, is_new) -> None:  # pragma: no cover - overridden
-        raise TypeError
+    @abstractmethod
+    def _weigh_known(self, zi, lm, is_new) -> None:
+        """Weight (and, for FS2, condition) the particles on one known observation."""
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         """FastSLAM 2.0's proposal step for the associated rows (FS1: nothing)."""

@@ -26,8 +26,9 @@ def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1
     env_kwargs.setdefault("randomize_field", True)
     # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
     env_kwargs.setdefault("collision_radius", 0.25)
+    # info_joint_cov=False: SubprocVecEnv pickles info every step
     env = make_slam_env("random", filter=filter, k_nearest=k_nearest, flatten=flatten,
-                        n_particles=n_particles, max_steps=max_steps,
+                        n_particles=n_particles, max_steps=max_steps, info_joint_cov=False,
                         scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
     return ActiveSLAMReward(env, **(reward_kwargs or {}))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -53,6 +54,9 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         expose: keys to include (default all of ``BELIEF_KEYS``).
         flatten: return one flat ``Box`` instead of a ``Dict``.
         cov_bound: bound of covariance entries in the space [m^2, rad^2].
+        info_joint_cov: keep the full joint covariance in ``info["belief"]``; ``False``
+            drops it (``joint_cov=None``), which keeps the per-step info small for
+            subprocess vector envs that pickle it every step.
 
     Example:
         >>> import gymnasium as gym, uhs_gym
@@ -65,10 +69,11 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, filter: SLAMFilter, k_nearest: int = 8,
                  expose: tuple[str, ...] | None = None, flatten: bool = False,
-                 cov_bound: float = 1e4) -> None:
+                 cov_bound: float = 1e4, info_joint_cov: bool = True) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, filter=filter, k_nearest=k_nearest,
                                                  expose=expose, flatten=flatten,
-                                                 cov_bound=cov_bound)
+                                                 cov_bound=cov_bound,
+                                                 info_joint_cov=info_joint_cov)
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(filter, SLAMFilter):
             raise ValueError(f"filter must be a filters.SLAMFilter, got {filter!r}")
@@ -87,6 +92,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             if not hasattr(base, attr):
                 raise ValueError(f"env must be a CarLikeSLAM-v0 environment (missing {attr!r})")
         self.filter = filter
+        self.info_joint_cov = bool(info_joint_cov)
         self.k = int(k_nearest)
         self.expose = expose
         self.flatten = bool(flatten)
@@ -164,7 +170,8 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._belief = belief
         self._path.append(belief.pose_mean[:2].copy())
         info = dict(info)
-        info["belief"] = belief
+        info["belief"] = belief if self.info_joint_cov or belief.joint_cov is None else \
+            dataclasses.replace(belief, joint_cov=None)
         fusion = getattr(self.filter, "last_fusion", None)
         if fusion is not None and fusion["index"] != self._fusion_index:
             # a hybrid filter fused a submap on this step

@@ -64,7 +64,7 @@ def make_filter(name: str, env, **options: Any):
 def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int = 8,
                   flatten: bool = False, expose=None, filter_options: dict | None = None,
                   n_particles: int | None = None, submap: dict | None = None,
-                  **env_kwargs: Any):
+                  info_joint_cov: bool = True, **env_kwargs: Any):
     """``CarLikeSLAM-v0`` wrapped in :class:`filters.SLAMBelief` running ``filter``.
 
     Args:
@@ -73,6 +73,7 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
             ``"uhs"``.
         n_particles: particle count of a particle or hybrid filter.
         submap: the hybrid filters' schedule, e.g. ``{"submap_steps": 80}``.
+        info_joint_cov: keep the joint covariance in ``info["belief"]``.
         k_nearest, flatten, expose: passed to :class:`filters.SLAMBelief`.
         filter_options: the filter's own options (``association``, ``sigma_points``, ...).
         **env_kwargs: ``gym.make`` keyword arguments of the env.
@@ -103,4 +104,5 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
                              f"min_ess, max_spread; got {sorted(unknown)}")
         options.update(submap)
     filt = make_filter(filter, env, **options)
-    return SLAMBelief(env, filt, k_nearest=k_nearest, expose=expose, flatten=flatten)
+    return SLAMBelief(env, filt, k_nearest=k_nearest, expose=expose, flatten=flatten,
+                      info_joint_cov=info_joint_cov)

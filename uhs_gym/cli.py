@@ -54,6 +54,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0 if s["completed"] else 1
 
 
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from uhs_gym.experiments import run_experiment
+
+    names = args.names
+    from uhs_gym.experiments import EXPERIMENTS
+
+    if names == ["all"]:
+        names = list(EXPERIMENTS)
+    for name in names:
+        rows = run_experiment(name, runs=args.runs, jobs=args.jobs, out=args.out,
+                              scale=args.scale, progress=not args.quiet)
+        failed = sum(r.get("status") == "error" for r in rows)
+        print(f"{name}: {len(rows)} runs ({failed} failed), table in {args.out}/results.csv")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from uhs_gym.experiments.report import write_report
+
+    print(f"report written to {write_report(args.dir)}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from uhs_gym import bench
 
@@ -74,6 +97,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="demo.png", help="PNG path for the final frame")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("experiment", help="run thesis experiments (Monte Carlo, cached)")
+    p.add_argument("names", nargs="+", help="experiment names, or 'all'")
+    p.add_argument("--runs", type=int, default=10, help="seeds per configuration")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    p.add_argument("--out", default="results")
+    p.add_argument("--scale", choices=("small", "full"), default="full")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_experiment)
+    p = sub.add_parser("report", help="figures and REPORT.md from a results directory")
+    p.add_argument("dir")
+    p.set_defaults(func=_cmd_report)
     p = sub.add_parser("bench", help="benchmarks (see python -m uhs_gym.bench --help)")
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(func=_cmd_bench)

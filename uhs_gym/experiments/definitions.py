@@ -1,0 +1,276 @@
+"""The thesis' Chapter 5 experiments as small declarative definitions.
+
+Each :class:`Experiment` lists its runs (``specs(runs, scale)``) and the thesis claims it
+tests; a claim is judged from the tidy results table and says *holds*, *partly* or
+*does not hold* with the measured numbers. ``scale="small"`` shortens horizons and
+particle counts for the test suite; ``"full"`` is the CLI default.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uhs_gym.experiments.runner import RunSpec
+from uhs_gym.metrics import monte_carlo_summary
+
+Rows = list[dict]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A thesis claim and how to judge it: ``judge(rows) -> (measured, verdict)``."""
+
+    text: str
+    judge: Callable[[Rows], tuple[str, str]]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    section: str
+    description: str
+    specs: Callable[[int, str], list[RunSpec]]
+    claims: tuple[Claim, ...] = field(default_factory=tuple)
+
+
+def _mean(rows: Rows, label: str, key: str) -> float:
+    vals = np.array([r[key] for r in rows if r.get("label") == label and r.get("status") == "ok"
+                     and r.get(key) is not None], dtype=float)
+    return monte_carlo_summary(vals)[0]
+
+
+def _verdict(ok: bool, partly: bool = False) -> str:
+    return "holds" if ok else ("partly" if partly else "does not hold")
+
+
+def _specs(name, runs, entries) -> list[RunSpec]:
+    """``entries``: (label, kwargs for RunSpec) — one spec per entry and seed."""
+    out = []
+    for label, kw in entries:
+        for seed in range(runs):
+            out.append(RunSpec(experiment=name, label=label, seed=seed, **kw))
+    return out
+
+
+def _steps(scale: str, full: int | None, small: int) -> int | None:
+    return min(small, 300) if scale == "small" else full
+
+
+def _particles(scale: str, n: int) -> int:
+    return max(10, n // 20) if scale == "small" else n
+
+
+# ------------------------------------------------------------------------------ 5.1.1
+
+MIXTURE = {"kind": "mixture", "sigma": [0.3, math.radians(3.0)], "weight": 0.3,
+           "exp_scale": [0.9, math.radians(9.0)]}
+MIXTURE_R = {"kind": "mixture", "sigma": [0.1, math.radians(1.0)], "weight": 0.3,
+             "exp_scale": [0.3, math.radians(3.0)]}
+
+
+def _gauss_specs(runs, scale):
+    entries = []
+    for f in ("ekf", "ukf"):
+        for noise in ("gaussian", "mixture"):
+            env = {} if noise == "gaussian" else {"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R}
+            entries.append((f"{f}/{noise}", dict(scenario="loop", filter=f, env_kwargs=env,
+                                                 max_steps=_steps(scale, None, 600),
+                                                 params={"noise": noise})))
+    return _specs("gaussian_vs_nongaussian", runs, entries)
+
+
+def _judge_gauss(rows):
+    e = _mean(rows, "ekf/mixture", "position_rmse") / _mean(rows, "ekf/gaussian", "position_rmse")
+    u = _mean(rows, "ukf/mixture", "position_rmse") / _mean(rows, "ukf/gaussian", "position_rmse")
+    return (f"RMSE ratio mixture/Gaussian: EKF {e:.2f}, UKF {u:.2f}",
+            _verdict(e > 1.2 and u < e, partly=e > 1.2))
+
+
+# ------------------------------------------------------------------------------ 5.1.2
+
+def _nearby_specs(runs, scale):
+    kw = dict(scenario="corridor", scenario_kwargs={"n_landmarks": 1800 if scale == "full"
+                                                    else 200},
+              max_steps=_steps(scale, 12000, 500))
+    n = _particles(scale, 100)
+    return _specs("nearby_landmarks", runs, [
+        ("uhs/100", dict(filter="uhs", n_particles=n, **kw)),
+        ("hybrid/100", dict(filter="hybrid", n_particles=n, **kw)),
+        ("fastslam2/100", dict(filter="fastslam2", n_particles=n, **kw)),
+        ("fastslam2/1000", dict(filter="fastslam2", n_particles=_particles(scale, 1000), **kw)),
+        ("ekf/nn", dict(filter="ekf", filter_options={"association": "nn"},
+                        env_kwargs={"expose_ids": False}, **kw)),
+    ])
+
+
+def _judge_nearby(rows):
+    u, f1000 = _mean(rows, "uhs/100", "position_rmse"), _mean(rows, "fastslam2/1000",
+                                                              "position_rmse")
+    e = _mean(rows, "ekf/nn", "position_rmse")
+    return (f"RMSE UHS(100) {u:.3f} m, FastSLAM2(1000) {f1000:.3f} m, EKF unknown assoc "
+            f"{e:.3f} m", _verdict(u <= 1.2 * f1000 and e > 2 * u, partly=u <= 1.2 * f1000))
+
+
+# ------------------------------------------------------------------------------ 5.1.3
+
+def _mismatch_specs(runs, scale):
+    entries = []
+    for variant in ("zero_motion", "zero_sensor"):
+        kw = dict(scenario="dense_road", scenario_kwargs={"noise": variant},
+                  env_kwargs={"max_detections": 32}, max_steps=_steps(scale, 8000, 400),
+                  params={"variant": variant})
+        entries += [(f"{variant}/fastslam2/200", dict(filter="fastslam2",
+                                                      n_particles=_particles(scale, 200), **kw)),
+                    (f"{variant}/fastslam2/5000", dict(filter="fastslam2",
+                                                       n_particles=_particles(scale, 5000), **kw)),
+                    (f"{variant}/hybrid/200", dict(filter="hybrid",
+                                                   n_particles=_particles(scale, 200), **kw)),
+                    (f"{variant}/uhs/200", dict(filter="uhs", n_particles=_particles(scale, 200),
+                                                **kw))]
+    return _specs("noise_mismatch", runs, entries)
+
+
+def _judge_mismatch(rows):
+    out, ok = [], []
+    for v in ("zero_motion", "zero_sensor"):
+        u, f = _mean(rows, f"{v}/uhs/200", "position_rmse"), _mean(rows, f"{v}/fastslam2/200",
+                                                                   "position_rmse")
+        out.append(f"{v}: UHS {u:.3f} m vs FastSLAM2(200) {f:.3f} m")
+        ok.append(u <= f)
+    return "; ".join(out), _verdict(all(ok), partly=any(ok))
+
+
+# ------------------------------------------------------------------------------ 5.1.4
+
+SWEEP = (10, 30, 100, 300, 1000)
+
+
+def _sweep_specs(runs, scale):
+    ns = SWEEP if scale == "full" else (10, 30)
+    entries = []
+    for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
+        for n in ns:
+            entries.append((f"{f}/{n}", dict(scenario="loop", filter=f, n_particles=n,
+                                             max_steps=_steps(scale, None, 400),
+                                             params={"particles": n})))
+    return _specs("particle_sweep", runs, entries)
+
+
+def _judge_sweep(rows):
+    ns = sorted({int(r["n_particles"]) for r in rows if r.get("n_particles")})
+    lo, hi = ns[0], ns[-1]
+    u_lo, f_lo = _mean(rows, f"uhs/{lo}", "position_rmse"), _mean(rows, f"fastslam2/{lo}",
+                                                                  "position_rmse")
+    f_hi = _mean(rows, f"fastslam2/{hi}", "position_rmse")
+    return (f"with N={lo}: UHS {u_lo:.3f} m, FastSLAM2 {f_lo:.3f} m; FastSLAM2 at N={hi} "
+            f"{f_hi:.3f} m", _verdict(u_lo <= f_lo, partly=u_lo <= 1.2 * f_lo))
+
+
+# ------------------------------------------------------------------------------ 5.2
+
+def _loop_specs(runs, scale):
+    n = _particles(scale, 200)
+    return _specs("loop_closing", runs, [
+        ("uhs/200", dict(scenario="loop", filter="uhs", n_particles=n,
+                         max_steps=_steps(scale, None, 600))),
+        ("ukf", dict(scenario="loop", filter="ukf", max_steps=_steps(scale, None, 600))),
+    ])
+
+
+def _judge_loop(rows):
+    from uhs_gym.metrics import chi2_band
+
+    u = _mean(rows, "uhs/200", "mean_nees")
+    runs = sum(1 for r in rows if r.get("label") == "uhs/200")
+    lo, hi = chi2_band(3, 1)
+    return (f"UHS mean pose NEES {u:.2f} over {runs} runs (3 dof)",
+            _verdict(u < 3 * 1.5, partly=u < hi))
+
+
+def _loop_size_specs(runs, scale):
+    sides = (60.0, 100.0, 200.0) if scale == "full" else (60.0, 100.0)
+    entries = []
+    for f in ("fastslam2", "hybrid", "uhs"):
+        for s in sides:
+            entries.append((f"{f}/{int(s)}", dict(
+                scenario="loop_size", scenario_kwargs={"side": s}, filter=f,
+                n_particles=_particles(scale, 100), max_steps=_steps(scale, None, 500),
+                params={"side": s})))
+    return _specs("loop_size", runs, entries)
+
+
+def _judge_loop_size(rows):
+    sides = sorted({int(r["side"]) for r in rows if r.get("side")})
+    g = {f: _mean(rows, f"{f}/{sides[-1]}", "position_rmse")
+         / _mean(rows, f"{f}/{sides[0]}", "position_rmse") for f in ("fastslam2", "uhs")}
+    return (f"RMSE growth from side {sides[0]} to {sides[-1]} m: FastSLAM2 x{g['fastslam2']:.2f},"
+            f" UHS x{g['uhs']:.2f}", _verdict(g["uhs"] <= g["fastslam2"]))
+
+
+# ------------------------------------------------------------------------------ 5.4
+
+def _dist_specs(runs, scale):
+    entries = []
+    for scen in ("uniform", "random"):
+        for f in ("uhs", "fastslam2"):
+            entries.append((f"{scen}/{f}", dict(
+                scenario=scen, filter=f, n_particles=_particles(scale, 100),
+                filter_options={"association": "nn" if f == "uhs" else "ml"},
+                env_kwargs={"expose_ids": False}, max_steps=_steps(scale, None, 500),
+                params={"field": scen})))
+    return _specs("landmark_distribution", runs, entries)
+
+
+def _judge_dist(rows):
+    u_u, u_r = _mean(rows, "uniform/uhs", "position_rmse"), _mean(rows, "random/uhs",
+                                                                   "position_rmse")
+    return (f"UHS (unknown association) RMSE uniform {u_u:.3f} m, random {u_r:.3f} m",
+            _verdict(u_r >= u_u))
+
+
+def _double_specs(runs, scale):
+    return _specs("double_loop", runs, [
+        ("uhs/500", dict(scenario="double_loop", filter="uhs", n_particles=_particles(scale, 500),
+                         max_steps=_steps(scale, None, 600))),
+        ("fastslam2/500", dict(scenario="double_loop", filter="fastslam2",
+                               n_particles=_particles(scale, 500),
+                               max_steps=_steps(scale, None, 600))),
+    ])
+
+
+def _judge_double(rows):
+    u, f = _mean(rows, "uhs/500", "position_rmse"), _mean(rows, "fastslam2/500", "position_rmse")
+    return f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m", _verdict(u <= f)
+
+
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
+    Experiment("gaussian_vs_nongaussian", "5.1.1",
+               "EKF/UKF-SLAM under Gaussian vs exponential/Gaussian mixture noise",
+               _gauss_specs, (Claim("EKF-SLAM is fragile under non-Gaussian (biased) noise; "
+                                    "the UKF copes better", _judge_gauss),)),
+    Experiment("nearby_landmarks", "5.1.2",
+               "corridor of nearby landmarks: UHS/HS/FastSLAM 100 particles, FastSLAM 1000, "
+               "EKF unknown association", _nearby_specs,
+               (Claim("UHS with 100 particles matches FastSLAM with 1000; EKF-SLAM with "
+                      "unknown association fails", _judge_nearby),)),
+    Experiment("noise_mismatch", "5.1.3",
+               "dense road, zero motion noise / 0.1 m laser and the reverse", _mismatch_specs,
+               (Claim("UHS copes with both noise extremes better than FastSLAM with the "
+                      "same particles", _judge_mismatch),)),
+    Experiment("particle_sweep", "5.1.4", "RMSE and runtime vs number of particles",
+               _sweep_specs, (Claim("UHS needs fewer particles than FastSLAM for the same "
+                                    "accuracy", _judge_sweep),)),
+    Experiment("loop_closing", "5.2.1", "loop closing: NEES/NIS and sigma bounds over time",
+               _loop_specs, (Claim("UHS stays consistent through loop closure", _judge_loop),)),
+    Experiment("loop_size", "5.2.2", "RMSE vs loop size at fixed landmark density",
+               _loop_size_specs, (Claim("UHS's error grows less with loop size than "
+                                        "FastSLAM's", _judge_loop_size),)),
+    Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields",
+               _dist_specs, (Claim("a random field is harder than a uniform one", _judge_dist),)),
+    Experiment("double_loop", "5.4.2.2", "double loop, 3.5 m/s", _double_specs,
+               (Claim("UHS handles a double loop at least as well as FastSLAM", _judge_double),)),
+)}

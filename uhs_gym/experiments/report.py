@@ -1,0 +1,159 @@
+"""``python -m uhs_gym report DIR``: figures (PNG) and ``REPORT.md`` from a results
+directory written by the experiment runner."""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from uhs_gym.experiments.definitions import EXPERIMENTS
+from uhs_gym.experiments.runner import read_table
+from uhs_gym.metrics import chi2_band, monte_carlo_summary
+
+
+def _fmt(mean: float, half: float, digits: int = 3) -> str:
+    if not math.isfinite(mean):
+        return "—"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}" if math.isfinite(half) else f"{mean:.{digits}f}"
+
+
+def _traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
+    by_label: dict[str, list[np.ndarray]] = defaultdict(list)
+    for r in rows:
+        f = out / "runs" / f"{r['key']}.npz"
+        if r.get("status") == "ok" and f.exists():
+            with np.load(f) as d:
+                if key in d.files:
+                    by_label[r["label"]].append(d[key])
+    return by_label
+
+
+def _figures(out: Path, name: str, rows, plt) -> list[str]:
+    figs = []
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    # RMSE per configuration, with 95 % intervals
+    fig, ax = plt.subplots(figsize=(max(4, 0.9 * len(labels) + 2), 3.2))
+    stats = [monte_carlo_summary(np.array([r["position_rmse"] for r in rows
+                                           if r["label"] == lab and r.get("status") == "ok"],
+                                          dtype=float)) for lab in labels]
+    ax.bar(range(len(labels)), [s[0] for s in stats],
+           yerr=[0 if not math.isfinite(s[1]) else s[1] for s in stats], capsize=3)
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("position RMSE [m]")
+    ax.set_title(name)
+    fig.tight_layout()
+    figs.append(f"{name}_rmse.png")
+    fig.savefig(out / figs[-1], dpi=100)
+    plt.close(fig)
+    # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
+    err = _traces(out, rows, "position_error")
+    nees = _traces(out, rows, "nees")
+    times = _traces(out, rows, "time")
+    if err:
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5), sharex=True)
+        for lab, series in err.items():
+            n = min(len(s) for s in series)
+            t = times[lab][0][:n]
+            a1.plot(t, np.mean([s[:n] for s in series], axis=0), lw=1, label=lab)
+            ns = nees.get(lab)
+            if ns:
+                m = np.mean([s[:n] for s in ns], axis=0)
+                a2.plot(t[8:], np.clip(m[8:], 0, 50), lw=1, label=lab)
+        runs = max(len(v) for v in nees.values()) if nees else 1
+        lo, hi = chi2_band(3, runs)
+        a2.axhline(lo, color="k", ls="--", lw=0.8)
+        a2.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
+        a1.set_ylabel("position error [m]")
+        a2.set_ylabel("pose NEES (3 dof)")
+        a2.set_xlabel("time [s]")
+        a1.legend(fontsize=7, ncol=2)
+        a2.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        figs.append(f"{name}_time.png")
+        fig.savefig(out / figs[-1], dpi=100)
+        plt.close(fig)
+    if name == "particle_sweep":
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.2))
+        for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
+            sub = [r for r in rows if r["filter"] == f and r.get("status") == "ok"]
+            ns = sorted({int(r["n_particles"]) for r in sub})
+            if not ns:
+                continue
+            a1.plot(ns, [np.mean([r["position_rmse"] for r in sub if r["n_particles"] == n])
+                         for n in ns], marker="o", label=f)
+            a2.plot(ns, [np.mean([r["ms_per_step"] for r in sub if r["n_particles"] == n])
+                         for n in ns], marker="o", label=f)
+        for a, y in ((a1, "position RMSE [m]"), (a2, "ms per step")):
+            a.set_xscale("log")
+            a.set_xlabel("particles")
+            a.set_ylabel(y)
+            a.legend(fontsize=7)
+        fig.tight_layout()
+        figs.append(f"{name}_particles.png")
+        fig.savefig(out / figs[-1], dpi=100)
+        plt.close(fig)
+    return figs
+
+
+def write_report(out: str | Path) -> Path:
+    """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
+    out = Path(out)
+    rows = read_table(out)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        plt = None
+    import numpy
+    import scipy
+
+    lines = ["# uhs-gym: reproducing the thesis' Chapter 5", "",
+             f"Machine: {platform.platform()}, {os.cpu_count()} CPUs; Python "
+             f"{platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}.",
+             "Each number is a Monte Carlo mean ± the half-width of its 95 % confidence "
+             "interval over the runs (seeds) of that configuration.", ""]
+    verdicts = []
+    for name in dict.fromkeys(r["experiment"] for r in rows):
+        exp = EXPERIMENTS.get(name)
+        sub = [r for r in rows if r["experiment"] == name]
+        head = f"## {name}" + (f" (thesis §{exp.section}): {exp.description}" if exp else "")
+        lines += [head, "", "| configuration | runs | failed | position RMSE [m] | final error [m] "
+                  "| mean NEES | map RMSE [m] | ms/step |", "|---|---|---|---|---|---|---|---|"]
+        for lab in dict.fromkeys(r["label"] for r in sub):
+            rr = [r for r in sub if r["label"] == lab]
+            ok = [r for r in rr if r.get("status") == "ok"]
+
+            def col(k, rows_=ok):
+                return monte_carlo_summary(np.array([r.get(k) if r.get(k) is not None
+                                                     else np.nan for r in rows_], dtype=float))
+
+            lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
+                         f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
+                         f"| {_fmt(*col('mean_nees'), 2)} | {_fmt(*col('map_rmse'))} | "
+                         f"{_fmt(*col('ms_per_step'), 2)} |")
+        errors = [r for r in sub if r.get("status") == "error"]
+        if errors:
+            lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]
+        if plt is not None and any(r.get("status") == "ok" for r in sub):
+            lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt)]
+        if exp:
+            lines += ["", "| thesis claim | measured | verdict |", "|---|---|---|"]
+            for claim in exp.claims:
+                try:
+                    measured, verdict = claim.judge(sub)
+                except Exception as exc:  # missing configurations in a partial run
+                    measured, verdict = f"not judged ({type(exc).__name__}: {exc})", "—"
+                lines.append(f"| {claim.text} | {measured} | **{verdict}** |")
+                verdicts.append((name, claim.text, verdict))
+        lines.append("")
+    lines += ["## Summary of claims", ""] + [f"* {n}: {t} — **{v}**" for n, t, v in verdicts]
+    path = out / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

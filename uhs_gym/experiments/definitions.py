@@ -76,7 +76,8 @@ def _gauss_specs(runs, scale):
     entries = []
     for f in ("ekf", "ukf"):
         for noise in ("gaussian", "mixture"):
-            env = {} if noise == "gaussian" else {"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R}
+            env = {} if noise == "gaussian" else {"motion_noise": MIXTURE,
+                                                  "sensor_noise": MIXTURE_R}
             entries.append((f"{f}/{noise}", dict(scenario="loop", filter=f, env_kwargs=env,
                                                  max_steps=_steps(scale, None, 600),
                                                  params={"noise": noise})))

@@ -20,9 +20,15 @@ def _filter_classes() -> dict[str, type]:
     classes = {"ekf": filters.EKFSLAM, "ukf": filters.UKFSLAM}
     for name, cls_name in (("fastslam1", "FastSLAM1"), ("fastslam2", "FastSLAM2"),
                            ("hybrid", "HybridSLAM"), ("uhs", "UnscentedHybridSLAM"),
-                           ("isam2", "ISAM2SLAM")):
+                           ):
         if hasattr(filters, cls_name):
             classes[name] = getattr(filters, cls_name)
+    try:  # the smoother needs the optional gtsam package
+        from filters.smoothing import ISAM2SLAM
+
+        classes["isam2"] = ISAM2SLAM
+    except ImportError:
+        pass
     return classes
 
 
@@ -52,7 +58,8 @@ def make_filter(name: str, env, **options: Any):
     options.setdefault("sensor_noise_cov", r)
     options.setdefault("vehicle", env.unwrapped.vehicle)
     cls = classes[name]
-    options.setdefault("max_range", env.unwrapped.sensor.max_range)
+    if name != "isam2":
+        options.setdefault("max_range", env.unwrapped.sensor.max_range)
     if name.startswith("fastslam") or name in ("hybrid", "uhs"):
         options.setdefault("fov_deg", env.unwrapped.sensor.fov_deg)
     if options.get("association", "known") == "known" and not env.unwrapped.expose_ids:

@@ -7,12 +7,24 @@ import numpy as np
 import pytest
 
 from filters import EKFSLAM, UKFSLAM
-from uhs_gym.datasets import load_acfr_car_park, load_table, replay_acfr
+from uhs_gym.datasets import (
+    load_acfr_car_park,
+    load_table,
+    load_utias,
+    load_victoria_park,
+    replay,
+    replay_acfr,
+)
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ACFR = DATA / "acfr_car_park"
+VP = DATA / "victoria_park"
+UTIAS = DATA / "utias_mrclam"
 needs_acfr = pytest.mark.skipif(not ACFR.is_dir(),
                                 reason=f"dataset directory {ACFR} not present")
+needs_vp = pytest.mark.skipif(not VP.is_dir(), reason=f"dataset directory {VP} not present")
+needs_utias = pytest.mark.skipif(not UTIAS.is_dir(),
+                                 reason=f"dataset directory {UTIAS} not present")
 
 Q = np.diag([0.3**2, math.radians(2.0) ** 2])
 R = np.diag([0.1**2, math.radians(1.0) ** 2])
@@ -21,9 +33,9 @@ R = np.diag([0.1**2, math.radians(1.0) ** 2])
 @needs_acfr
 def test_acfr_loader_row_counts():
     d = load_acfr_car_park(ACFR)
-    assert d.odometry.shape == (5001, 3) and d.gps.shape == (626, 3)
-    assert d.beacons.shape == (15, 2) and d.scan_times.shape == (586,)
-    assert d.detections.shape == (892, 5) and d.gt_pose.shape == (626, 4)
+    assert d.odometry.shape == (5001, 3) and d.reference.shape == (626, 3)
+    assert d.landmarks.shape == (15, 2) and d.scan_times.shape == (586,)
+    assert d.detections.shape == (892, 5) and d.extras["gt_pose"].shape == (626, 4)
     assert d.start_pose[2] == pytest.approx(-2.2, abs=0.01)  # about -126 deg
 
 
@@ -62,7 +74,7 @@ def test_ukf_slam_on_acfr_known_association_beats_dead_reckoning():
     ukf = replay_acfr(d, UKFSLAM(vehicle=d.vehicle, motion_noise_cov=Q, sensor_noise_cov=R))
     assert ukf.position_rmse < 1.0
     assert ukf.position_rmse < 0.3 * dr.position_rmse
-    assert ukf.beacons_mapped == 15 and ukf.beacon_rmse < 1.0
+    assert ukf.landmarks_mapped == 15 and ukf.landmark_rmse < 1.0
 
 
 @needs_acfr
@@ -73,4 +85,38 @@ def test_ekf_slam_on_acfr_unknown_association_with_jcbb():
     res = replay_acfr(d, EKFSLAM(vehicle=d.vehicle, motion_noise_cov=Q, sensor_noise_cov=R,
                                  association="jcbb", max_range=30.0), association="unknown")
     assert res.position_rmse < 1.0
-    assert 15 <= res.beacons_mapped <= 30 and res.beacon_rmse < 1.0
+    assert 15 <= res.landmarks_mapped <= 30 and res.landmark_rmse < 1.0
+
+
+@needs_vp
+def test_victoria_park_loader_and_short_replay():
+    d = load_victoria_park(VP)
+    assert d.odometry.shape == (61945, 3) and d.extras["gps_raw"].shape == (4466, 3)
+    assert d.scan_times.shape == (7249,) and d.detections.shape == (52974, 5)
+    assert np.all(d.detections[:, 4] == -1)  # trees carry no ids
+    dr = replay(d, None, t_end=150.0)
+    q = np.diag([0.5**2, math.radians(3.0) ** 2])
+    r = np.diag([0.5**2, math.radians(2.0) ** 2])
+    ekf = replay(d, EKFSLAM(vehicle=d.vehicle, motion_noise_cov=q, sensor_noise_cov=r,
+                            association="nn", max_range=30.0), association="unknown",
+                 t_end=150.0)
+    assert ekf.position_rmse < 0.2 * dr.position_rmse and ekf.landmarks_mapped > 20
+
+
+@needs_utias
+def test_utias_loader_row_counts_and_unicycle_replay():
+    d7 = load_utias(UTIAS / "MRCLAM_Dataset7", robot=1)
+    assert d7.extras["groundtruth"].shape == (58389, 4) and d7.odometry.shape == (58598, 3)
+    assert d7.detections.shape == (2578, 5)  # landmark measurements only
+    assert set(np.unique(d7.detections[:, 4]).astype(int)) <= set(range(6, 21))
+    d6 = load_utias(UTIAS / "MRCLAM_Dataset6", robot=3)
+    assert d6.odometry.shape == (61158, 3) and d6.detections.shape == (4348, 5)
+    assert d7.vehicle.model == "unicycle"
+    dr = replay(d7, None)
+    q = np.diag([0.05**2, 0.1**2])
+    r = np.diag([0.15**2, 0.1**2])
+    ekf = replay(d7, EKFSLAM(vehicle=d7.vehicle, motion_noise_cov=q, sensor_noise_cov=r))
+    # measured: EKF-SLAM 2.3 m against Vicon, dead reckoning 4.1 m over 900 s
+    assert ekf.position_rmse < 0.7 * dr.position_rmse and ekf.landmarks_mapped == 15
+    with pytest.raises(ValueError, match="robot"):
+        load_utias(UTIAS / "MRCLAM_Dataset7", robot=9)

@@ -186,3 +186,19 @@ def test_noise_validation():
         StudentT([0.1, 0.1], dof=0)
     with pytest.raises(ValueError, match="exp_scale"):
         Mixture([0.1, 0.1], exp_scale=[1.0, 2.0, 3.0])
+
+
+@settings(max_examples=100, deadline=None)
+@given(coord, coord, heading, st.floats(0.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.001, 0.5))
+def test_unicycle_model_and_jacobians(x, y, phi, v, w, dt):
+    veh = VehicleParams.unicycle()
+    pose, u = np.array([x, y, phi]), np.array([v, w])
+    out = motion(pose, u, dt, veh)
+    np.testing.assert_allclose(out[:2], [x + dt * v * math.cos(phi), y + dt * v * math.sin(phi)])
+    assert abs(wrap_angle(out[2] - (phi + dt * w))) < 1e-12
+    fx, fu = motion_jacobians(pose, u, dt, veh)
+    np.testing.assert_allclose(fx, num_jac(lambda p: motion(p, u, dt, veh), pose,
+                                           angle_rows=(2,)), atol=1e-6)
+    np.testing.assert_allclose(fu, num_jac(lambda q: motion(pose, q, dt, veh), u,
+                                           angle_rows=(2,)), atol=1e-6)
+    np.testing.assert_allclose(motion_scalar(x, y, phi, v, w, dt, veh), out, atol=1e-9)

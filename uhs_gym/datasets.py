@@ -8,7 +8,7 @@ acfr_car_park``). Malformed input raises ``ValueError`` naming the file and the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -52,100 +52,174 @@ def _check_increasing(path: Path, t: np.ndarray) -> None:
 
 
 @dataclass(frozen=True)
-class ACFRCarPark:
-    """The ACFR car-park set (Nebot): utility car, 15 surveyed beacons, kinematic GPS.
+class RecordedRun:
+    """A recorded run in one layout, whatever the dataset.
 
-    Attributes (see the dataset's SOURCE.md): ``odometry`` (T, 3) ``time, v_e, steer``;
-    ``gps`` (G, 3) ``time, x, y`` of the laser point; ``beacons`` (15, 2); ``scan_times``
-    (S,); ``detections`` (D, 5) ``scan, time, range, bearing, gt_beacon_id``;
-    ``gt_pose`` (G, 4) ``time, x_laser, y_laser, heading``.
+    Attributes:
+        name: dataset label.
+        odometry: ``(T, 3)`` ``time [s], u_0, u_1`` — ``(v_e, steer)`` for the car,
+            ``(v, omega)`` for a unicycle robot; held between samples.
+        scan_times: ``(S,)`` [s].
+        detections: ``(D, 5)`` ``scan index, time, range [m], bearing [rad], id`` (id -1
+            when the dataset has no correspondence for it).
+        reference: ``(G, 3)`` ``time, x, y`` of the reference track (GPS, Vicon) [s, m].
+        start_pose: ``(3,)`` initial pose in the reference frame.
+        vehicle: the motion model to replay with.
+        landmarks: ``(L, 2)`` surveyed landmarks (or ``None``), ids ``landmark_ids``.
+        extras: dataset-specific arrays.
     """
 
+    name: str
     odometry: np.ndarray
-    gps: np.ndarray
-    beacons: np.ndarray
     scan_times: np.ndarray
     detections: np.ndarray
-    gt_pose: np.ndarray
-    vehicle: VehicleParams = VehicleParams.acfr()
+    reference: np.ndarray
+    start_pose: np.ndarray
+    vehicle: VehicleParams
+    landmarks: np.ndarray | None = None
+    landmark_ids: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
 
-    @property
-    def start_pose(self) -> np.ndarray:
-        return self.gt_pose[0, 1:4].copy()
 
-
-def load_acfr_car_park(directory: str | Path) -> ACFRCarPark:
-    """Load and validate ``acfr_car_park`` from its directory."""
-    d = Path(directory)
+def _car_files(d: Path, det_name: str, det_cols: int):
     odo = load_table(d / "odometry.txt", 3)
-    gps = load_table(d / "gps.txt", 3)
-    beacons = load_table(d / "beacons_groundtruth.txt", 3)
     scans = load_table(d / "laser_scans.txt", 3)
-    det = load_table(d / "beacon_detections.txt", 9)
-    gt = load_table(d / "groundtruth_pose_derived.txt", 8)
-    for name, t in (("odometry.txt", odo[:, 0]), ("gps.txt", gps[:, 0]),
-                    ("laser_scans.txt", scans[:, 1]), ("beacon_detections.txt", det[:, 1])):
+    det = load_table(d / det_name, det_cols)
+    for name, t in (("odometry.txt", odo[:, 0]), ("laser_scans.txt", scans[:, 1]),
+                    (det_name, det[:, 1])):
         _check_increasing(d / name, t)
-    n_scans = scans.shape[0]
-    if np.any(det[:, 0] < 0) or np.any(det[:, 0] >= n_scans):
-        raise ValueError(f"{d / 'beacon_detections.txt'}: scan_index outside 0..{n_scans - 1}")
-    return ACFRCarPark(
-        odometry=odo, gps=gps, beacons=beacons[np.argsort(beacons[:, 0]), 1:3],
-        scan_times=scans[:, 1], detections=det[:, [0, 1, 2, 4, 7]], gt_pose=gt[:, :4])
+    if np.any(det[:, 0] < 0) or np.any(det[:, 0] >= scans.shape[0]):
+        raise ValueError(f"{d / det_name}: scan_index outside 0..{scans.shape[0] - 1}")
+    return odo, scans, det
+
+
+def load_acfr_car_park(directory: str | Path) -> RecordedRun:
+    """ACFR car park (Nebot): utility car, 15 surveyed beacons, kinematic GPS of the laser
+    point; ids are the GPS-derived beacon associations (for known-association runs)."""
+    d = Path(directory)
+    odo, scans, det = _car_files(d, "beacon_detections.txt", 9)
+    gps = load_table(d / "gps.txt", 3)
+    _check_increasing(d / "gps.txt", gps[:, 0])
+    beacons = load_table(d / "beacons_groundtruth.txt", 3)
+    gt = load_table(d / "groundtruth_pose_derived.txt", 8)
+    order = np.argsort(beacons[:, 0])
+    return RecordedRun(
+        name="acfr_car_park", odometry=odo, scan_times=scans[:, 1],
+        detections=det[:, [0, 1, 2, 4, 7]], reference=gps, start_pose=gt[0, 1:4].copy(),
+        vehicle=VehicleParams.acfr(), landmarks=beacons[order, 1:3],
+        landmark_ids=beacons[order, 0].astype(np.int64),
+        extras={"gt_pose": gt[:, :4], "start_time": float(gt[0, 0])})
+
+
+def load_victoria_park(directory: str | Path, max_gps_speed: float = 15.0) -> RecordedRun:
+    """Victoria Park (Guivant & Nebot): trees without ids, GPS with dropouts. GPS fixes
+    implying a jump faster than ``max_gps_speed`` [m/s] are dropped from the reference.
+    The start pose is the first GPS fix with heading 35.5 deg (SOURCE.md)."""
+    d = Path(directory)
+    odo, scans, det = _car_files(d, "tree_detections.txt", 6)
+    gps = load_table(d / "gps.txt", 3)
+    _check_increasing(d / "gps.txt", gps[:, 0])
+    keep = [0]
+    for i in range(1, len(gps)):
+        j = keep[-1]
+        dt = max(gps[i, 0] - gps[j, 0], 1e-3)
+        if math.hypot(*(gps[i, 1:] - gps[j, 1:])) / dt <= max_gps_speed:
+            keep.append(i)
+    det5 = np.column_stack([det[:, 0], det[:, 1], det[:, 2], det[:, 4], -np.ones(len(det))])
+    return RecordedRun(
+        name="victoria_park", odometry=odo, scan_times=scans[:, 1], detections=det5,
+        reference=gps[keep], start_pose=np.array([gps[0, 1], gps[0, 2], math.radians(35.5)]),
+        vehicle=VehicleParams.acfr(),
+        extras={"gps_raw": gps, "start_time": float(odo[0, 0]), "diameters": det[:, 5]})
+
+
+def load_utias(directory: str | Path, robot: int = 1) -> RecordedRun:
+    """UTIAS MRCLAM (Leung et al.): a differential-drive robot, camera range/bearing to 15
+    landmarks (barcodes mapped to subject ids 6-20; other robots and misreads dropped),
+    Vicon ground truth. Times start at the first ground-truth stamp."""
+    d = Path(directory)
+    if robot not in range(1, 6):
+        raise ValueError(f"robot must be in 1..5, got {robot!r}")
+    bc = load_table(d / "Barcodes.dat", 2)
+    lm = load_table(d / "Landmark_Groundtruth.dat", 5)
+    gt = load_table(d / f"Robot{robot}_Groundtruth.dat", 4)
+    odo = load_table(d / f"Robot{robot}_Odometry.dat", 3)
+    ms = load_table(d / f"Robot{robot}_Measurement.dat", 4)
+    for name, t in ((f"Robot{robot}_Groundtruth.dat", gt[:, 0]),
+                    (f"Robot{robot}_Odometry.dat", odo[:, 0]),
+                    (f"Robot{robot}_Measurement.dat", ms[:, 0])):
+        _check_increasing(d / name, t)
+    t0 = gt[0, 0]
+    for arr in (gt, odo, ms):
+        arr[:, 0] -= t0
+    b2s = {int(b): int(s) for s, b in bc}
+    sid = np.array([b2s.get(int(b), -1) for b in ms[:, 1]])
+    ms, sid = ms[sid >= 6], sid[sid >= 6]
+    times, scan = np.unique(ms[:, 0], return_inverse=True)
+    det = np.column_stack([scan, ms[:, 0], ms[:, 2], ms[:, 3], sid])
+    t_start = odo[0, 0]
+    start = np.array([np.interp(t_start, gt[:, 0], gt[:, 1]), np.interp(t_start, gt[:, 0],
+                                                                        gt[:, 2]),
+                      gt[np.searchsorted(gt[:, 0], t_start).clip(0, len(gt) - 1), 3]])
+    return RecordedRun(
+        name=f"utias_{d.name}_robot{robot}", odometry=odo, scan_times=times, detections=det,
+        reference=gt[:, :3], start_pose=start, vehicle=VehicleParams.unicycle(),
+        landmarks=lm[:, 1:3], landmark_ids=lm[:, 0].astype(np.int64),
+        extras={"groundtruth": gt, "start_time": float(t_start)})
 
 
 @dataclass
 class ReplayResult:
-    """Estimated laser-point positions at the GPS times and the errors."""
+    """Estimated positions at the reference times and the errors."""
 
     times: np.ndarray
     est_xy: np.ndarray
-    gps_xy: np.ndarray
+    ref_xy: np.ndarray
     position_rmse: float
-    beacon_rmse: float
-    beacons_mapped: int
+    landmark_rmse: float
+    landmarks_mapped: int
     nis_per_dof: float
 
 
-def replay_acfr(data: ACFRCarPark, filt=None, association: str = "known",
-                update: bool = True) -> ReplayResult:
-    """Replay the recorded run through ``filt`` (``None`` or ``update=False``: dead
-    reckoning with the car model). Odometry drives ``predict`` with a zero-order hold;
-    each laser scan's detections drive ``update`` (with the GPS-derived beacon ids under
-    ``association="known"``; detections without an id are ignored then). Positions are
-    interpolated to the GPS times from the start on."""
+def replay(run: RecordedRun, filt=None, association: str = "known", update: bool = True,
+           t_end: float | None = None) -> ReplayResult:
+    """Replay a recorded run through ``filt`` (``None`` or ``update=False``: dead
+    reckoning with the run's motion model). Odometry drives ``predict`` with a zero-order
+    hold; each scan's detections drive ``update`` (with the dataset's ids under
+    ``association="known"``, detections without an id ignored). Positions are
+    interpolated to the reference times from the start on (until ``t_end``)."""
     if association not in ("known", "unknown"):
         raise ValueError(f"association must be 'known' or 'unknown', got {association!r}")
-    odo, veh = data.odometry, data.vehicle
-    t0 = data.gt_pose[0, 0]
+    odo, veh = run.odometry, run.vehicle
+    t0 = run.extras.get("start_time", float(odo[0, 0]))
+    t_end = float(odo[-1, 0]) if t_end is None else float(t_end)
     start = int(np.searchsorted(odo[:, 0], t0))
-    pose = data.start_pose
+    pose = run.start_pose.copy()
     if filt is not None:
         filt.reset(pose, seed=0)
-    det = data.detections
+    det = run.detections
     scan_of = det[:, 0].astype(int)
-    scan_idx = 0
-    n_scans = len(data.scan_times)
+    bounds = np.searchsorted(scan_of, np.arange(len(run.scan_times) + 1))
+    scan_idx = int(np.searchsorted(run.scan_times, t0))
     times, xy = [t0], [pose[:2].copy()]
     t_prev = t0
     u = odo[max(start - 1, 0), 1:3]
     nis_sum, nis_dof = 0.0, 0
     for k in range(start, len(odo)):
         t = odo[k, 0]
-        # scans that happened before this odometry sample
-        while scan_idx < n_scans and data.scan_times[scan_idx] <= t:
-            ts = data.scan_times[scan_idx]
+        if t > t_end:
+            break
+        while scan_idx < len(run.scan_times) and run.scan_times[scan_idx] <= t:
+            ts = run.scan_times[scan_idx]
             if ts > t_prev:
                 pose = _advance(filt, pose, u, ts - t_prev, veh)
                 t_prev = ts
             if filt is not None and update:
-                rows = det[scan_of == scan_idx]
-                z = rows[:, 2:4]
-                ids = rows[:, 4].astype(int)
+                rows = det[bounds[scan_idx]: bounds[scan_idx + 1]]
+                z, ids = rows[:, 2:4], rows[:, 4].astype(int)
                 if association == "known":
                     keep = ids >= 0
-                    z, ids = z[keep], ids[keep]
-                    filt.update(z, ids)
+                    filt.update(z[keep], ids[keep])
                 else:
                     filt.update(z, None)
                 innov = getattr(filt, "last_innovation", None)
@@ -161,28 +235,38 @@ def replay_acfr(data: ACFRCarPark, filt=None, association: str = "known",
         times.append(t)
         xy.append(pose[:2].copy())
     times, xy = np.array(times), np.array(xy)
-    g = data.gps[data.gps[:, 0] >= t0]
-    g = g[g[:, 0] <= times[-1]]
-    est = np.stack([np.interp(g[:, 0], times, xy[:, 0]), np.interp(g[:, 0], times, xy[:, 1])], 1)
-    err = np.hypot(*(est - g[:, 1:3]).T)
-    beacon_rmse, mapped = math.nan, 0
+    ref = run.reference[(run.reference[:, 0] >= t0) & (run.reference[:, 0] <= times[-1])]
+    est = np.stack([np.interp(ref[:, 0], times, xy[:, 0]),
+                    np.interp(ref[:, 0], times, xy[:, 1])], axis=1)
+    err = np.hypot(*(est - ref[:, 1:3]).T)
+    lm_rmse, mapped = math.nan, 0
     if filt is not None and update:
         b = filt.belief()
-        if association == "known":
-            ok = (b.landmark_ids >= 0) & (b.landmark_ids < len(data.beacons))
-            e = b.landmark_means[ok] - data.beacons[b.landmark_ids[ok]]
-        else:
-            from scipy.optimize import linear_sum_assignment
-
-            dist = np.hypot(*(b.landmark_means[:, None] - data.beacons[None]).transpose(2, 0, 1))
-            r, c = linear_sum_assignment(dist)
-            e = b.landmark_means[r] - data.beacons[c]
         mapped = int(b.n_landmarks)
-        beacon_rmse = float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
-    return ReplayResult(times=g[:, 0], est_xy=est, gps_xy=g[:, 1:3],
-                        position_rmse=float(np.sqrt(np.mean(err**2))), beacon_rmse=beacon_rmse,
-                        beacons_mapped=mapped,
+        if run.landmarks is not None and mapped:
+            if association == "known":
+                index = {int(i): n for n, i in enumerate(run.landmark_ids.tolist())}
+                pairs = [(m, index[int(i)]) for m, i in enumerate(b.landmark_ids.tolist())
+                         if int(i) in index]
+                e = np.array([b.landmark_means[m] - run.landmarks[n] for m, n in pairs])
+            else:
+                from scipy.optimize import linear_sum_assignment
+
+                dist = np.hypot(*(b.landmark_means[:, None] - run.landmarks[None]).transpose(
+                    2, 0, 1))
+                r, c = linear_sum_assignment(dist)
+                e = b.landmark_means[r] - run.landmarks[c]
+            lm_rmse = float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
+    return ReplayResult(times=ref[:, 0], est_xy=est, ref_xy=ref[:, 1:3],
+                        position_rmse=float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
+                        landmark_rmse=lm_rmse, landmarks_mapped=mapped,
                         nis_per_dof=nis_sum / nis_dof if nis_dof else math.nan)
+
+
+def replay_acfr(data: RecordedRun, filt=None, association: str = "known",
+                update: bool = True) -> ReplayResult:
+    """:func:`replay` (kept for the ACFR examples)."""
+    return replay(data, filt, association, update)
 
 
 def _advance(filt, pose, u, dt, veh):

@@ -156,6 +156,9 @@ class CarLikeSLAMEnv(gym.Env):
             vehicle = VehicleParams()
         elif not isinstance(vehicle, VehicleParams):
             raise ValueError(f"vehicle must be a VehicleParams, got {vehicle!r}")
+        elif vehicle.model != "carlike":
+            raise ValueError(f"vehicle.model must be 'carlike' for CarLikeSLAM-v0, got "
+                             f"{vehicle.model!r} (the unicycle model is for replaying data)")
         self.vehicle = vehicle
         if max_steps is not None:
             check_int("max_steps", max_steps, minimum=1)

@@ -29,8 +29,12 @@ class VehicleParams:
         max_steer_rate: steering-rate limit [rad/s].
         max_speed: top encoder speed [m/s]; speeds are in ``[0, max_speed]``.
         max_accel: acceleration limit used by the ``"accel"`` action mode [m/s^2].
+        model: ``"carlike"`` (the model above; ``u = (v_e, alpha)``) or ``"unicycle"``
+            (differential drive, ``u = (v [m/s], omega [rad/s])``: ``x' = x + v dt cos phi``,
+            ``y' = y + v dt sin phi``, ``phi' = phi + omega dt``; geometry fields unused).
 
-    The defaults are the thesis' simulated car; :meth:`acfr` is the Victoria Park car.
+    The defaults are the thesis' simulated car; :meth:`acfr` is the Victoria Park car and
+    :meth:`unicycle` a differential-drive robot (UTIAS MRCLAM).
     """
 
     wheelbase: float = 3.0
@@ -41,8 +45,11 @@ class VehicleParams:
     max_steer_rate: float = math.radians(20.0)
     max_speed: float = 5.0
     max_accel: float = 2.0
+    model: str = "carlike"
 
     def __post_init__(self) -> None:
+        if self.model not in ("carlike", "unicycle"):
+            raise ValueError(f"model must be one of ['carlike', 'unicycle'], got {self.model!r}")
         check_positive("wheelbase", self.wheelbase)
         check_range("laser_forward", self.laser_forward, -100.0, 100.0)
         check_range("laser_lateral", self.laser_lateral, -100.0, 100.0)
@@ -60,6 +67,11 @@ class VehicleParams:
                 f"wheelbase={self.wheelbase!r} makes 1 - tan(max_steer) H / L = {1 - worst:.3f}; "
                 "it must stay above 0.05"
             )
+
+    @classmethod
+    def unicycle(cls, **overrides) -> VehicleParams:
+        """A differential-drive robot: controls are (forward speed, turn rate)."""
+        return cls(model="unicycle", **overrides)
 
     @classmethod
     def acfr(cls, **overrides) -> VehicleParams:
@@ -82,6 +94,8 @@ def motion(pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams) -
     """
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
+    if vehicle.model == "unicycle":
+        return _unicycle(pose, u, dt)
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     phi = pose[..., 2]
     tan_a = np.tan(u[..., 1])
@@ -102,6 +116,8 @@ def motion_jacobians(
     w.r.t. the control ``(v_e, alpha)``."""
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
+    if vehicle.model == "unicycle":
+        return _unicycle_jacobians(pose, u, dt)
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     h_over_l = vehicle.encoder_offset / L
     phi = pose[..., 2]
@@ -134,6 +150,9 @@ def motion_scalar(
     x: float, y: float, phi: float, v_e: float, alpha: float, dt: float, vehicle: VehicleParams
 ) -> tuple[float, float, float]:
     """:func:`motion` for one pose with plain ``math`` (the simulator's hot path)."""
+    if vehicle.model == "unicycle":
+        return (x + dt * v_e * math.cos(phi), y + dt * v_e * math.sin(phi),
+                wrap_angle(phi + dt * alpha))
     L = vehicle.wheelbase
     tan_a = math.tan(alpha)
     v = v_e / (1.0 - tan_a * vehicle.encoder_offset / L)
@@ -145,3 +164,27 @@ def motion_scalar(
         y + dt * (v * s + w * (a * c - b * s)),
         wrap_angle(phi + dt * w),
     )
+
+
+def _unicycle(pose: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    phi = pose[..., 2]
+    out = np.empty(np.broadcast_shapes(pose.shape, u.shape[:-1] + (3,)))
+    out[..., 0] = pose[..., 0] + dt * u[..., 0] * np.cos(phi)
+    out[..., 1] = pose[..., 1] + dt * u[..., 0] * np.sin(phi)
+    out[..., 2] = wrap_angle(phi + dt * u[..., 1])
+    return out
+
+
+def _unicycle_jacobians(pose: np.ndarray, u: np.ndarray, dt: float):
+    phi = pose[..., 2]
+    c, s = np.cos(phi), np.sin(phi)
+    shape = np.broadcast_shapes(pose.shape[:-1], u.shape[:-1])
+    fx = np.zeros(shape + (3, 3))
+    fx[..., 0, 0] = fx[..., 1, 1] = fx[..., 2, 2] = 1.0
+    fx[..., 0, 2] = -dt * u[..., 0] * s
+    fx[..., 1, 2] = dt * u[..., 0] * c
+    fu = np.zeros(shape + (3, 2))
+    fu[..., 0, 0] = dt * c
+    fu[..., 1, 0] = dt * s
+    fu[..., 2, 1] = dt
+    return fx, fu

@@ -1,6 +1,7 @@
 """Experiment runner (determinism, cache, failures, parallel) and the report."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -49,12 +50,18 @@ def test_failed_run_is_recorded(tmp_path):
     assert cached["status"] == "error"
 
 
-def test_every_experiment_runs_small_and_reports(tmp_path):
-    for name in EXPERIMENTS:
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # data_dir ../shared/data
+    names = [n for n in EXPERIMENTS if not n.startswith("real_") or DATA.is_dir()]
+    for name in names:
         rows = run_experiment(name, runs=1, out=str(tmp_path), scale="small", progress=False)
         assert rows and all(r["status"] == "ok" for r in rows), name
     report = write_report(tmp_path).read_text()
-    for name, exp in EXPERIMENTS.items():
+    for name in names:
+        exp = EXPERIMENTS[name]
         assert f"## {name}" in report
         assert (tmp_path / f"{name}_rmse.png").exists()
         for claim in exp.claims:

@@ -8,6 +8,7 @@ particle counts for the test suite; ``"full"`` is the CLI default.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -175,11 +176,15 @@ def _judge_sweep(rows):
 
 def _loop_specs(runs, scale):
     n = _particles(scale, 200)
-    return _specs("loop_closing", runs, [
+    entries = [
         ("uhs/200", dict(scenario="loop", filter="uhs", n_particles=n,
                          max_steps=_steps(scale, None, 600))),
         ("ukf", dict(scenario="loop", filter="ukf", max_steps=_steps(scale, None, 600))),
-    ])
+    ]
+    if importlib.util.find_spec("gtsam") is not None:  # the smoothing yardstick
+        entries.append(("isam2", dict(scenario="loop", filter="isam2",
+                                      max_steps=_steps(scale, None, 600))))
+    return _specs("loop_closing", runs, entries)
 
 
 def _judge_loop(rows):
@@ -248,6 +253,58 @@ def _judge_double(rows):
     return f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m", _verdict(u <= f)
 
 
+# ------------------------------------------------------------------------------ real data
+
+ACFR_Q = [[0.3**2, 0.0], [0.0, math.radians(2.0) ** 2]]
+ACFR_R = [[0.1**2, 0.0], [0.0, math.radians(1.0) ** 2]]
+VP_Q = [[0.5**2, 0.0], [0.0, math.radians(3.0) ** 2]]
+VP_R = [[0.5**2, 0.0], [0.0, math.radians(2.0) ** 2]]
+UNKNOWN = {"ekf": "jcbb", "ukf": "jcbb", "fastslam1": "ml", "fastslam2": "ml",
+           "hybrid": "nn", "uhs": "nn"}
+
+
+def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
+    entries = []
+    for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
+        for assoc in ("known", "unknown"):
+            opts = {"motion_noise_cov": ACFR_Q, "sensor_noise_cov": ACFR_R}
+            if assoc == "unknown":
+                opts["association"] = UNKNOWN[f]
+                opts["max_range"] = 30.0
+            entries.append((f"{f}/{assoc}", dict(
+                scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
+                n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
+                params={"association": assoc, "data_dir": data_dir,
+                        "t_end": 80.0 if scale == "small" else None})))
+    return _specs("real_acfr", 1, entries)
+
+
+def _judge_acfr(rows):
+    u = _mean(rows, "ukf/known", "position_rmse")
+    dr = _mean(rows, "ukf/known", "dead_reckoning_rmse")
+    return (f"UKF-SLAM {u:.3f} m RMSE against GPS, dead reckoning {dr:.3f} m",
+            _verdict(u < 1.0 and u < 0.5 * dr))
+
+
+def _real_vp_specs(runs, scale, data_dir="../shared/data"):
+    entries = []
+    for f in ("ekf", "ukf"):
+        entries.append((f"{f}/unknown", dict(
+            scenario="dataset:victoria_park", filter=f,
+            filter_options={"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R,
+                            "association": "nn", "max_range": 30.0},
+            params={"association": "unknown", "data_dir": data_dir,
+                    "t_end": 150.0 if scale == "small" else None})))
+    return _specs("real_victoria_park", 1, entries)
+
+
+def _judge_vp(rows):
+    e = _mean(rows, "ekf/unknown", "position_rmse")
+    dr = _mean(rows, "ekf/unknown", "dead_reckoning_rmse")
+    return (f"EKF-SLAM {e:.2f} m RMSE against GPS, dead reckoning {dr:.2f} m",
+            _verdict(e < 0.2 * dr))
+
+
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("gaussian_vs_nongaussian", "5.1.1",
                "EKF/UKF-SLAM under Gaussian vs exponential/Gaussian mixture noise",
@@ -274,4 +331,12 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                _dist_specs, (Claim("a random field is harder than a uniform one", _judge_dist),)),
     Experiment("double_loop", "5.4.2.2", "double loop, 3.5 m/s", _double_specs,
                (Claim("UHS handles a double loop at least as well as FastSLAM", _judge_double),)),
+    Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
+               "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
+               (Claim("SLAM on real car data stays within a metre of GPS, far below dead "
+                      "reckoning", _judge_acfr),)),
+    Experiment("real_victoria_park", "—", "Victoria Park, unknown association, RMSE against "
+               "GPS at GPS times (dropouts and jumps skipped) and NIS", _real_vp_specs,
+               (Claim("SLAM keeps the Victoria Park track far below dead reckoning",
+                      _judge_vp),)),
 )}

@@ -51,6 +51,8 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     fig.savefig(out / figs[-1], dpi=100)
     plt.close(fig)
     # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
+    if not any((out / "runs" / f"{r['key']}.npz").exists() for r in rows):
+        return figs
     err = _traces(out, rows, "position_error")
     nees = _traces(out, rows, "nees")
     times = _traces(out, rows, "time")
@@ -125,7 +127,11 @@ def write_report(out: str | Path) -> Path:
         sub = [r for r in rows if r["experiment"] == name]
         head = f"## {name}" + (f" (thesis §{exp.section}): {exp.description}" if exp else "")
         lines += [head, "", "| configuration | runs | failed | position RMSE [m] | final error [m] "
-                  "| mean NEES | map RMSE [m] | ms/step |", "|---|---|---|---|---|---|---|---|"]
+                  "| mean NEES | map RMSE [m] | ms/step | RMSE / smoother |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        smoother = [r["position_rmse"] for r in sub if str(r["filter"]) == "isam2"
+                    and r.get("status") == "ok"]
+        ref = float(np.mean(smoother)) if smoother else math.nan
         for lab in dict.fromkeys(r["label"] for r in sub):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
@@ -134,10 +140,12 @@ def write_report(out: str | Path) -> Path:
                 return monte_carlo_summary(np.array([r.get(k) if r.get(k) is not None
                                                      else np.nan for r in rows_], dtype=float))
 
+            ratio = col("position_rmse")[0] / ref if math.isfinite(ref) else math.nan
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
                          f"| {_fmt(*col('mean_nees'), 2)} | {_fmt(*col('map_rmse'))} | "
-                         f"{_fmt(*col('ms_per_step'), 2)} |")
+                         f"{_fmt(*col('ms_per_step'), 2)} | "
+                         f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
         errors = [r for r in sub if r.get("status") == "error"]
         if errors:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]

@@ -74,6 +74,8 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
     if cache is not None and cache.exists():
         return json.loads(cache.read_text())
     t0 = time.perf_counter()
+    if spec.scenario.startswith("dataset:"):
+        return _finish(row, _run_dataset(spec, row), cache, t0)
     try:
         env_kwargs = dict(spec.env_kwargs)
         for name in ("motion_noise", "sensor_noise"):
@@ -98,10 +100,54 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["traceback"] = traceback.format_exc(limit=5)
+    return _finish(row, row, cache, t0)
+
+
+def _finish(row, result, cache, t0):
+    row = dict(result)
     row["run_seconds"] = time.perf_counter() - t0
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps(row, default=float))
+    return row
+
+
+DATASET_LOADERS = {"acfr_car_park": "load_acfr_car_park", "victoria_park": "load_victoria_park"}
+
+
+def _run_dataset(spec: RunSpec, row: dict[str, Any]) -> dict[str, Any]:
+    """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``)."""
+    from uhs_gym import datasets
+    from uhs_gym.slam_env import _filter_classes
+
+    row = dict(row)
+    try:
+        name = spec.scenario.split(":", 1)[1]
+        if name not in DATASET_LOADERS:
+            raise ValueError(f"dataset must be one of {sorted(DATASET_LOADERS)}, got {name!r}")
+        data_dir = Path(spec.params.get("data_dir", "../shared/data")) / name
+        run = getattr(datasets, DATASET_LOADERS[name])(data_dir)
+        options = dict(spec.filter_options)
+        for key in ("motion_noise_cov", "sensor_noise_cov"):
+            if key in options:
+                options[key] = np.asarray(options[key], dtype=float)
+        if spec.n_particles is not None:
+            options["n_particles"] = spec.n_particles
+        cls = _filter_classes()[spec.filter]
+        filt = cls(vehicle=run.vehicle, **options)
+        t0 = time.perf_counter()
+        res = datasets.replay(run, filt, association=spec.params.get("association", "known"),
+                              t_end=spec.params.get("t_end"))
+        wall = time.perf_counter() - t0
+        dr = datasets.replay(run, None, t_end=spec.params.get("t_end"))
+        row.update(position_rmse=res.position_rmse, dead_reckoning_rmse=dr.position_rmse,
+                   map_rmse=res.landmark_rmse, mapped=res.landmarks_mapped,
+                   mean_nis_per_dof=res.nis_per_dof, wall_seconds=wall,
+                   ms_per_step=1e3 * wall / max(len(run.odometry), 1), status="ok")
+    except Exception as exc:
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=5)
     return row
 
 

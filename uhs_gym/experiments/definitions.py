@@ -58,7 +58,7 @@ def _specs(name, runs, entries) -> list[RunSpec]:
 
 
 def _steps(scale: str, full: int | None, small: int) -> int | None:
-    return min(small, 300) if scale == "small" else full
+    return min(small, 200) if scale == "small" else full
 
 
 def _particles(scale: str, n: int) -> int:
@@ -275,7 +275,7 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
                 scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
                 n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
                 params={"association": assoc, "data_dir": data_dir,
-                        "t_end": 80.0 if scale == "small" else None})))
+                        "t_end": 40.0 if scale == "small" else None})))
     return _specs("real_acfr", 1, entries)
 
 
@@ -294,7 +294,7 @@ def _real_vp_specs(runs, scale, data_dir="../shared/data"):
             filter_options={"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R,
                             "association": "nn", "max_range": 30.0},
             params={"association": "unknown", "data_dir": data_dir,
-                    "t_end": 150.0 if scale == "small" else None})))
+                    "t_end": 60.0 if scale == "small" else None})))
     return _specs("real_victoria_park", 1, entries)
 
 

@@ -20,7 +20,8 @@ from agents.evaluate import evaluate, run_policy
 from agents.rewards import ActiveSLAMReward, CoverageReward
 
 TASKS = ["CarLikeSLAM-Explore-v0", "CarLikeSLAM-LoopClose-v0"]
-FILTERS = [("ekf", {}), ("ukf", {}), ("fastslam2", {"n_particles": 10}),
+FILTERS = [("ekf", {}), ("ukf", {}), ("fastslam1", {"n_particles": 10}),
+           ("fastslam2", {"n_particles": 10}), ("hybrid", {"n_particles": 10}),
            ("uhs", {"n_particles": 10})]
 
 

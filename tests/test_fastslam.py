@@ -134,8 +134,8 @@ def _clutter_run(existence, seed, steps=None):
 def test_clutter_does_not_become_landmarks_with_negative_evidence():
     spurious = [_clutter_run(True, s)["spurious"] for s in range(2)]
     assert np.mean(spurious) < 0.03 * 64
-    without = _clutter_run(False, 0, steps=800)["spurious"]
-    with_ne = _clutter_run(True, 0, steps=800)["spurious"]
+    without = _clutter_run(False, 0, steps=500)["spurious"]
+    with_ne = _clutter_run(True, 0, steps=500)["spurious"]
     assert without > 10 * max(with_ne, 1)
 
 

@@ -279,11 +279,17 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
     return _specs("real_acfr", 1, entries)
 
 
-def _judge_acfr(rows):
-    u = _mean(rows, "ukf/known", "position_rmse")
-    dr = _mean(rows, "ukf/known", "dead_reckoning_rmse")
-    return (f"UKF-SLAM {u:.3f} m RMSE against GPS, dead reckoning {dr:.3f} m",
-            _verdict(u < 1.0 and u < 0.5 * dr))
+def _against_dead_reckoning(label: str, name: str, factor: float, limit: float = math.inf):
+    """Judge: ``label``'s RMSE against the reference is below ``limit`` and below
+    ``factor`` times dead reckoning's."""
+
+    def judge(rows):
+        e = _mean(rows, label, "position_rmse")
+        dr = _mean(rows, label, "dead_reckoning_rmse")
+        return (f"{name} {e:.3f} m RMSE against the reference, dead reckoning {dr:.3f} m",
+                _verdict(e < limit and e < factor * dr))
+
+    return judge
 
 
 def _real_vp_specs(runs, scale, data_dir="../shared/data"):
@@ -297,12 +303,6 @@ def _real_vp_specs(runs, scale, data_dir="../shared/data"):
                     "t_end": 60.0 if scale == "small" else None})))
     return _specs("real_victoria_park", 1, entries)
 
-
-def _judge_vp(rows):
-    e = _mean(rows, "ekf/unknown", "position_rmse")
-    dr = _mean(rows, "ekf/unknown", "dead_reckoning_rmse")
-    return (f"EKF-SLAM {e:.2f} m RMSE against GPS, dead reckoning {dr:.2f} m",
-            _verdict(e < 0.2 * dr))
 
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
@@ -334,9 +334,9 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
                (Claim("SLAM on real car data stays within a metre of GPS, far below dead "
-                      "reckoning", _judge_acfr),)),
+                      "reckoning", _against_dead_reckoning("ukf/known", "UKF-SLAM", 0.5, 1.0)),)),
     Experiment("real_victoria_park", "—", "Victoria Park, unknown association, RMSE against "
                "GPS at GPS times (dropouts and jumps skipped) and NIS", _real_vp_specs,
                (Claim("SLAM keeps the Victoria Park track far below dead reckoning",
-                      _judge_vp),)),
+                      _against_dead_reckoning("ekf/unknown", "EKF-SLAM", 0.2)),)),
 )}

@@ -275,8 +275,10 @@ class FastSLAM(SLAMFilter):
         slots = np.full(n, -1, dtype=np.int64)
         if c:
             lm = self.store.get_all(c)
-            ll = self._loglik_all(zi, lm)
-            ll[~lm["active"] | used[:, :c]] = -np.inf
+            # empty slots hold zeros: their (discarded) likelihood may divide by zero
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ll = self._loglik_all(zi, lm)
+            ll[~lm["active"] | used[:, :c] | ~np.isfinite(ll)] = -np.inf
             if self.max_range is not None:
                 pose = self._association_pose()
                 d = np.hypot(lm["means"][..., 0] - pose[:, None, 0],

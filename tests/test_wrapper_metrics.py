@@ -164,3 +164,9 @@ def test_run_episode_record_round_trip(tmp_path):
     assert rec2.summary["steps"] == 50
     with pytest.raises(ValueError, match="filter"):
         run_episode(gym.make("CarLikeSLAM-v0", scenario="clusters"))
+
+
+def test_nees_is_never_negative_and_inf_for_singular_covariance():
+    assert nees(np.array([1.0, 0.0]), np.diag([1.0, 0.0])) == math.inf
+    assert nees(np.array([1.0, 1.0]), np.array([[1.0, 1.0], [1.0, 1.0 - 1e-18]])) == math.inf
+    assert nees(np.array([0.3, -0.2, 0.1]), np.eye(3) * 0.01) == pytest.approx(14.0)

@@ -44,11 +44,14 @@ def orientation_error(est: np.ndarray, true: np.ndarray) -> np.ndarray:
 
 
 def nees(error: np.ndarray, cov: np.ndarray) -> float:
-    """Normalised estimation error squared ``e^T P^-1 e`` (``inf`` if P is singular)."""
+    """Normalised estimation error squared ``e^T P^-1 e``; ``inf`` when ``P`` is not
+    positive definite (a singular covariance claims certainty in some direction)."""
     try:
-        return float(error @ np.linalg.solve(cov, error))
+        chol = np.linalg.cholesky(0.5 * (cov + cov.T))
     except np.linalg.LinAlgError:
         return math.inf
+    v = np.linalg.solve(chol, error)
+    return float(v @ v)
 
 
 def pose_nees(est: np.ndarray, cov: np.ndarray, true: np.ndarray) -> float:

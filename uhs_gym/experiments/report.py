@@ -16,6 +16,13 @@ from uhs_gym.experiments.runner import read_table
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
 
 
+def _natural(label: str):
+    """Sort key: numbers inside labels compare as numbers (fastslam2/30 < /100)."""
+    import re
+
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(label))]
+
+
 def _fmt(mean: float, half: float, digits: int = 3) -> str:
     if not math.isfinite(mean):
         return "—"
@@ -35,7 +42,7 @@ def _traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
 
 def _figures(out: Path, name: str, rows, plt) -> list[str]:
     figs = []
-    labels = list(dict.fromkeys(r["label"] for r in rows))
+    labels = sorted(dict.fromkeys(r["label"] for r in rows), key=_natural)
     # RMSE per configuration, with 95 % intervals
     fig, ax = plt.subplots(figsize=(max(4, 0.9 * len(labels) + 2), 3.2))
     stats = [monte_carlo_summary(np.array([r["position_rmse"] for r in rows
@@ -132,7 +139,7 @@ def write_report(out: str | Path) -> Path:
         smoother = [r["position_rmse"] for r in sub if str(r["filter"]) == "isam2"
                     and r.get("status") == "ok"]
         ref = float(np.mean(smoother)) if smoother else math.nan
-        for lab in dict.fromkeys(r["label"] for r in sub):
+        for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
 

@@ -13,6 +13,7 @@ Input is validated here, once, before any state changes: a bad call raises a
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from abc import ABC, abstractmethod
@@ -211,10 +212,14 @@ class SLAMFilter(ABC):
         self._update(z, ids_arr)
         self.counters["updates"] += 1
 
-    def belief(self) -> Belief:
-        """The current :class:`Belief`."""
+    def belief(self, joint: bool = True) -> Belief:
+        """The current :class:`Belief`; ``joint=False`` skips copying the joint
+        covariance (``joint_cov=None``), an O(M^2) copy a per-step consumer may not need."""
         self._require_reset()
-        return self._belief()
+        b = self._belief()
+        if not joint and b.joint_cov is not None:
+            b = dataclasses.replace(b, joint_cov=None)
+        return b
 
     # ------------------------------------------------------------------ for subclasses
 

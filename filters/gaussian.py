@@ -298,13 +298,17 @@ class GaussianSLAM(SLAMFilter):
         covs[:, 1, 1] = P[cols + 1, cols + 1]
         return self.x[3:].reshape(m, 2).copy(), covs
 
-    def _belief(self) -> Belief:
+    def belief(self, joint: bool = True) -> Belief:
+        self._require_reset()
         means, covs = self.landmark_blocks()
         return Belief(
             pose_mean=self.x[:3].copy(), pose_cov=self.P[:3, :3].copy(),
             landmark_ids=self._ids.copy(), landmark_means=means, landmark_covs=covs,
-            joint_cov=self.P.copy(), counters=dict(self.counters),
+            joint_cov=self.P.copy() if joint else None, counters=dict(self.counters),
         )
+
+    def _belief(self) -> Belief:
+        return self.belief()
 
     def symmetry_error(self) -> float:
         """``max |P - P^T|`` — a diagnostic (round-off level, washed out every 64 updates)."""

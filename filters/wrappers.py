@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import gymnasium as gym
@@ -166,12 +165,11 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             self.filter.update(z, ids)
 
     def _finish(self, obs, info):
-        belief = self.filter.belief()
+        belief = self.filter.belief(joint=self.info_joint_cov)
         self._belief = belief
         self._path.append(belief.pose_mean[:2].copy())
         info = dict(info)
-        info["belief"] = belief if self.info_joint_cov or belief.joint_cov is None else \
-            dataclasses.replace(belief, joint_cov=None)
+        info["belief"] = belief
         fusion = getattr(self.filter, "last_fusion", None)
         if fusion is not None and fusion["index"] != self._fusion_index:
             # a hybrid filter fused a submap on this step

@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from agents.waypoint import WaypointController
+from agents.waypoint import WaypointController, steer_toward
 from filters.wrappers import find_slam_wrapper
-from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.sensor import observe_jacobians
 from uhs_gym.models.vehicle import motion
 
 
@@ -76,11 +76,7 @@ class _Steer:
 
     def toward(self, pose, goal) -> np.ndarray:
         veh = self.vehicle
-        max_delta = veh.max_steer_rate * self.dt
-        delta = wrap_angle(math.atan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2]
-                           - self.steer)
-        self.steer = min(max(self.steer + min(max(delta, -max_delta), max_delta),
-                             -veh.max_steer), veh.max_steer)
+        self.steer = steer_toward(pose, goal, self.steer, veh, self.dt)
         return np.array([2 * self.speed / veh.max_speed - 1, self.steer / veh.max_steer],
                         dtype=np.float32)
 
@@ -203,10 +199,7 @@ class GreedyInfoExplorer:
             near = d <= base.sensor.max_range
             if near.any():
                 r_inv = np.linalg.inv(self.slam.filter.sensor_noise_cov)
-                dx, dy = (lm[near] - end[:2]).T
-                q = dx * dx + dy * dy
-                hm = np.stack([np.stack([dx, dy], 1) / np.sqrt(q)[:, None],
-                               np.stack([-dy, dx], 1) / q[:, None]], 1)
+                _, hm = observe_jacobians(end, lm[near])
                 s = hm @ belief.landmark_covs[near] @ np.swapaxes(hm, 1, 2)
                 score += float(np.sum(0.5 * np.linalg.slogdet(np.eye(2) + s @ r_inv)[1]))
         return score

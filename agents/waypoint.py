@@ -14,6 +14,16 @@ from uhs_gym.models.vehicle import VehicleParams
 PoseFn = Callable[[object], np.ndarray]
 
 
+def steer_toward(pose, goal, steer: float, vehicle: VehicleParams, dt: float) -> float:
+    """The classic simulators' steering law: turn the steering angle toward the bearing
+    of ``goal`` by at most ``max_steer_rate * dt``, within ``max_steer``; returns the new
+    steering angle [rad]."""
+    max_delta = vehicle.max_steer_rate * dt
+    delta = wrap_angle(math.atan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2] - steer)
+    delta = min(max(delta, -max_delta), max_delta)
+    return min(max(steer + delta, -vehicle.max_steer), vehicle.max_steer)
+
+
 class WaypointController:
     """Steer toward the current waypoint within the steering-angle and -rate limits.
 
@@ -119,13 +129,12 @@ class WaypointController:
         veh = self.vehicle
         max_delta = veh.max_steer_rate * self.dt
         if self.done:
-            speed, delta = 0.0, min(max(-self.steer, -max_delta), max_delta)
+            speed = 0.0
+            new_steer = self.steer + min(max(-self.steer, -max_delta), max_delta)
         else:
-            tx, ty = self.route[self.index]
             speed = self.speed
-            delta = wrap_angle(math.atan2(ty - y, tx - x) - phi - self.steer)
-            delta = min(max(delta, -max_delta), max_delta)
-        new_steer = min(max(self.steer + delta, -veh.max_steer), veh.max_steer)
+            new_steer = steer_toward((x, y, phi), self.route[self.index], self.steer, veh,
+                                     self.dt)
         if self.action_mode == "speed":
             action = (2.0 * speed / veh.max_speed - 1.0, new_steer / veh.max_steer)
         else:

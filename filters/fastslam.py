@@ -38,7 +38,12 @@ from filters.resampling import (
     resample_indices,
 )
 from uhs_gym.geometry import wrap_angle
-from uhs_gym.models.sensor import inverse_observe, inverse_observe_jacobians, observe
+from uhs_gym.models.sensor import (
+    inverse_observe,
+    inverse_observe_jacobians,
+    observe,
+    observe_with_jacobians,
+)
 from uhs_gym.models.vehicle import motion, motion_jacobians
 
 LOG_2PI = math.log(2.0 * math.pi)
@@ -63,24 +68,6 @@ def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
     s_inv, det = inv2(s)
     d2 = np.einsum("...i,...ij,...j->...", nu, s_inv, nu)
     return -0.5 * (d2 + np.log(det)) - LOG_2PI
-
-
-def landmark_jacobian(pose: np.ndarray, lm: np.ndarray):
-    """``z_hat (..., 2)``, ``H_m (..., 2, 2)`` and ``H_x (..., 2, 3)`` of ``h``."""
-    dx = lm[..., 0] - pose[..., 0]
-    dy = lm[..., 1] - pose[..., 1]
-    q = dx * dx + dy * dy
-    r = np.sqrt(q)
-    zhat = np.stack([r, wrap_angle(np.arctan2(dy, dx) - pose[..., 2])], axis=-1)
-    hm = np.empty(dx.shape + (2, 2))
-    hm[..., 0, 0] = dx / r
-    hm[..., 0, 1] = dy / r
-    hm[..., 1, 0] = -dy / q
-    hm[..., 1, 1] = dx / q
-    hx = np.zeros(dx.shape + (2, 3))
-    hx[..., :, :2] = -hm
-    hx[..., 1, 2] = -1.0
-    return zhat, hm, hx
 
 
 def sym(a: np.ndarray) -> np.ndarray:
@@ -376,7 +363,7 @@ class FastSLAM(SLAMFilter):
             lm = self.store.get(int(slots[0]) if uniform else np.where(old, slots, 0))
             r = rows[old]
             mu, sig = lm["means"][old], lm["covs"][old]
-            zhat, hm, _ = landmark_jacobian(self.poses[r], mu)
+            zhat, _, hm = observe_with_jacobians(self.poses[r], mu)
             s = hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
             s_inv, _ = inv2(s)
             gain = sig @ np.swapaxes(hm, -1, -2) @ s_inv
@@ -545,7 +532,7 @@ class FastSLAM1(FastSLAM):
         self.poses = motion(self.poses, self._sample_controls(u), dt, self.vehicle)
 
     def _loglik_all(self, zi, lm):
-        zhat, hm, _ = landmark_jacobian(self.poses[:, None, :], lm["means"])
+        zhat, _, hm = observe_with_jacobians(self.poses[:, None, :], lm["means"])
         s = hm @ lm["covs"] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
         nu = zi - zhat
         nu[..., 1] = wrap_angle(nu[..., 1])
@@ -555,7 +542,7 @@ class FastSLAM1(FastSLAM):
         old = ~is_new
         add = np.full(self.n_particles, self.log_p0)
         if old.any():
-            zhat, hm, _ = landmark_jacobian(self.poses[old], lm["means"][old])
+            zhat, _, hm = observe_with_jacobians(self.poses[old], lm["means"][old])
             s = hm @ lm["covs"][old] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
             nu = zi - zhat
             nu[:, 1] = wrap_angle(nu[:, 1])
@@ -588,7 +575,7 @@ class FastSLAM2(FastSLAM):
         self.poses = motion(self.poses, u, dt, self.vehicle)
 
     def _full_innovation(self, zi, pose, pcov, mu, sig):
-        zhat, hm, hx = landmark_jacobian(pose, mu)
+        zhat, hx, hm = observe_with_jacobians(pose, mu)
         s = (hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
              + hx @ pcov @ np.swapaxes(hx, -1, -2))
         nu = zi - zhat

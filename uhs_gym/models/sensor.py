@@ -59,12 +59,18 @@ def observe(pose: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
 def observe_jacobians(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians of :func:`observe`: ``H_x (..., 2, 3)`` w.r.t. the pose and ``H_m (..., 2, 2)``
     w.r.t. the landmark (eq. 4.33–4.37). Undefined when the landmark sits on the pose."""
+    return observe_with_jacobians(pose, landmarks)[1:]
+
+
+def observe_with_jacobians(pose, landmarks):
+    """``(z, H_x, H_m)`` of :func:`observe` in one pass over the differences."""
     pose = np.asarray(pose, dtype=float)
     landmarks = np.asarray(landmarks, dtype=float)
     dx = landmarks[..., 0] - pose[..., 0]
     dy = landmarks[..., 1] - pose[..., 1]
     q = dx * dx + dy * dy
     r = np.sqrt(q)
+    z = np.stack([r, wrap_angle(np.arctan2(dy, dx) - pose[..., 2])], axis=-1)
     shape = dx.shape
     hm = np.empty(shape + (2, 2))
     hm[..., 0, 0] = dx / r
@@ -74,12 +80,7 @@ def observe_jacobians(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarr
     hx = np.zeros(shape + (2, 3))
     hx[..., :, :2] = -hm
     hx[..., 1, 2] = -1.0
-    return hx, hm
-
-
-def observe_with_jacobians(pose, landmarks):
-    """``(z, H_x, H_m)`` in one call (shares the differences)."""
-    return (observe(pose, landmarks),) + observe_jacobians(pose, landmarks)
+    return z, hx, hm
 
 
 def inverse_observe(pose: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -103,6 +103,12 @@ class FastSLAM(SLAMFilter):
             negative evidence [m], [deg] (default: unlimited range, 360 deg).
         belief_map: landmarks in :meth:`belief`: ``"best"`` particle's map or the
             weighted ``"mean"`` per label.
+        spread_correction: scale the pose block of the particle spread in the reported
+            pose covariance and in :meth:`posterior_gaussian` by :meth:`spread_factor`
+            (a small-sample correction). Off by default
+            (over a long run all particles descend from one ancestor and the factor
+            saturates); the hybrid filters turn it on for their short submaps, where it
+            makes the fused map consistent with 100 particles.
 
     The belief's ``ess`` is the effective sample size of the last scan's weights,
     before any resampling (after resampling the weights are uniform).
@@ -119,7 +125,7 @@ class FastSLAM(SLAMFilter):
                  logodds_max: float = 4.0, logodds_confirm: float = 0.5,
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
-                 belief_map: str = "best") -> None:
+                 belief_map: str = "best", spread_correction: bool = False) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
         if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) \
                 or n_particles < 1:
@@ -163,6 +169,7 @@ class FastSLAM(SLAMFilter):
         self.max_range = max_range
         self.half_fov = math.radians(fov_deg) / 2.0
         self.belief_map = belief_map
+        self.spread_correction = bool(spread_correction)
         s0 = 2.0 * self.sensor_noise_cov
         self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)
         self._chol_q = np.linalg.cholesky(self.motion_noise_cov + 1e-300 * np.eye(2)) \
@@ -189,6 +196,8 @@ class FastSLAM(SLAMFilter):
         self._next_label = 0
         self.resample_count = 0
         self.last_ess = float(n)
+        # Eve index: the particle each one descends from at reset (Lee & Whiteley 2018)
+        self.eve = np.arange(n)
 
     @property
     def weights(self) -> np.ndarray:
@@ -386,6 +395,7 @@ class FastSLAM(SLAMFilter):
 
     def _resample(self, idx: np.ndarray) -> None:
         self.poses = self.poses[idx]
+        self.eve = self.eve[idx]
         self.store.resample(idx)
         self.logw = np.full(self.n_particles, -math.log(self.n_particles))
 
@@ -420,13 +430,37 @@ class FastSLAM(SLAMFilter):
             return lm["active"]
         return lm["active"] & (lm["logodds"] >= self.logodds_confirm)
 
+    def spread_factor(self, w: np.ndarray) -> float:
+        """Small-sample factor for the particle spread, ``n_e / (n_e - 4)`` (at most 5).
+
+        ``n_e = 1 / sum_g W_g^2`` counts the effectively independent samples: ``W_g`` is
+        the weight of the particles descending from one particle at reset (its *Eve
+        index*, Lee & Whiteley 2018), because resampled siblings are not independent.
+        A 3x3 covariance estimated from ``n`` Gaussian samples (scatter about the mean)
+        has ``E[S^-1] = n / (n - 4) * Sigma^-1``: the NEES, the fusion gates and the
+        fusion itself invert it, so uncorrected the estimate reads as overconfident by
+        about that factor (with N = 100 particles and 2-s submaps, n_e is about 20).
+
+        With ``spread_correction`` only the *pose* block of the spread is scaled: the
+        pose covariance is pure sample spread, while landmark blocks are dominated by
+        the particles' analytic EKF covariances; pose-landmark cross terms are left
+        alone, so the regression of the pose on the landmarks (what a fusion uses to
+        correct the pose) is unchanged and only the residual pose uncertainty grows.
+        """
+        groups = np.bincount(self.eve, weights=w, minlength=self.n_particles)
+        n_e = 1.0 / float(np.sum(groups**2))
+        return n_e / (n_e - 4.0) if n_e > 5.0 else 5.0
+
     def _pose_moments(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = self.poses
         ref = p[0, 2]
         dphi = wrap_angle(p[:, 2] - ref)
         mean = np.array([w @ p[:, 0], w @ p[:, 1], wrap_angle(ref + w @ dphi)])
         d = np.stack([p[:, 0] - mean[0], p[:, 1] - mean[1], wrap_angle(p[:, 2] - mean[2])], 1)
-        cov = (d * w[:, None]).T @ d + np.einsum("n,nij->ij", w, self._pose_spread_cov())
+        spread = (d * w[:, None]).T @ d
+        if self.spread_correction:
+            spread = spread * self.spread_factor(w)
+        cov = spread + np.einsum("n,nij->ij", w, self._pose_spread_cov())
         return mean, sym(cov)
 
     def _belief(self) -> Belief:
@@ -509,7 +543,10 @@ class FastSLAM(SLAMFilter):
         mean[:3] = pose_mean
         d = s - mean
         d[:, 2] = wrap_angle(d[:, 2])
-        cov = np.einsum("n,nij->ij", w, blocks) + (d * w[:, None]).T @ d
+        spread = (d * w[:, None]).T @ d
+        if self.spread_correction:
+            spread[:3, :3] *= self.spread_factor(w)  # the pose block only, see spread_factor
+        cov = np.einsum("n,nij->ij", w, blocks) + spread
         return mean, sym(cov), labels
 
 

@@ -10,7 +10,8 @@ global and local filters are parts, not copies::
          │                predict / update every step and scan
          │   schedule: k steps, d metres, ESS < min_ess N, or path spread > max_spread
          ▼
-    moment-match particles ─► N(L, P_L) over (x_v, l_1..l_K)        (eq. 3.16–3.19)
+    moment-match particles ─► N(L, P_L) over (x_v, l_1..l_K)        (eq. 3.16–3.19;
+         │                pose spread scaled by n_e / (n_e - 4): FastSLAM.spread_factor)
          ▼
     fuse into global X = (x_o, m_1..m_M):  identity constraints m_i = x_o ⊕ l_j
          (chi-square gated; failures not fused), append new x_o ⊕ l_j,
@@ -64,6 +65,10 @@ class HybridSLAM(SLAMFilter):
             many seconds counts as a loop-closure event (default 30 s).
         association: ``"known"`` (local FastSLAM and fusion by id) or ``"nn"`` (local
             ``"ml"`` association; fusion by gated nearest neighbour).
+        spread_correction: apply the local filter's small-sample factor to the pose
+            spread it exports (:meth:`FastSLAM.spread_factor`, default on): with 100
+            particles the moment-matched submap pose is otherwise overconfident by about
+            15 % (FastSLAM 2.0) and the pose NEES leaves its band.
         local_options, global_options: passed to the local / global filter.
         max_range, fov_deg: the sensor footprint (for the local filter).
 
@@ -83,7 +88,8 @@ class HybridSLAM(SLAMFilter):
                  max_spread: float | None = None, fusion_gate: float = 13.82,
                  loop_closure_time: float = 30.0, association: str = "known",
                  local_options: dict | None = None, global_options: dict | None = None,
-                 max_range: float | None = None, fov_deg: float = 360.0) -> None:
+                 max_range: float | None = None, fov_deg: float = 360.0,
+                 spread_correction: bool = True) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
         local = local or self.default_local
         if local not in LOCAL_FILTERS:
@@ -105,7 +111,8 @@ class HybridSLAM(SLAMFilter):
         common = dict(vehicle=self.vehicle, motion_noise_cov=self.motion_noise_cov,
                       sensor_noise_cov=self.sensor_noise_cov)
         lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
-                     association="known" if association == "known" else "ml")
+                     association="known" if association == "known" else "ml",
+                     spread_correction=bool(spread_correction))
         lopts.update(local_options or {})
         self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
         gopts = dict(association="known" if association == "known" else "nn",

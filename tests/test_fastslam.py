@@ -289,3 +289,36 @@ def test_bad_input(cls):
         with pytest.raises(ValueError, match=name):
             call()
         assert f.belief() == before
+
+
+def test_spread_factor_counts_independent_ancestors():
+    f = FastSLAM2(n_particles=100, spread_correction=True)
+    f.reset(np.zeros(3), seed=0)
+    w = np.full(100, 0.01)
+    assert f.spread_factor(w) == pytest.approx(100 / 96)  # 100 distinct ancestors
+    f._resample(np.repeat(np.arange(20), 5))              # 20 ancestors, 5 copies each
+    np.testing.assert_array_equal(f.eve, np.repeat(np.arange(20), 5))
+    assert f.spread_factor(w) == pytest.approx(20 / 16)
+    f._resample(np.zeros(100, dtype=np.int64))            # one ancestor: saturates at 5
+    assert f.spread_factor(w) == 5.0
+    # the factor scales exactly the pose block of the spread, nothing else
+    pair = []
+    for corr in (True, False):
+        g = FastSLAM2(n_particles=100, spread_correction=corr)
+        g.reset(np.zeros(3), np.diag([1.0, 4.0, 0.01]), seed=3)
+        g.update(np.array([[10.0, 0.2], [12.0, -0.5]]), ids=[3, 4])
+        g._resample(np.repeat(np.arange(50), 2))
+        g.predict([2.0, 0.1], 0.1)
+        g.update(np.array([[9.0, 0.25], [11.0, -0.5]]), ids=[3, 4])
+        pair.append(g)
+    f, raw = pair
+    c = f.spread_factor(f.weights)
+    assert 1.0 < c < 1.2
+    spread = raw.belief().pose_cov - np.einsum("n,nij->ij", raw.weights, raw.pose_covs)
+    np.testing.assert_allclose(f.belief().pose_cov - raw.belief().pose_cov, (c - 1) * spread,
+                               atol=1e-12)
+    (m1, p1, _), (m0, p0, _) = f.posterior_gaussian(), raw.posterior_gaussian()
+    np.testing.assert_array_equal(m1, m0)
+    np.testing.assert_allclose(p1[:3, :3] - p0[:3, :3], (c - 1) * spread, atol=1e-12)
+    np.testing.assert_array_equal(p1[3:], p0[3:])
+    np.testing.assert_array_equal(p1[:3, 3:], p0[:3, 3:])

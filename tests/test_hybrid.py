@@ -156,27 +156,38 @@ def _mc(name, seeds, steps=None, **kw):
     return rmse, nees
 
 
-def _check_ranking_and_consistency(seeds, steps, min_inside):
+def _check_ranking_and_consistency(seeds, steps, min_inside, hs_min_inside=0.0):
     uhs, uhs_nees = _mc("uhs", seeds, steps, n_particles=100)
-    hs, _ = _mc("hybrid", seeds, steps, n_particles=100)
+    hs, hs_nees = _mc("hybrid", seeds, steps, n_particles=100)
     fs2, _ = _mc("fastslam2", seeds, steps, n_particles=100)
     fs1, _ = _mc("fastslam1", seeds, steps, n_particles=100)
     assert uhs <= fs2
     assert uhs < fs1 and hs < fs1
     lo, hi = chi2_band(3, len(seeds))
     assert np.mean((uhs_nees >= lo) & (uhs_nees <= hi)) >= min_inside
+    assert np.mean((hs_nees >= lo) & (hs_nees <= hi)) >= hs_min_inside
 
 
 def test_ranking_and_nees_small_monte_carlo():
-    _check_ranking_and_consistency(range(3), 2400, min_inside=0.85)
+    _check_ranking_and_consistency(range(3), 2400, min_inside=0.9)
 
 
 @pytest.mark.slow
 def test_ranking_and_nees_20_seeds_full_loop():
-    """Measured: the ranking holds; UHS N=100's average NEES is inside the 95 % band on
-    87.5 % of the steps (above it on the rest: the 100-particle local submaps are
-    somewhat overconfident) — short of "inside over the whole run"."""
-    _check_ranking_and_consistency(range(20), None, min_inside=0.85)
+    """Measured (20 seeds): the ranking holds (position RMSE UHS 0.203, HS 0.237, FS1 0.332,
+    FS2 0.370 m); UHS N=100's average NEES is inside the 95 % band on 98.7 % of the steps
+    (mean 3.09), HybridSLAM's on 79.9 % (mean 3.81). Without the small-sample pose-spread
+    factor: 87.5 % (mean 3.5) and 2.9 % (mean 5.3)."""
+    _check_ranking_and_consistency(range(20), None, min_inside=0.95, hs_min_inside=0.75)
+
+
+@pytest.mark.slow
+def test_without_spread_correction_the_submaps_are_overconfident():
+    # the correction is what makes the difference (measured 87.5 % -> 98.7 % for UHS)
+    _, raw = _mc("uhs", range(20), None, n_particles=100,
+                 filter_options=dict(spread_correction=False))
+    lo, hi = chi2_band(3, 20)
+    assert np.mean(raw > hi) > 0.08 and raw.mean() > 3.3
 
 
 @pytest.mark.slow

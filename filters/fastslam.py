@@ -169,6 +169,9 @@ class FastSLAM(SLAMFilter):
         self.max_range = max_range
         self.half_fov = math.radians(fov_deg) / 2.0
         self.belief_map = belief_map
+        if not isinstance(spread_correction, (bool, np.bool_)):
+            raise ValueError(f"spread_correction must be True or False, "
+                             f"got {spread_correction!r}")
         self.spread_correction = bool(spread_correction)
         s0 = 2.0 * self.sensor_noise_cov
         self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)

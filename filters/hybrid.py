@@ -112,7 +112,7 @@ class HybridSLAM(SLAMFilter):
                       sensor_noise_cov=self.sensor_noise_cov)
         lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
                      association="known" if association == "known" else "ml",
-                     spread_correction=bool(spread_correction))
+                     spread_correction=spread_correction)
         lopts.update(local_options or {})
         self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
         gopts = dict(association="known" if association == "known" else "nn",

@@ -214,7 +214,8 @@ def test_determinism_and_bad_input():
         assert f.belief() == before
     for bad, name in ((dict(n_particles=0), "n_particles"), (dict(submap_steps=0), "submap_steps"),
                       (dict(local="ekf"), "local"), (dict(min_ess=2.0), "min_ess"),
-                      (dict(association="jcbb"), "association")):
+                      (dict(association="jcbb"), "association"),
+                      (dict(spread_correction="yes"), "spread_correction")):
         with pytest.raises(ValueError, match=name):
             HybridSLAM(**bad)
     with pytest.raises(ValueError, match="submap"):

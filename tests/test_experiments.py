@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uhs_gym.experiments import EXPERIMENTS, RunSpec, read_table, run_experiment, run_specs
@@ -76,3 +77,21 @@ def test_bad_arguments():
         run_experiment("nope")
     with pytest.raises(ValueError, match="scale"):
         run_experiment("loop_closing", scale="huge")
+
+
+def test_claim_comparisons_are_paired_and_need_significance():
+    from uhs_gym.experiments.definitions import _less, _paired
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(1.0, 0.5, 10)  # large seed-to-seed spread, shared by both labels
+    rows = [dict(label=lab, seed=s, status="ok", position_rmse=float(base[s] + off))
+            for s in range(10) for lab, off in (("a", 0.0), ("b", 0.05))]
+    m, h = _paired(rows, "a", "b")
+    assert m == pytest.approx(-0.05) and h == pytest.approx(0.0, abs=1e-12)
+    assert _less(rows, "a", "b")[1:] == (True, True)   # paired: significant
+    assert _less(rows, "b", "a")[1:] == (False, False)
+    # +-0.5 alternating on a: the mean difference is still -0.05, now within the noise
+    noisy = [dict(r, position_rmse=r["position_rmse"] + (0.5 * (-1) ** r["seed"]
+                                                         if r["label"] == "a" else 0.0))
+             for r in rows]
+    assert _less(noisy, "a", "b")[1:] == (False, True)

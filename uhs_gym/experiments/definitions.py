@@ -2,7 +2,9 @@
 
 Each :class:`Experiment` lists its runs (``specs(runs, scale)``) and the thesis claims it
 tests; a claim is judged from the tidy results table and says *holds*, *partly* or
-*does not hold* with the measured numbers. ``scale="small"`` shortens horizons and
+*does not hold* with the measured numbers. A comparison "A beats B" holds only when the
+paired 95 % interval of the per-seed difference excludes zero; a point estimate in the
+claimed direction without that is *partly*. ``scale="small"`` shortens horizons and
 particle counts for the test suite; ``"full"`` is the CLI default.
 """
 
@@ -48,6 +50,27 @@ def _verdict(ok: bool, partly: bool = False) -> str:
     return "holds" if ok else ("partly" if partly else "does not hold")
 
 
+def _paired(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[float, float]:
+    """Mean and 95 % half-width of ``a - b`` over the seeds both labels ran (the same
+    seed drives the same world noise, so the difference is paired)."""
+    def by_seed(label):
+        return {r["seed"]: r[key] for r in rows if r.get("label") == label
+                and r.get("status") == "ok" and r.get(key) is not None}
+
+    va, vb = by_seed(a), by_seed(b)
+    d = np.array([va[k] - vb[k] for k in va if k in vb], dtype=float)
+    return monte_carlo_summary(d)
+
+
+def _less(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[str, bool, bool]:
+    """Is ``a`` below ``b``? ``(text, significant, point estimate below)``: significant
+    when the paired 95 % interval of ``a - b`` lies below zero."""
+    m, h = _paired(rows, a, b, key)
+    sig = bool(math.isfinite(h) and m + h < 0)
+    text = f"{a} − {b} = {m:+.3f} ± {h:.3f}" if math.isfinite(h) else f"{a} − {b} = {m:+.3f}"
+    return text, sig, bool(m < 0)
+
+
 def _specs(name, runs, entries) -> list[RunSpec]:
     """``entries``: (label, kwargs for RunSpec) — one spec per entry and seed."""
     out = []
@@ -88,8 +111,9 @@ def _gauss_specs(runs, scale):
 def _judge_gauss(rows):
     e = _mean(rows, "ekf/mixture", "position_rmse") / _mean(rows, "ekf/gaussian", "position_rmse")
     u = _mean(rows, "ukf/mixture", "position_rmse") / _mean(rows, "ukf/gaussian", "position_rmse")
-    return (f"RMSE ratio mixture/Gaussian: EKF {e:.2f}, UKF {u:.2f}",
-            _verdict(e > 1.2 and u < e, partly=e > 1.2))
+    diff, sig, point = _less(rows, "ukf/mixture", "ekf/mixture")
+    return (f"RMSE ratio mixture/Gaussian: EKF {e:.2f}, UKF {u:.2f}; {diff} m (paired 95 % CI)",
+            _verdict(e > 1.2 and sig, partly=e > 1.2))
 
 
 # ------------------------------------------------------------------------------ 5.1.2
@@ -137,13 +161,15 @@ def _mismatch_specs(runs, scale):
 
 
 def _judge_mismatch(rows):
-    out, ok = [], []
+    out, sig, point = [], [], []
     for v in ("zero_motion", "zero_sensor"):
         u, f = _mean(rows, f"{v}/uhs/200", "position_rmse"), _mean(rows, f"{v}/fastslam2/200",
                                                                    "position_rmse")
-        out.append(f"{v}: UHS {u:.3f} m vs FastSLAM2(200) {f:.3f} m")
-        ok.append(u <= f)
-    return "; ".join(out), _verdict(all(ok), partly=any(ok))
+        diff, s_, p_ = _less(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
+        out.append(f"{v}: UHS {u:.4f} m vs FastSLAM2(200) {f:.4f} m ({diff})")
+        sig.append(s_)
+        point.append(p_)
+    return "; ".join(out), _verdict(all(sig), partly=any(point))
 
 
 # ------------------------------------------------------------------------------ 5.1.4
@@ -168,8 +194,9 @@ def _judge_sweep(rows):
     u_lo, f_lo = _mean(rows, f"uhs/{lo}", "position_rmse"), _mean(rows, f"fastslam2/{lo}",
                                                                   "position_rmse")
     f_hi = _mean(rows, f"fastslam2/{hi}", "position_rmse")
-    return (f"with N={lo}: UHS {u_lo:.3f} m, FastSLAM2 {f_lo:.3f} m; FastSLAM2 at N={hi} "
-            f"{f_hi:.3f} m", _verdict(u_lo <= f_lo, partly=u_lo <= 1.2 * f_lo))
+    diff, sig, point = _less(rows, f"uhs/{lo}", f"fastslam2/{lo}")
+    return (f"with N={lo}: UHS {u_lo:.3f} m, FastSLAM2 {f_lo:.3f} m ({diff}); FastSLAM2 at "
+            f"N={hi} {f_hi:.3f} m", _verdict(sig, partly=point))
 
 
 # ------------------------------------------------------------------------------ 5.2
@@ -234,8 +261,9 @@ def _dist_specs(runs, scale):
 def _judge_dist(rows):
     u_u, u_r = _mean(rows, "uniform/uhs", "position_rmse"), _mean(rows, "random/uhs",
                                                                    "position_rmse")
-    return (f"UHS (unknown association) RMSE uniform {u_u:.3f} m, random {u_r:.3f} m",
-            _verdict(u_r >= u_u))
+    diff, sig, point = _less(rows, "uniform/uhs", "random/uhs")
+    return (f"UHS (unknown association) RMSE uniform {u_u:.3f} m, random {u_r:.3f} m "
+            f"({diff})", _verdict(sig, partly=point))
 
 
 def _double_specs(runs, scale):
@@ -250,7 +278,13 @@ def _double_specs(runs, scale):
 
 def _judge_double(rows):
     u, f = _mean(rows, "uhs/500", "position_rmse"), _mean(rows, "fastslam2/500", "position_rmse")
-    return f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m", _verdict(u <= f)
+    # "at least as well": holds on the point estimate; partly while UHS is not
+    # significantly worse; does not hold when the paired interval is above zero
+    diff, _, point = _less(rows, "uhs/500", "fastslam2/500")
+    m, h = _paired(rows, "uhs/500", "fastslam2/500")
+    worse = bool(math.isfinite(h) and m - h > 0)
+    return (f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m ({diff})",
+            _verdict(point, partly=not worse))
 
 
 # ------------------------------------------------------------------------------ real data

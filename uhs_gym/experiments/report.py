@@ -40,6 +40,20 @@ def _traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
     return by_label
 
 
+def _nees_in_band(out: Path, rows) -> dict[str, float]:
+    """Per label: the share of steps (after the first scan) at which the Monte Carlo
+    average pose NEES lies inside its 95 % chi-square band (3 dof, ``runs`` runs)."""
+    share = {}
+    for lab, series in _traces(out, rows, "nees").items():
+        n = min(len(s) for s in series)
+        if n <= 8:
+            continue
+        m = np.mean([s[8:n] for s in series], axis=0)
+        lo, hi = chi2_band(3, len(series))
+        share[lab] = float(np.mean((m >= lo) & (m <= hi)))
+    return share
+
+
 def _figures(out: Path, name: str, rows, plt) -> list[str]:
     figs = []
     labels = sorted(dict.fromkeys(r["label"] for r in rows), key=_natural)
@@ -127,15 +141,21 @@ def write_report(out: str | Path) -> Path:
              f"Machine: {platform.platform()}, {os.cpu_count()} CPUs; Python "
              f"{platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}.",
              "Each number is a Monte Carlo mean ± the half-width of its 95 % confidence "
-             "interval over the runs (seeds) of that configuration.", ""]
+             "interval over the runs (seeds) of that configuration. *NEES in band*: the share "
+             "of steps at which the pose NEES averaged over the runs lies inside its 95 % "
+             "chi-square band (3 dof; about 95 % for a consistent filter). *NIS/dof*: the "
+             "normalised innovation squared per degree of freedom over the run (1 for a "
+             "consistent filter; Gaussian filters only).", ""]
     verdicts = []
     for name in dict.fromkeys(r["experiment"] for r in rows):
         exp = EXPERIMENTS.get(name)
         sub = [r for r in rows if r["experiment"] == name]
         head = f"## {name}" + (f" (thesis §{exp.section}): {exp.description}" if exp else "")
         lines += [head, "", "| configuration | runs | failed | position RMSE [m] | final error [m] "
-                  "| mean NEES | map RMSE [m] | ms/step | RMSE / smoother |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "| mean NEES | NEES in band | NIS/dof | map RMSE [m] | ms/step | "
+                  "RMSE / smoother |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        in_band = _nees_in_band(out, sub)
         smoother = [r["position_rmse"] for r in sub if str(r["filter"]) == "isam2"
                     and r.get("status") == "ok"]
         ref = float(np.mean(smoother)) if smoother else math.nan
@@ -148,9 +168,11 @@ def write_report(out: str | Path) -> Path:
                                                      else np.nan for r in rows_], dtype=float))
 
             ratio = col("position_rmse")[0] / ref if math.isfinite(ref) else math.nan
+            band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
-                         f"| {_fmt(*col('mean_nees'), 2)} | {_fmt(*col('map_rmse'))} | "
+                         f"| {_fmt(*col('mean_nees'), 2)} | {band} | "
+                         f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
                          f"{_fmt(*col('ms_per_step'), 2)} | "
                          f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
         errors = [r for r in sub if r.get("status") == "error"]

@@ -237,11 +237,33 @@ def _loop_size_specs(runs, scale):
 
 
 def _judge_loop_size(rows):
+    """Thesis §5.2.2 / Fig. 5.21: RMS error grows with the loop for every filter, and
+    UHS stays consistent up to larger loops than HS and FastSLAM. *Consistent* here:
+    Monte Carlo mean of the runs' mean pose NEES at most 1.5 x 3 (as in loop_closing)."""
     sides = sorted({int(r["side"]) for r in rows if r.get("side")})
-    g = {f: _mean(rows, f"{f}/{sides[-1]}", "position_rmse")
-         / _mean(rows, f"{f}/{sides[0]}", "position_rmse") for f in ("fastslam2", "uhs")}
-    return (f"RMSE growth from side {sides[0]} to {sides[-1]} m: FastSLAM2 x{g['fastslam2']:.2f},"
-            f" UHS x{g['uhs']:.2f}", _verdict(g["uhs"] <= g["fastslam2"]))
+    largest = {}
+    for f in ("fastslam2", "hybrid", "uhs"):
+        largest[f] = 0  # consistent at every side up to this one
+        for s_ in sides:
+            if not _mean(rows, f"{f}/{s_}", "mean_nees") <= 4.5:
+                break
+            largest[f] = s_
+    txt = ", ".join(f"{f} {largest[f] or 'none'}" for f in largest)
+    return (f"consistent (mean NEES <= 4.5) at every side up to [m]: {txt} (sides {sides})",
+            _verdict(largest["uhs"] > max(largest["hybrid"], largest["fastslam2"]),
+                     partly=largest["uhs"] >= max(largest["hybrid"], largest["fastslam2"])
+                     and largest["uhs"] > 0))
+
+
+def _judge_loop_size_rmse(rows):
+    sides = sorted({int(r["side"]) for r in rows if r.get("side")})
+    parts, sig, point = [], [], []
+    for s_ in sides:
+        diff, a, b = _less(rows, f"uhs/{s_}", f"fastslam2/{s_}")
+        parts.append(f"{s_} m: {diff}")
+        sig.append(a)
+        point.append(b)
+    return "; ".join(parts), _verdict(all(sig), partly=all(point))
 
 
 # ------------------------------------------------------------------------------ 5.4
@@ -359,8 +381,11 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("loop_closing", "5.2.1", "loop closing: NEES/NIS and sigma bounds over time",
                _loop_specs, (Claim("UHS stays consistent through loop closure", _judge_loop),)),
     Experiment("loop_size", "5.2.2", "RMSE vs loop size at fixed landmark density",
-               _loop_size_specs, (Claim("UHS's error grows less with loop size than "
-                                        "FastSLAM's", _judge_loop_size),)),
+               _loop_size_specs,
+               (Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM",
+                      _judge_loop_size),
+                Claim("UHS's position RMSE is below FastSLAM's at every loop size (Fig. 5.21)",
+                      _judge_loop_size_rmse))),
     Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields",
                _dist_specs, (Claim("a random field is harder than a uniform one", _judge_dist),)),
     Experiment("double_loop", "5.4.2.2", "double loop, 3.5 m/s", _double_specs,

@@ -26,6 +26,8 @@ def _natural(label: str):
 def _fmt(mean: float, half: float, digits: int = 3) -> str:
     if not math.isfinite(mean):
         return "—"
+    if abs(mean) >= 1e4:  # diverged NEES: magnitude is what matters
+        return f"{mean:.2e} ± {half:.1e}" if math.isfinite(half) else f"{mean:.2e}"
     return f"{mean:.{digits}f} ± {half:.{digits}f}" if math.isfinite(half) else f"{mean:.{digits}f}"
 
 

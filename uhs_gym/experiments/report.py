@@ -81,20 +81,21 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     times = _traces(out, rows, "time")
     if err:
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5), sharex=True)
-        for lab, series in err.items():
+        for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
             n = min(len(s) for s in series)
             t = times[lab][0][:n]
             a1.plot(t, np.mean([s[:n] for s in series], axis=0), lw=1, label=lab)
             ns = nees.get(lab)
             if ns:
                 m = np.mean([s[:n] for s in ns], axis=0)
-                a2.plot(t[8:], np.clip(m[8:], 0, 50), lw=1, label=lab)
+                a2.plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, label=lab)
         runs = max(len(v) for v in nees.values()) if nees else 1
         lo, hi = chi2_band(3, runs)
         a2.axhline(lo, color="k", ls="--", lw=0.8)
         a2.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
         a1.set_ylabel("position error [m]")
         a2.set_ylabel("pose NEES (3 dof)")
+        a2.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
         a2.set_xlabel("time [s]")
         a1.legend(fontsize=7, ncol=2)
         a2.legend(fontsize=7, ncol=2)

@@ -66,9 +66,11 @@ def _less(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[str, 
     """Is ``a`` below ``b``? ``(text, significant, point estimate below)``: significant
     when the paired 95 % interval of ``a - b`` lies below zero."""
     m, h = _paired(rows, a, b, key)
-    sig = bool(math.isfinite(h) and m + h < 0)
-    text = f"{a} − {b} = {m:+.3f} ± {h:.3f}" if math.isfinite(h) else f"{a} − {b} = {m:+.3f}"
-    return text, sig, bool(m < 0)
+    return _diff_text(a, b, m, h), bool(math.isfinite(h) and m + h < 0), bool(m < 0)
+
+
+def _diff_text(a: str, b: str, m: float, h: float) -> str:
+    return f"{a} − {b} = {m:+.3f} ± {h:.3f}" if math.isfinite(h) else f"{a} − {b} = {m:+.3f}"
 
 
 def _specs(name, runs, entries) -> list[RunSpec]:
@@ -302,11 +304,11 @@ def _judge_double(rows):
     u, f = _mean(rows, "uhs/500", "position_rmse"), _mean(rows, "fastslam2/500", "position_rmse")
     # "at least as well": holds on the point estimate; partly while UHS is not
     # significantly worse; does not hold when the paired interval is above zero
-    diff, _, point = _less(rows, "uhs/500", "fastslam2/500")
     m, h = _paired(rows, "uhs/500", "fastslam2/500")
     worse = bool(math.isfinite(h) and m - h > 0)
-    return (f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m ({diff})",
-            _verdict(point, partly=not worse))
+    return (f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m "
+            f"({_diff_text('uhs/500', 'fastslam2/500', m, h)})",
+            _verdict(m < 0, partly=not worse))
 
 
 # ------------------------------------------------------------------------------ real data

@@ -96,11 +96,22 @@ def test_victoria_park_loader_and_short_replay():
     assert np.all(d.detections[:, 4] == -1)  # trees carry no ids
     dr = replay(d, None, t_end=150.0)
     q = np.diag([0.5**2, math.radians(3.0) ** 2])
-    r = np.diag([0.5**2, math.radians(2.0) ** 2])
-    ekf = replay(d, EKFSLAM(vehicle=d.vehicle, motion_noise_cov=q, sensor_noise_cov=r,
-                            association="nn", max_range=30.0), association="unknown",
-                 t_end=150.0)
-    assert ekf.position_rmse < 0.2 * dr.position_rmse and ekf.landmarks_mapped > 20
+    r = np.diag([0.2**2, math.radians(1.5) ** 2])
+
+    def ekf(max_range):
+        f = EKFSLAM(vehicle=d.vehicle, motion_noise_cov=q, sensor_noise_cov=r,
+                    association="nn", gate_accept=9.21, max_range=30.0)
+        return replay(d, f, association="unknown", t_end=150.0, max_range=max_range)
+
+    near, every = ekf(30.0), ekf(None)
+    # measured: 1.57 m against GPS, dead reckoning 11.8 m over the first 128 s
+    assert near.position_rmse < 2.5 and near.position_rmse < 0.2 * dr.position_rmse
+    # trees beyond 30 m are rarely re-associated: using them maps ~4x as many "trees"
+    assert 50 < near.landmarks_mapped < 0.5 * every.landmarks_mapped
+    with pytest.raises(ValueError, match="max_range"):
+        replay(d, None, t_end=30.0, max_range=-1.0)
+    with pytest.raises(ValueError, match="min_range"):
+        replay(d, None, t_end=30.0, max_range=10.0, min_range=20.0)
 
 
 @needs_utias

@@ -70,6 +70,14 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
             assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**"))
     assert (tmp_path / "particle_sweep_particles.png").exists()
     assert "Machine:" in report
+    table = read_table(tmp_path)
+    for name in (n for n in names if n.startswith("real_")):
+        assert (tmp_path / f"{name}_paths.png").exists()
+        for r in (r for r in table if r["experiment"] == name):
+            with np.load(tmp_path / "runs" / f"{r['key']}.npz") as d:
+                # the reduced run covers its first tens of seconds of data at 5 Hz GPS
+                assert len(d["time"]) > 50 and np.all(np.isfinite(d["position_error"]))
+            assert r["dead_reckoning_rmse"] > 0 and r["steps"] > 1000
 
 
 def test_bad_arguments():

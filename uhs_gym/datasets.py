@@ -182,14 +182,21 @@ class ReplayResult:
 
 
 def replay(run: RecordedRun, filt=None, association: str = "known", update: bool = True,
-           t_end: float | None = None) -> ReplayResult:
+           t_end: float | None = None, max_range: float | None = None,
+           min_range: float = 0.0) -> ReplayResult:
     """Replay a recorded run through ``filt`` (``None`` or ``update=False``: dead
     reckoning with the run's motion model). Odometry drives ``predict`` with a zero-order
     hold; each scan's detections drive ``update`` (with the dataset's ids under
-    ``association="known"``, detections without an id ignored). Positions are
-    interpolated to the reference times from the start on (until ``t_end``)."""
+    ``association="known"``, detections without an id ignored). Detections outside
+    ``[min_range, max_range]`` [m] are not used (a far tree is seen too rarely to be
+    re-associated and would start a new landmark each time). Positions are interpolated
+    to the reference times from the start on (until ``t_end``, on the dataset's clock)."""
     if association not in ("known", "unknown"):
         raise ValueError(f"association must be 'known' or 'unknown', got {association!r}")
+    if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
+        raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
+    if not (math.isfinite(min_range) and 0 <= min_range < (max_range or math.inf)):
+        raise ValueError(f"min_range must be in [0, max_range), got {min_range!r}")
     odo, veh = run.odometry, run.vehicle
     t0 = run.extras.get("start_time", float(odo[0, 0]))
     t_end = float(odo[-1, 0]) if t_end is None else float(t_end)
@@ -198,6 +205,10 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     if filt is not None:
         filt.reset(pose, seed=0)
     det = run.detections
+    in_range = det[:, 2] >= min_range
+    if max_range is not None:
+        in_range &= det[:, 2] <= max_range
+    det = det[in_range]
     scan_of = det[:, 0].astype(int)
     bounds = np.searchsorted(scan_of, np.arange(len(run.scan_times) + 1))
     scan_idx = int(np.searchsorted(run.scan_times, t0))
@@ -227,7 +238,7 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
                     nu, s = innov
                     nis_sum += float(nu @ np.linalg.solve(s, nu))
                     nis_dof += len(nu)
-                pose = filt.belief().pose_mean
+                pose = filt.belief(joint=False).pose_mean
             scan_idx += 1
         pose = _advance(filt, pose, u, t - t_prev, veh)
         t_prev = t
@@ -275,4 +286,4 @@ def _advance(filt, pose, u, dt, veh):
     if filt is None:
         return motion(pose, u, dt, veh)
     filt.predict(u, dt)
-    return filt.belief().pose_mean
+    return filt.belief(joint=False).pose_mean

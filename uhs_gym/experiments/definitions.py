@@ -315,8 +315,13 @@ def _judge_double(rows):
 
 ACFR_Q = [[0.3**2, 0.0], [0.0, math.radians(2.0) ** 2]]
 ACFR_R = [[0.1**2, 0.0], [0.0, math.radians(1.0) ** 2]]
+# Victoria Park: trees, NN association. Measured over the whole run (EKF, NN gate 9.21):
+# these give 3.1 m RMSE against GPS; tighter ones (R 0.1 m / 0.75 deg: 27 m, Q 0.25 m/s /
+# 1.5 deg: 12 m) map trees twice and drift — tree centres move with the viewpoint.
 VP_Q = [[0.5**2, 0.0], [0.0, math.radians(3.0) ** 2]]
-VP_R = [[0.5**2, 0.0], [0.0, math.radians(2.0) ** 2]]
+VP_R = [[0.2**2, 0.0], [0.0, math.radians(1.5) ** 2]]
+VP_MAX_RANGE = 30.0  # trees seen farther are too rarely re-seen to be re-associated
+GATE_99 = 9.21  # chi-square 2 dof, 99 %: the default 4.0 (86 %) rejects real trees
 UNKNOWN = {"ekf": "jcbb", "ukf": "jcbb", "fastslam1": "ml", "fastslam2": "ml",
            "hybrid": "nn", "uhs": "nn"}
 
@@ -333,7 +338,7 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
                 scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
                 n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
                 params={"association": assoc, "data_dir": data_dir,
-                        "t_end": 40.0 if scale == "small" else None})))
+                        "duration": 40.0 if scale == "small" else None})))
     return _specs("real_acfr", 1, entries)
 
 
@@ -353,12 +358,16 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
 def _real_vp_specs(runs, scale, data_dir="../shared/data"):
     entries = []
     for f in ("ekf", "ukf"):
-        entries.append((f"{f}/unknown", dict(
-            scenario="dataset:victoria_park", filter=f,
-            filter_options={"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R,
-                            "association": "nn", "max_range": 30.0},
-            params={"association": "unknown", "data_dir": data_dir,
-                    "t_end": 60.0 if scale == "small" else None})))
+        for assoc in ("nn", "jcbb"):
+            opts = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R,
+                    "association": assoc, "max_range": VP_MAX_RANGE}
+            if assoc == "nn":
+                opts["gate_accept"] = GATE_99
+            entries.append((f"{f}/{assoc}", dict(
+                scenario="dataset:victoria_park", filter=f, filter_options=opts,
+                params={"association": "unknown", "data_dir": data_dir,
+                        "max_range": VP_MAX_RANGE,
+                        "duration": 60.0 if scale == "small" else None})))
     return _specs("real_victoria_park", 1, entries)
 
 
@@ -399,5 +408,5 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("real_victoria_park", "—", "Victoria Park, unknown association, RMSE against "
                "GPS at GPS times (dropouts and jumps skipped) and NIS", _real_vp_specs,
                (Claim("SLAM keeps the Victoria Park track far below dead reckoning",
-                      _against_dead_reckoning("ekf/unknown", "EKF-SLAM", 0.2)),)),
+                      _against_dead_reckoning("ekf/nn", "EKF-SLAM", 0.2)),)),
 )}

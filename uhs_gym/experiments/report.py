@@ -80,7 +80,10 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     nees = _traces(out, rows, "nees")
     times = _traces(out, rows, "time")
     if err:
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5), sharex=True)
+        # recorded data has no true pose, hence no NEES: error panel only
+        fig, axes = plt.subplots(2 if nees else 1, 1, figsize=(6.5, 5 if nees else 3),
+                                 sharex=True, squeeze=False)
+        a1 = axes[0, 0]
         for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
             n = min(len(s) for s in series)
             t = times[lab][0][:n]
@@ -88,21 +91,26 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
             ns = nees.get(lab)
             if ns:
                 m = np.mean([s[:n] for s in ns], axis=0)
-                a2.plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, label=lab)
-        runs = max(len(v) for v in nees.values()) if nees else 1
-        lo, hi = chi2_band(3, runs)
-        a2.axhline(lo, color="k", ls="--", lw=0.8)
-        a2.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
+                axes[1, 0].plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, label=lab)
+        if nees:
+            a2 = axes[1, 0]
+            runs = max(len(v) for v in nees.values())
+            lo, hi = chi2_band(3, runs)
+            a2.axhline(lo, color="k", ls="--", lw=0.8)
+            a2.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
+            a2.set_ylabel("pose NEES (3 dof)")
+            a2.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
+            a2.legend(fontsize=7, ncol=2)
         a1.set_ylabel("position error [m]")
-        a2.set_ylabel("pose NEES (3 dof)")
-        a2.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
-        a2.set_xlabel("time [s]")
+        axes[-1, 0].set_xlabel("time [s]")
         a1.legend(fontsize=7, ncol=2)
-        a2.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         figs.append(f"{name}_time.png")
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
+    paths = _traces(out, rows, "est_xy")
+    if paths:
+        figs.append(_path_figure(out, name, rows, paths, plt))
     if name == "particle_sweep":
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.2))
         for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
@@ -124,6 +132,40 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
     return figs
+
+
+def _path_figure(out: Path, name: str, rows, paths, plt) -> str:
+    """Recorded data: each configuration's path (first run) over the reference points,
+    dead reckoning, and the first configuration's final map."""
+    ref = next(iter(_traces(out, rows, "ref_xy").values()))[0]
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    ax.plot(ref[:, 0], ref[:, 1], ".", color="0.6", ms=2, label="reference (GPS)")
+    dr = _traces(out, rows, "dr_xy")
+    if dr:
+        d = next(iter(dr.values()))[0]
+        ax.plot(d[:, 0], d[:, 1], "--", color="0.3", lw=0.8, label="dead reckoning")
+    labels = sorted(paths, key=_natural)
+    for lab in labels:
+        ax.plot(paths[lab][0][:, 0], paths[lab][0][:, 1], lw=0.9, label=lab)
+    maps = _traces(out, rows, "map_xy").get(labels[0])
+    if maps and len(maps[0]):
+        ax.plot(maps[0][:, 0], maps[0][:, 1], "+", color="g", ms=3,
+                label=f"map of {labels[0]} ({len(maps[0])})")
+    # frame the reference: dead reckoning may leave by hundreds of metres
+    lo, hi = ref[:, :2].min(axis=0), ref[:, :2].max(axis=0)
+    pad = 0.1 * (hi - lo).max() + 5.0
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(name)
+    ax.legend(fontsize=6, ncol=2, loc="best")
+    fig.tight_layout()
+    fname = f"{name}_paths.png"
+    fig.savefig(out / fname, dpi=100)
+    plt.close(fig)
+    return fname
 
 
 def write_report(out: str | Path) -> Path:
@@ -178,6 +220,14 @@ def write_report(out: str | Path) -> Path:
                          f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
                          f"{_fmt(*col('ms_per_step'), 2)} | "
                          f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
+        dead = [r["dead_reckoning_rmse"] for r in sub if r.get("dead_reckoning_rmse") is not None]
+        if dead:
+            mapped = ", ".join(f"{r['label']} {int(r['mapped'])}" for r in
+                               sorted(sub, key=lambda r: _natural(r["label"]))
+                               if r.get("mapped") is not None)
+            lines += ["", f"Dead reckoning (odometry alone) over the same span: "
+                      f"{float(np.mean(dead)):.3f} m RMSE against the reference. "
+                      f"Landmarks in the final map: {mapped}."]
         errors = [r for r in sub if r.get("status") == "error"]
         if errors:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]

@@ -75,7 +75,7 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
         return json.loads(cache.read_text())
     t0 = time.perf_counter()
     if spec.scenario.startswith("dataset:"):
-        return _finish(row, _run_dataset(spec, row), cache, t0)
+        return _finish(row, _run_dataset(spec, row, cache), cache, t0)
     try:
         env_kwargs = dict(spec.env_kwargs)
         for name in ("motion_noise", "sensor_noise"):
@@ -115,8 +115,10 @@ def _finish(row, result, cache, t0):
 DATASET_LOADERS = {"acfr_car_park": "load_acfr_car_park", "victoria_park": "load_victoria_park"}
 
 
-def _run_dataset(spec: RunSpec, row: dict[str, Any]) -> dict[str, Any]:
-    """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``)."""
+def _run_dataset(spec: RunSpec, row: dict[str, Any], cache: Path | None) -> dict[str, Any]:
+    """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``); the trace
+    (``time``, ``position_error``, ``est_xy``, ``ref_xy``, dead reckoning's ``dr_xy`` at the
+    reference times, the final ``map_xy``) goes to ``KEY.npz`` next to the cache."""
     from uhs_gym import datasets
     from uhs_gym.slam_env import _filter_classes
 
@@ -135,15 +137,30 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any]) -> dict[str, Any]:
             options["n_particles"] = spec.n_particles
         cls = _filter_classes()[spec.filter]
         filt = cls(vehicle=run.vehicle, **options)
+        ranges = {k: spec.params[k] for k in ("max_range", "min_range") if k in spec.params}
+        # ``duration``: seconds of data from the run's start (None: all of it)
+        duration = spec.params.get("duration")
+        t_end = None if duration is None else (
+            run.extras.get("start_time", float(run.odometry[0, 0])) + float(duration))
         t0 = time.perf_counter()
         res = datasets.replay(run, filt, association=spec.params.get("association", "known"),
-                              t_end=spec.params.get("t_end"))
+                              t_end=t_end, **ranges)
         wall = time.perf_counter() - t0
-        dr = datasets.replay(run, None, t_end=spec.params.get("t_end"))
+        dr = datasets.replay(run, None, t_end=t_end)
+        steps = max(filt.counters["predicts"], 1)
         row.update(position_rmse=res.position_rmse, dead_reckoning_rmse=dr.position_rmse,
                    map_rmse=res.landmark_rmse, mapped=res.landmarks_mapped,
                    mean_nis_per_dof=res.nis_per_dof, wall_seconds=wall,
-                   ms_per_step=1e3 * wall / max(len(run.odometry), 1), status="ok")
+                   ms_per_step=1e3 * wall / steps, steps=steps,
+                   final_position_error=float(np.hypot(*(res.est_xy[-1] - res.ref_xy[-1])))
+                   if len(res.est_xy) else float("nan"),
+                   status="ok")
+        if cache is not None:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(cache.with_suffix(".npz"), time=res.times,
+                                position_error=np.hypot(*(res.est_xy - res.ref_xy).T),
+                                est_xy=res.est_xy, ref_xy=res.ref_xy, dr_xy=dr.est_xy,
+                                map_xy=filt.belief(joint=False).landmark_means)
     except Exception as exc:
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"

@@ -157,6 +157,14 @@ def test_run_episode_record_round_trip(tmp_path):
     path = rec.save(tmp_path / "run")
     back = EpisodeRecord.load(path)
     np.testing.assert_array_equal(back.steps["est_pose"], rec.steps["est_pose"])
+    assert rec.steps["pose_cov"].shape == (300, 3, 3)
+    np.testing.assert_allclose(np.sqrt(np.diagonal(rec.steps["pose_cov"], axis1=1, axis2=2)),
+                               rec.steps["pose_std"])
+    assert set(back.final_map) == {"landmark_means", "landmark_covs", "true_landmarks"}
+    assert "final_landmark_means" not in back.steps
+    np.testing.assert_array_equal(back.final_map["landmark_covs"],
+                                  rec.final_map["landmark_covs"])
+    assert rec.final_map["landmark_covs"].shape == (len(rec.final_map["landmark_means"]), 2, 2)
     assert back.summary["position_rmse"] == pytest.approx(rec.summary["position_rmse"])
     # a raw env plus a filter works the same as the helper
     rec2 = run_episode(gym.make("CarLikeSLAM-v0", scenario="clusters"), UKFSLAM(), seed=1,

@@ -119,19 +119,23 @@ class EpisodeRecord:
 
     ``steps`` maps names to arrays of length T: ``time``, ``true_pose (T, 3)``,
     ``est_pose (T, 3)``, ``pose_std (T, 3)``, ``position_error``, ``orientation_error``,
-    ``nees``, ``nis`` and ``nis_dof`` (NaN / 0 on steps without an update),
-    ``n_landmarks``, ``ess`` (NaN for Gaussian filters), ``step_seconds``.
+    ``pose_cov (T, 3, 3)``, ``nees``, ``nis`` and ``nis_dof`` (NaN / 0 on steps without an
+    update), ``n_landmarks``, ``ess`` (NaN for Gaussian filters), ``step_seconds``.
+    ``final_map``: the map at the end, ``landmark_means (M, 2)`` and ``landmark_covs
+    (M, 2, 2)`` [m, m^2], and the ``true_landmarks (L, 2)``.
     """
 
     steps: dict[str, np.ndarray]
     summary: dict[str, Any]
     config: dict[str, Any] = field(default_factory=dict)
+    final_map: dict[str, np.ndarray] = field(default_factory=dict)
 
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (``.npz`` with the arrays) and ``path`` + ``.json`` (summary)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path.with_suffix(".npz"), **self.steps)
+        np.savez_compressed(path.with_suffix(".npz"), **self.steps,
+                            **{f"final_{k}": v for k, v in self.final_map.items()})
         with open(path.with_suffix(".json"), "w") as fh:
             json.dump({"summary": self.summary, "config": self.config}, fh, indent=2,
                       default=_json_default)
@@ -141,10 +145,12 @@ class EpisodeRecord:
     def load(cls, path: str | Path) -> EpisodeRecord:
         path = Path(path)
         with np.load(path.with_suffix(".npz")) as data:
-            steps = {k: data[k] for k in data.files}
+            steps = {k: data[k] for k in data.files if not k.startswith("final_")}
+            final = {k[6:]: data[k] for k in data.files if k.startswith("final_")}
         with open(path.with_suffix(".json")) as fh:
             meta = json.load(fh)
-        return cls(steps=steps, summary=meta["summary"], config=meta.get("config", {}))
+        return cls(steps=steps, summary=meta["summary"], config=meta.get("config", {}),
+                   final_map=final)
 
 
 def _json_default(obj):
@@ -193,10 +199,9 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
     obs, info = wrapped.reset(seed=seed)
     if hasattr(controller, "reset"):
         controller.reset()
-    rows: dict[str, list] = {k: [] for k in ("time", "true_pose", "est_pose", "pose_std",
-                                             "position_error", "orientation_error", "nees",
-                                             "nis", "nis_dof", "n_landmarks", "ess",
-                                             "step_seconds")}
+    rows: dict[str, list] = {k: [] for k in (
+        "time", "true_pose", "est_pose", "pose_std", "pose_cov", "position_error",
+        "orientation_error", "nees", "nis", "nis_dof", "n_landmarks", "ess", "step_seconds")}
     limit = max_steps if max_steps is not None else math.inf
     steps = 0
     bar = None
@@ -219,6 +224,7 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
         rows["true_pose"].append(true)
         rows["est_pose"].append(b.pose_mean)
         rows["pose_std"].append(np.sqrt(np.maximum(np.diag(b.pose_cov), 0.0)))
+        rows["pose_cov"].append(b.pose_cov)
         rows["position_error"].append(float(position_error(b.pose_mean, true)))
         rows["orientation_error"].append(float(orientation_error(b.pose_mean, true)))
         rows["nees"].append(pose_nees(b.pose_mean, b.pose_cov, true))
@@ -265,7 +271,10 @@ def run_episode(env, filter=None, controller=None, seed: int | None = 0,
     }
     config = {"filter": type(filt).__name__, "association": filt.association, "seed": seed,
               "scenario": getattr(wrapped.unwrapped.scenario, "name", "?")}
-    return EpisodeRecord(steps=arrays, summary=summary, config=config)
+    final_map = {"landmark_means": np.asarray(final.landmark_means, float).reshape(-1, 2),
+                 "landmark_covs": np.asarray(final.landmark_covs, float).reshape(-1, 2, 2),
+                 "true_landmarks": np.asarray(info["true_landmarks"], float).reshape(-1, 2)}
+    return EpisodeRecord(steps=arrays, summary=summary, config=config, final_map=final_map)
 
 
 def obs_scan(info: dict) -> bool:

@@ -111,6 +111,8 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     paths = _traces(out, rows, "est_xy")
     if paths:
         figs.append(_path_figure(out, name, rows, paths, plt))
+    elif (fig_name := _map_figure(out, name, rows, plt)) is not None:
+        figs.append(fig_name)
     if name == "particle_sweep":
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.2))
         for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
@@ -132,6 +134,83 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
     return figs
+
+
+def ellipse_points(means: np.ndarray, covs: np.ndarray, k: float = 2.0,
+                   n: int = 32) -> np.ndarray:
+    """Outlines of the k-sigma ellipses of ``means (M, 2)``, ``covs (M, 2, 2)`` as one
+    ``(M * (n + 1), 2)`` polyline, ellipses separated by NaN rows (one ``plot`` call)."""
+    w, v = np.linalg.eigh(0.5 * (covs + np.swapaxes(covs, 1, 2)))
+    t = np.linspace(0.0, 2.0 * np.pi, n)
+    circle = np.stack([np.cos(t), np.sin(t)])                       # (2, n)
+    pts = means[:, :, None] + k * v @ (np.sqrt(np.maximum(w, 0.0))[:, :, None] * circle)
+    pts = np.concatenate([pts, np.full((len(means), 2, 1), np.nan)], axis=2)
+    return pts.transpose(0, 2, 1).reshape(-1, 2)
+
+
+def _map_labels(labels: list[str], rows) -> list[str]:
+    """All labels when few; otherwise one per filter (its last, e.g. most particles)."""
+    if len(labels) <= 6:
+        return labels
+    last = {}
+    for lab in labels:
+        f = next(str(r["filter"]) for r in rows if r["label"] == lab)
+        last[f] = lab
+    return list(last.values())[:6]
+
+
+def _map_figure(out: Path, name: str, rows, plt) -> str | None:
+    """Thesis-style map per configuration (first seed): true and estimated path with 2-sigma
+    pose ellipses along it, true landmarks, estimated landmarks with 2-sigma ellipses."""
+    labels = _map_labels(sorted(dict.fromkeys(r["label"] for r in rows), key=_natural), rows)
+    panels = []
+    for lab in labels:
+        ok = sorted((r for r in rows if r["label"] == lab and r.get("status") == "ok"),
+                    key=lambda r: r["seed"])
+        f = out / "runs" / f"{ok[0]['key']}.npz" if ok else None
+        if f is None or not f.exists():
+            continue
+        with np.load(f) as d:
+            if "pose_cov" in d.files and "final_landmark_means" in d.files:
+                panels.append((lab, ok[0], {k: d[k] for k in (
+                    "true_pose", "est_pose", "pose_cov", "final_landmark_means",
+                    "final_landmark_covs", "final_true_landmarks")}))
+    if not panels:
+        return None
+    cols = min(3, len(panels))
+    nrows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.8 * nrows), squeeze=False)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, (lab, row, d) in zip(axes.ravel(), panels, strict=False):
+        true, est, lm = d["true_pose"], d["est_pose"], d["final_true_landmarks"]
+        ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
+        ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
+        ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
+        every = max(1, len(est) // 25)
+        e = ellipse_points(est[::every, :2], d["pose_cov"][::every, :2, :2])
+        ax.plot(e[:, 0], e[:, 1], color="tab:blue", lw=0.5)
+        mm = d["final_landmark_means"]
+        if len(mm):
+            e = ellipse_points(mm, d["final_landmark_covs"])
+            ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
+            ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map (2σ)")
+        # frame the truth: a diverged estimate must not shrink the picture to a dot
+        pts = np.concatenate([true[:, :2], lm]) if len(lm) else true[:, :2]
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.05 * (hi - lo).max() + 2.0
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_aspect("equal")
+        ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)",
+                     fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    fname = f"{name}_map.png"
+    fig.savefig(out / fname, dpi=90)
+    plt.close(fig)
+    return fname
 
 
 def _path_figure(out: Path, name: str, rows, paths, plt) -> str:

@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 TRACE_KEYS = ("time", "position_error", "orientation_error", "nees", "nis", "nis_dof",
-              "pose_std", "true_pose", "est_pose", "n_landmarks", "ess", "step_seconds")
+              "pose_std", "pose_cov", "true_pose", "est_pose", "n_landmarks", "ess",
+              "step_seconds")
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,8 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
         row["status"] = "ok"
         if cache is not None:
             np.savez_compressed(cache.with_suffix(".npz"),
-                                **{k: rec.steps[k] for k in TRACE_KEYS if k in rec.steps})
+                                **{k: rec.steps[k] for k in TRACE_KEYS if k in rec.steps},
+                                **{f"final_{k}": v for k, v in rec.final_map.items()})
     except Exception as exc:  # a failed run is a result too
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"

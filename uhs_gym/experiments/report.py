@@ -76,38 +76,9 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
     if not any((out / "runs" / f"{r['key']}.npz").exists() for r in rows):
         return figs
-    err = _traces(out, rows, "position_error")
-    nees = _traces(out, rows, "nees")
-    times = _traces(out, rows, "time")
-    if err:
-        # recorded data has no true pose, hence no NEES: error panel only
-        fig, axes = plt.subplots(2 if nees else 1, 1, figsize=(6.5, 5 if nees else 3),
-                                 sharex=True, squeeze=False)
-        a1 = axes[0, 0]
-        for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
-            n = min(len(s) for s in series)
-            t = times[lab][0][:n]
-            a1.plot(t, np.mean([s[:n] for s in series], axis=0), lw=1, label=lab)
-            ns = nees.get(lab)
-            if ns:
-                m = np.mean([s[:n] for s in ns], axis=0)
-                axes[1, 0].plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, label=lab)
-        if nees:
-            a2 = axes[1, 0]
-            runs = max(len(v) for v in nees.values())
-            lo, hi = chi2_band(3, runs)
-            a2.axhline(lo, color="k", ls="--", lw=0.8)
-            a2.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
-            a2.set_ylabel("pose NEES (3 dof)")
-            a2.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
-            a2.legend(fontsize=7, ncol=2)
-        a1.set_ylabel("position error [m]")
-        axes[-1, 0].set_xlabel("time [s]")
-        a1.legend(fontsize=7, ncol=2)
-        fig.tight_layout()
-        figs.append(f"{name}_time.png")
-        fig.savefig(out / figs[-1], dpi=100)
-        plt.close(fig)
+    fname = _time_figure(out, name, rows, plt)
+    if fname is not None:
+        figs.append(fname)
     paths = _traces(out, rows, "est_xy")
     if paths:
         figs.append(_path_figure(out, name, rows, paths, plt))
@@ -134,6 +105,61 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
     return figs
+
+
+def _time_figure(out: Path, name: str, rows, plt) -> str | None:
+    """Monte Carlo mean position and heading error over time with the filters' own mean
+    2-sigma bounds (dashed, same colour), and the mean NEES with its 95 % chi-square band.
+    Recorded data has no true pose, hence no heading error or NEES: position panel only."""
+    err = _traces(out, rows, "position_error")
+    if not err:
+        return None
+    head = _traces(out, rows, "orientation_error")
+    std = _traces(out, rows, "pose_std")
+    nees = _traces(out, rows, "nees")
+    times = _traces(out, rows, "time")
+    panels = 1 + bool(head) + bool(nees)
+    fig, axes = plt.subplots(panels, 1, figsize=(6.5, 2.4 * panels + 0.6), sharex=True,
+                             squeeze=False)
+    axes = axes[:, 0]
+    a_pos, a_head = axes[0], axes[1] if head else None
+    a_nees = axes[-1] if nees else None
+    bounds = len(err) <= 8  # more dashed lines than that hide the errors
+    for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
+        n = min(len(s) for s in series)
+        t = times[lab][0][:n]
+        line, = a_pos.plot(t, np.mean([s[:n] for s in series], axis=0), lw=1, label=lab)
+        sd = np.mean([s[:n] for s in std[lab]], axis=0) if lab in std else None
+        if bounds and sd is not None:
+            a_pos.plot(t, 2 * np.hypot(sd[:, 0], sd[:, 1]), "--", lw=0.6, color=line.get_color())
+        if a_head is not None and lab in head:
+            a_head.plot(t, np.degrees(np.mean([s[:n] for s in head[lab]], axis=0)), lw=1,
+                        color=line.get_color())
+            if bounds and sd is not None:
+                a_head.plot(t, np.degrees(2 * sd[:, 2]), "--", lw=0.6, color=line.get_color())
+        if a_nees is not None and lab in nees:
+            m = np.mean([s[:n] for s in nees[lab]], axis=0)
+            a_nees.plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, color=line.get_color())
+    if a_nees is not None:
+        runs = max(len(v) for v in nees.values())
+        lo, hi = chi2_band(3, runs)
+        a_nees.axhline(lo, color="k", ls="--", lw=0.8)
+        a_nees.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
+        a_nees.set_ylabel("pose NEES (3 dof)")
+        a_nees.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
+        a_nees.legend(fontsize=7)
+    a_pos.set_ylabel("position error [m]")
+    if a_head is not None:
+        a_head.set_ylabel("heading error [deg]")
+    a_pos.set_title(f"{name}: Monte Carlo mean" + (", dashed: mean 2σ bound" if bounds else ""),
+                    fontsize=9)
+    axes[-1].set_xlabel("time [s]")
+    a_pos.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fname = f"{name}_time.png"
+    fig.savefig(out / fname, dpi=100)
+    plt.close(fig)
+    return fname
 
 
 def ellipse_points(means: np.ndarray, covs: np.ndarray, k: float = 2.0,

@@ -324,6 +324,12 @@ VP_MAX_RANGE = 30.0  # trees seen farther are too rarely re-seen to be re-associ
 GATE_99 = 9.21  # chi-square 2 dof, 99 %: the default 4.0 (86 %) rejects real trees
 UNKNOWN = {"ekf": "jcbb", "ukf": "jcbb", "fastslam1": "ml", "fastslam2": "ml",
            "hybrid": "nn", "uhs": "nn"}
+# Both cars carry a front laser (bearings within +-90 deg). The particle filters' negative
+# evidence needs it: with the default 360 deg every landmark behind the car counts as
+# missed and FastSLAM's existence management deletes the Victoria Park map (10 trees
+# left, 138 m RMSE; with 180 deg: 2.8 m over the first 300 s).
+LASER_FOV = 180.0
+PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 
 def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
@@ -331,6 +337,8 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
     for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
         for assoc in ("known", "unknown"):
             opts = {"motion_noise_cov": ACFR_Q, "sensor_noise_cov": ACFR_R}
+            if f in PARTICLE_FILTERS:
+                opts["fov_deg"] = LASER_FOV
             if assoc == "unknown":
                 opts["association"] = UNKNOWN[f]
                 opts["max_range"] = 30.0
@@ -357,17 +365,21 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
 
 def _real_vp_specs(runs, scale, data_dir="../shared/data"):
     entries = []
-    for f in ("ekf", "ukf"):
-        for assoc in ("nn", "jcbb"):
-            opts = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R,
-                    "association": assoc, "max_range": VP_MAX_RANGE}
-            if assoc == "nn":
-                opts["gate_accept"] = GATE_99
-            entries.append((f"{f}/{assoc}", dict(
-                scenario="dataset:victoria_park", filter=f, filter_options=opts,
-                params={"association": "unknown", "data_dir": data_dir,
-                        "max_range": VP_MAX_RANGE,
-                        "duration": 60.0 if scale == "small" else None})))
+    common = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R, "max_range": VP_MAX_RANGE}
+    configs = [(f"{f}/{a}", f, dict(association=a, **({"gate_accept": GATE_99} if a == "nn"
+                                                       else {})))
+               for f in ("ekf", "ukf") for a in ("nn", "jcbb")]
+    configs += [(f"{f}/{UNKNOWN[f]}/100", f, dict(
+        association=UNKNOWN[f], fov_deg=LASER_FOV,
+        **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs") else {})))
+        for f in ("fastslam2", "hybrid", "uhs")]
+    for label, f, opts in configs:
+        entries.append((label, dict(
+            scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
+            n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
+            params={"association": "unknown", "data_dir": data_dir,
+                    "max_range": VP_MAX_RANGE,
+                    "duration": 60.0 if scale == "small" else None})))
     return _specs("real_victoria_park", 1, entries)
 
 

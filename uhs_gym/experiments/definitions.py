@@ -373,6 +373,11 @@ def _real_vp_specs(runs, scale, data_dir="../shared/data"):
         association=UNKNOWN[f], fov_deg=LASER_FOV,
         **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs") else {})))
         for f in ("fastslam2", "hybrid", "uhs")]
+    # UHS's FastSLAM 2.0 submaps are what fails here (FastSLAM2 alone fails too); with
+    # FastSLAM 1.0 submaps it matches HybridSLAM: the diagnosis, kept in the report
+    configs.append(("uhs/nn/100/fastslam1-local", "uhs", dict(
+        association="nn", fov_deg=LASER_FOV, local="fastslam1",
+        global_options={"gate_accept": GATE_99})))
     for label, f, opts in configs:
         entries.append((label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},

@@ -118,3 +118,13 @@ def test_ellipse_points_lie_on_the_k_sigma_contour():
         np.testing.assert_allclose(d2, 4.0, rtol=1e-9)
         # the outline reaches the 2-sigma extent along each axis
         np.testing.assert_allclose(np.abs(d).max(axis=0), 2 * np.sqrt(np.diag(c)), rtol=5e-3)
+
+
+def test_ellipse_gain_is_a_stated_round_enlargement():
+    from uhs_gym.experiments.report import _ellipse_gain
+
+    cov = np.tile(np.diag([0.01, 0.0025]), (5, 1, 1))  # 0.1 m major sd: 2 sigma = 0.2 m
+    assert _ellipse_gain(cov, 100.0) == 5.0             # 1 m wanted on a 100 m plot
+    assert _ellipse_gain(cov, 300.0) == 20.0
+    assert _ellipse_gain(np.tile(np.eye(2), (3, 1, 1)), 100.0) == 1.0  # visible: as is
+    assert _ellipse_gain(np.zeros((0, 2, 2)), 100.0) == 1.0

@@ -174,6 +174,20 @@ def ellipse_points(means: np.ndarray, covs: np.ndarray, k: float = 2.0,
     return pts.transpose(0, 2, 1).reshape(-1, 2)
 
 
+def _ellipse_gain(covs: np.ndarray, extent: float) -> float:
+    """Enlargement (1, 2, 5, 10, 20, ...) that makes the median 2-sigma ellipse about 1 %
+    of the plot ``extent`` [m] — sub-metre ellipses vanish on a 100-m map otherwise."""
+    sd = np.sqrt(np.maximum(np.linalg.eigvalsh(covs[..., :2, :2])[..., -1], 0.0))
+    med = float(np.median(sd)) if sd.size else 0.0
+    if not (med > 0 and math.isfinite(med)):
+        return 1.0
+    need = 0.01 * extent / (2.0 * med)
+    if need <= 1.0:
+        return 1.0
+    decade = 10.0 ** math.floor(math.log10(need))
+    return next(decade * m for m in (1.0, 2.0, 5.0, 10.0) if decade * m >= need)
+
+
 def _map_labels(labels: list[str], rows) -> list[str]:
     """All labels when few; otherwise one per filter (its last, e.g. most particles)."""
     if len(labels) <= 6:
@@ -186,21 +200,24 @@ def _map_labels(labels: list[str], rows) -> list[str]:
 
 
 def _map_figure(out: Path, name: str, rows, plt) -> str | None:
-    """Thesis-style map per configuration (first seed): true and estimated path with 2-sigma
-    pose ellipses along it, true landmarks, estimated landmarks with 2-sigma ellipses."""
+    """Thesis-style map per configuration (first seed with a map trace): true and estimated
+    path with 2-sigma pose ellipses along it, true landmarks, estimated landmarks with
+    their 2-sigma ellipses."""
     labels = _map_labels(sorted(dict.fromkeys(r["label"] for r in rows), key=_natural), rows)
     panels = []
     for lab in labels:
         ok = sorted((r for r in rows if r["label"] == lab and r.get("status") == "ok"),
                     key=lambda r: r["seed"])
-        f = out / "runs" / f"{ok[0]['key']}.npz" if ok else None
-        if f is None or not f.exists():
-            continue
-        with np.load(f) as d:
-            if "pose_cov" in d.files and "final_landmark_means" in d.files:
-                panels.append((lab, ok[0], {k: d[k] for k in (
-                    "true_pose", "est_pose", "pose_cov", "final_landmark_means",
-                    "final_landmark_covs", "final_true_landmarks")}))
+        for r in ok:  # the first seed whose trace has the map (older caches lack it)
+            f = out / "runs" / f"{r['key']}.npz"
+            if not f.exists():
+                continue
+            with np.load(f) as d:
+                if "pose_cov" in d.files and "final_landmark_means" in d.files:
+                    panels.append((lab, r, {k: d[k] for k in (
+                        "true_pose", "est_pose", "pose_cov", "final_landmark_means",
+                        "final_landmark_covs", "final_true_landmarks")}))
+                    break
     if not panels:
         return None
     cols = min(3, len(panels))
@@ -210,26 +227,28 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
         ax.set_visible(False)
     for ax, (lab, row, d) in zip(axes.ravel(), panels, strict=False):
         true, est, lm = d["true_pose"], d["est_pose"], d["final_true_landmarks"]
-        ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
-        ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
-        ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
-        every = max(1, len(est) // 25)
-        e = ellipse_points(est[::every, :2], d["pose_cov"][::every, :2, :2])
-        ax.plot(e[:, 0], e[:, 1], color="tab:blue", lw=0.5)
-        mm = d["final_landmark_means"]
-        if len(mm):
-            e = ellipse_points(mm, d["final_landmark_covs"])
-            ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
-            ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map (2σ)")
         # frame the truth: a diverged estimate must not shrink the picture to a dot
         pts = np.concatenate([true[:, :2], lm]) if len(lm) else true[:, :2]
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         pad = 0.05 * (hi - lo).max() + 2.0
+        mm, every = d["final_landmark_means"], max(1, len(est) // 25)
+        k = 2.0 * _ellipse_gain(d["final_landmark_covs"] if len(mm) else d["pose_cov"],
+                                (hi - lo).max() + 2 * pad)
+        ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
+        ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
+        ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
+        e = ellipse_points(est[::every, :2], d["pose_cov"][::every, :2, :2], k)
+        ax.plot(e[:, 0], e[:, 1], color="tab:blue", lw=0.5)
+        if len(mm):
+            e = ellipse_points(mm, d["final_landmark_covs"], k)
+            ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
+            ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map")
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_aspect("equal")
-        ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)",
-                     fontsize=8)
+        gain = f" ×{k / 2:g}" if k > 2 else ""
+        ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)\n"
+                     f"2σ ellipses{gain}", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0, 0].legend(fontsize=6, loc="best")
     fig.tight_layout()
@@ -297,7 +316,9 @@ def write_report(out: str | Path) -> Path:
              "normalised innovation squared per degree of freedom over the run (1 for a "
              "consistent filter; Gaussian filters only).", ""]
     verdicts = []
-    for name in dict.fromkeys(r["experiment"] for r in rows):
+    order = {n: i for i, n in enumerate(EXPERIMENTS)}  # the thesis' order, not run order
+    for name in sorted(dict.fromkeys(r["experiment"] for r in rows),
+                       key=lambda n: (order.get(n, len(order)), n)):
         exp = EXPERIMENTS.get(name)
         sub = [r for r in rows if r["experiment"] == name]
         head = f"## {name}" + (f" (thesis §{exp.section}): {exp.description}" if exp else "")

@@ -124,7 +124,23 @@ def test_ellipse_gain_is_a_stated_round_enlargement():
     from uhs_gym.experiments.report import _ellipse_gain
 
     cov = np.tile(np.diag([0.01, 0.0025]), (5, 1, 1))  # 0.1 m major sd: 2 sigma = 0.2 m
-    assert _ellipse_gain(cov, 100.0) == 5.0             # 1 m wanted on a 100 m plot
-    assert _ellipse_gain(cov, 300.0) == 20.0
+    assert _ellipse_gain(cov, 100.0) == 5.0             # 0.5 m wanted on a 100 m plot
+    assert _ellipse_gain(cov, 300.0) == 10.0
+    assert _ellipse_gain(cov, 1e4) == 10.0              # capped
     assert _ellipse_gain(np.tile(np.eye(2), (3, 1, 1)), 100.0) == 1.0  # visible: as is
     assert _ellipse_gain(np.zeros((0, 2, 2)), 100.0) == 1.0
+
+
+def test_smoother_ratio_is_taken_within_the_same_world():
+    from uhs_gym.experiments.report import _smoother_reference, _world
+
+    rows = [dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.1),
+            dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.3),
+            dict(filter="isam2", scenario="loop_size", side=200.0, status="ok",
+                 position_rmse=1.0),
+            dict(filter="isam2", scenario="loop_size", side=200.0, status="error",
+                 position_rmse=9.0),
+            dict(filter="uhs", scenario="loop_size", side=200.0, status="ok", position_rmse=2.0)]
+    ref = _smoother_reference(rows)
+    assert ref == {_world(rows[0]): pytest.approx(0.2), _world(rows[2]): 1.0}
+    assert ref[_world(rows[4])] == 1.0  # UHS at 200 m is compared with iSAM2 at 200 m

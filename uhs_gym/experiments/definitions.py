@@ -73,6 +73,14 @@ def _diff_text(a: str, b: str, m: float, h: float) -> str:
     return f"{a} − {b} = {m:+.3f} ± {h:.3f}" if math.isfinite(h) else f"{a} − {b} = {m:+.3f}"
 
 
+def _with_smoother(entries: list, label: str, **kw) -> list:
+    """Append the iSAM2 smoother (known association) as the accuracy yardstick of a group
+    of configurations, when gtsam is installed; ``kw`` as a RunSpec entry."""
+    if importlib.util.find_spec("gtsam") is not None:
+        entries.append((label, dict(filter="isam2", **kw)))
+    return entries
+
+
 def _specs(name, runs, entries) -> list[RunSpec]:
     """``entries``: (label, kwargs for RunSpec) — one spec per entry and seed."""
     out = []
@@ -100,13 +108,14 @@ MIXTURE_R = {"kind": "mixture", "sigma": [0.1, math.radians(1.0)], "weight": 0.3
 
 def _gauss_specs(runs, scale):
     entries = []
-    for f in ("ekf", "ukf"):
-        for noise in ("gaussian", "mixture"):
-            env = {} if noise == "gaussian" else {"motion_noise": MIXTURE,
-                                                  "sensor_noise": MIXTURE_R}
-            entries.append((f"{f}/{noise}", dict(scenario="loop", filter=f, env_kwargs=env,
-                                                 max_steps=_steps(scale, None, 600),
-                                                 params={"noise": noise})))
+    for noise in ("gaussian", "mixture"):
+        env = {} if noise == "gaussian" else {"motion_noise": MIXTURE,
+                                              "sensor_noise": MIXTURE_R}
+        kw = dict(scenario="loop", env_kwargs=env, max_steps=_steps(scale, None, 600),
+                  params={"noise": noise})
+        for f in ("ekf", "ukf"):
+            entries.append((f"{f}/{noise}", dict(filter=f, **kw)))
+        _with_smoother(entries, f"isam2/{noise}", **kw)
     return _specs("gaussian_vs_nongaussian", runs, entries)
 
 
@@ -187,6 +196,7 @@ def _sweep_specs(runs, scale):
             entries.append((f"{f}/{n}", dict(scenario="loop", filter=f, n_particles=n,
                                              max_steps=_steps(scale, None, 400),
                                              params={"particles": n})))
+    _with_smoother(entries, "isam2", scenario="loop", max_steps=_steps(scale, None, 400))
     return _specs("particle_sweep", runs, entries)
 
 
@@ -210,9 +220,7 @@ def _loop_specs(runs, scale):
                          max_steps=_steps(scale, None, 600))),
         ("ukf", dict(scenario="loop", filter="ukf", max_steps=_steps(scale, None, 600))),
     ]
-    if importlib.util.find_spec("gtsam") is not None:  # the smoothing yardstick
-        entries.append(("isam2", dict(scenario="loop", filter="isam2",
-                                      max_steps=_steps(scale, None, 600))))
+    _with_smoother(entries, "isam2", scenario="loop", max_steps=_steps(scale, None, 600))
     return _specs("loop_closing", runs, entries)
 
 
@@ -235,6 +243,10 @@ def _loop_size_specs(runs, scale):
                 scenario="loop_size", scenario_kwargs={"side": s}, filter=f,
                 n_particles=_particles(scale, 100), max_steps=_steps(scale, None, 500),
                 params={"side": s})))
+    for s in sides:
+        _with_smoother(entries, f"isam2/{int(s)}", scenario="loop_size",
+                       scenario_kwargs={"side": s}, max_steps=_steps(scale, None, 500),
+                       params={"side": s})
     return _specs("loop_size", runs, entries)
 
 
@@ -297,7 +309,7 @@ def _double_specs(runs, scale):
         ("fastslam2/500", dict(scenario="double_loop", filter="fastslam2",
                                n_particles=_particles(scale, 500),
                                max_steps=_steps(scale, None, 600))),
-    ])
+    ] + _with_smoother([], "isam2", scenario="double_loop", max_steps=_steps(scale, None, 600)))
 
 
 def _judge_double(rows):

@@ -174,18 +174,19 @@ def ellipse_points(means: np.ndarray, covs: np.ndarray, k: float = 2.0,
     return pts.transpose(0, 2, 1).reshape(-1, 2)
 
 
-def _ellipse_gain(covs: np.ndarray, extent: float) -> float:
-    """Enlargement (1, 2, 5, 10, 20, ...) that makes the median 2-sigma ellipse about 1 %
-    of the plot ``extent`` [m] — sub-metre ellipses vanish on a 100-m map otherwise."""
+def _ellipse_gain(covs: np.ndarray, extent: float, cap: float = 10.0) -> float:
+    """Enlargement (1, 2, 5 or 10 at most) that makes the median 2-sigma ellipse about
+    0.5 % of the plot ``extent`` [m] — sub-metre ellipses vanish on a 100-m map otherwise;
+    the cap keeps the few large ones from covering the map."""
     sd = np.sqrt(np.maximum(np.linalg.eigvalsh(covs[..., :2, :2])[..., -1], 0.0))
     med = float(np.median(sd)) if sd.size else 0.0
     if not (med > 0 and math.isfinite(med)):
         return 1.0
-    need = 0.01 * extent / (2.0 * med)
+    need = 0.005 * extent / (2.0 * med)
     if need <= 1.0:
         return 1.0
     decade = 10.0 ** math.floor(math.log10(need))
-    return next(decade * m for m in (1.0, 2.0, 5.0, 10.0) if decade * m >= need)
+    return min(cap, next(decade * m for m in (1.0, 2.0, 5.0, 10.0) if decade * m >= need))
 
 
 def _map_labels(labels: list[str], rows) -> list[str]:
@@ -197,6 +198,14 @@ def _map_labels(labels: list[str], rows) -> list[str]:
         f = next(str(r["filter"]) for r in rows if r["label"] == lab)
         last[f] = lab
     return list(last.values())[:6]
+
+
+def _frame(true_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Plot limits around the true path plus about a sensor range: a diverged estimate
+    must not shrink the picture, nor landmarks the robot never reached widen it."""
+    lo, hi = true_pose[:, :2].min(axis=0), true_pose[:, :2].max(axis=0)
+    pad = 0.05 * (hi - lo).max() + 10.0
+    return lo - pad, hi + pad
 
 
 def _map_figure(out: Path, name: str, rows, plt) -> str | None:
@@ -220,20 +229,20 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
                     break
     if not panels:
         return None
+    lo, hi = _frame(panels[0][2]["true_pose"])
+    aspect = float(np.clip((hi[1] - lo[1]) / (hi[0] - lo[0]), 0.25, 1.5))
     cols = min(3, len(panels))
     nrows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.8 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, (4.2 * aspect + 0.8) * nrows),
+                             squeeze=False)
     for ax in axes.ravel()[len(panels):]:
         ax.set_visible(False)
     for ax, (lab, row, d) in zip(axes.ravel(), panels, strict=False):
         true, est, lm = d["true_pose"], d["est_pose"], d["final_true_landmarks"]
-        # frame the truth: a diverged estimate must not shrink the picture to a dot
-        pts = np.concatenate([true[:, :2], lm]) if len(lm) else true[:, :2]
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        pad = 0.05 * (hi - lo).max() + 2.0
+        lo, hi = _frame(true)
         mm, every = d["final_landmark_means"], max(1, len(est) // 25)
         k = 2.0 * _ellipse_gain(d["final_landmark_covs"] if len(mm) else d["pose_cov"],
-                                (hi - lo).max() + 2 * pad)
+                                float((hi - lo).max()))
         ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
         ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
         ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
@@ -243,8 +252,8 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
             e = ellipse_points(mm, d["final_landmark_covs"], k)
             ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
             ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map")
-        ax.set_xlim(lo[0] - pad, hi[0] + pad)
-        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         gain = f" ×{k / 2:g}" if k > 2 else ""
         ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)\n"
@@ -292,6 +301,25 @@ def _path_figure(out: Path, name: str, rows, paths, plt) -> str:
     return fname
 
 
+WORLD_KEYS = ("scenario", "side", "field", "noise", "variant")
+
+
+def _world(row) -> tuple:
+    """What the runs of a configuration drive through (scenario and its swept settings):
+    configurations in the same world share a smoother reference."""
+    return tuple(str(row.get(k)) for k in WORLD_KEYS)
+
+
+def _smoother_reference(rows) -> dict[tuple, float]:
+    """Mean position RMSE of the iSAM2 smoother's runs per world (the report's accuracy
+    yardstick; filters' RMSE are shown as a ratio to it)."""
+    acc: dict[tuple, list[float]] = defaultdict(list)
+    for r in rows:
+        if str(r.get("filter")) == "isam2" and r.get("status") == "ok":
+            acc[_world(r)].append(float(r["position_rmse"]))
+    return {w: float(np.mean(v)) for w, v in acc.items()}
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
@@ -327,9 +355,7 @@ def write_report(out: str | Path) -> Path:
                   "RMSE / smoother |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         in_band = _nees_in_band(out, sub)
-        smoother = [r["position_rmse"] for r in sub if str(r["filter"]) == "isam2"
-                    and r.get("status") == "ok"]
-        ref = float(np.mean(smoother)) if smoother else math.nan
+        ref = _smoother_reference(sub)
         for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
@@ -338,7 +364,8 @@ def write_report(out: str | Path) -> Path:
                 return monte_carlo_summary(np.array([r.get(k) if r.get(k) is not None
                                                      else np.nan for r in rows_], dtype=float))
 
-            ratio = col("position_rmse")[0] / ref if math.isfinite(ref) else math.nan
+            r_ = ref.get(_world(ok[0])) if ok else None
+            ratio = col("position_rmse")[0] / r_ if r_ else math.nan
             band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "

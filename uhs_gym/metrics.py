@@ -130,12 +130,17 @@ class EpisodeRecord:
     config: dict[str, Any] = field(default_factory=dict)
     final_map: dict[str, np.ndarray] = field(default_factory=dict)
 
+    def arrays(self, keys=None) -> dict[str, np.ndarray]:
+        """The ``.npz`` content: the step arrays (those in ``keys``, default all) and the
+        final map under ``final_*`` names."""
+        steps = {k: v for k, v in self.steps.items() if keys is None or k in keys}
+        return {**steps, **{f"final_{k}": v for k, v in self.final_map.items()}}
+
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (``.npz`` with the arrays) and ``path`` + ``.json`` (summary)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path.with_suffix(".npz"), **self.steps,
-                            **{f"final_{k}": v for k, v in self.final_map.items()})
+        np.savez_compressed(path.with_suffix(".npz"), **self.arrays())
         with open(path.with_suffix(".json"), "w") as fh:
             json.dump({"summary": self.summary, "config": self.config}, fh, indent=2,
                       default=_json_default)

@@ -95,9 +95,7 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
                     if isinstance(v, (int, float, str, bool)) or v is None})
         row["status"] = "ok"
         if cache is not None:
-            np.savez_compressed(cache.with_suffix(".npz"),
-                                **{k: rec.steps[k] for k in TRACE_KEYS if k in rec.steps},
-                                **{f"final_{k}": v for k, v in rec.final_map.items()})
+            np.savez_compressed(cache.with_suffix(".npz"), **rec.arrays(TRACE_KEYS))
     except Exception as exc:  # a failed run is a result too
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"

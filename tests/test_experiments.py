@@ -106,18 +106,21 @@ def test_claim_comparisons_are_paired_and_need_significance():
 
 
 def test_ellipse_points_lie_on_the_k_sigma_contour():
-    from uhs_gym.experiments.report import ellipse_points
+    from uhs_gym.experiments.report import _ellipse_polyline
+    from uhs_gym.rendering import ellipse_points
 
     means = np.array([[1.0, -2.0], [10.0, 5.0]])
     covs = np.array([[[4.0, 1.5], [1.5, 1.0]], [[0.25, 0.0], [0.0, 9.0]]])
-    pts = ellipse_points(means, covs, k=2.0, n=50).reshape(2, 51, 2)
-    assert np.all(np.isnan(pts[:, -1]))  # separators between outlines
-    for m, c, p in zip(means, covs, pts[:, :-1], strict=True):
+    pts = ellipse_points(means, covs, nsigma=2.0, n=50)
+    for m, c, p in zip(means, covs, pts, strict=True):
         d = p - m
         d2 = np.einsum("ni,ij,nj->n", d, np.linalg.inv(c), d)
         np.testing.assert_allclose(d2, 4.0, rtol=1e-9)
         # the outline reaches the 2-sigma extent along each axis
         np.testing.assert_allclose(np.abs(d).max(axis=0), 2 * np.sqrt(np.diag(c)), rtol=5e-3)
+    line = _ellipse_polyline(means, covs, 2.0).reshape(2, 33, 2)
+    assert np.all(np.isnan(line[:, -1]))  # separators between outlines
+    np.testing.assert_allclose(line[:, :-1], ellipse_points(means, covs, 2.0, n=32))
 
 
 def test_ellipse_gain_is_a_stated_round_enlargement():

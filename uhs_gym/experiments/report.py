@@ -162,16 +162,14 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     return fname
 
 
-def ellipse_points(means: np.ndarray, covs: np.ndarray, k: float = 2.0,
-                   n: int = 32) -> np.ndarray:
-    """Outlines of the k-sigma ellipses of ``means (M, 2)``, ``covs (M, 2, 2)`` as one
-    ``(M * (n + 1), 2)`` polyline, ellipses separated by NaN rows (one ``plot`` call)."""
-    w, v = np.linalg.eigh(0.5 * (covs + np.swapaxes(covs, 1, 2)))
-    t = np.linspace(0.0, 2.0 * np.pi, n)
-    circle = np.stack([np.cos(t), np.sin(t)])                       # (2, n)
-    pts = means[:, :, None] + k * v @ (np.sqrt(np.maximum(w, 0.0))[:, :, None] * circle)
-    pts = np.concatenate([pts, np.full((len(means), 2, 1), np.nan)], axis=2)
-    return pts.transpose(0, 2, 1).reshape(-1, 2)
+def _ellipse_polyline(means: np.ndarray, covs: np.ndarray, k: float) -> np.ndarray:
+    """The k-sigma outlines of :func:`uhs_gym.rendering.ellipse_points` as one ``(M * (n +
+    1), 2)`` polyline, ellipses separated by NaN rows (one ``plot`` call for all)."""
+    from uhs_gym.rendering import ellipse_points
+
+    pts = ellipse_points(means, covs, nsigma=k, n=32)
+    pts = np.concatenate([pts, np.full((len(pts), 1, 2), np.nan)], axis=1)
+    return pts.reshape(-1, 2)
 
 
 def _ellipse_gain(covs: np.ndarray, extent: float, cap: float = 10.0) -> float:
@@ -200,10 +198,11 @@ def _map_labels(labels: list[str], rows) -> list[str]:
     return list(last.values())[:6]
 
 
-def _frame(true_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Plot limits around the true path plus about a sensor range: a diverged estimate
-    must not shrink the picture, nor landmarks the robot never reached widen it."""
-    lo, hi = true_pose[:, :2].min(axis=0), true_pose[:, :2].max(axis=0)
+def _frame(path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Plot limits around a reference path ``(T, >=2)`` (true path, GPS) plus about a sensor
+    range: a diverged estimate or dead reckoning must not shrink the picture, nor
+    landmarks the robot never reached widen it."""
+    lo, hi = path[:, :2].min(axis=0), path[:, :2].max(axis=0)
     pad = 0.05 * (hi - lo).max() + 10.0
     return lo - pad, hi + pad
 
@@ -246,10 +245,10 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
         ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
         ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
         ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
-        e = ellipse_points(est[::every, :2], d["pose_cov"][::every, :2, :2], k)
+        e = _ellipse_polyline(est[::every, :2], d["pose_cov"][::every, :2, :2], k)
         ax.plot(e[:, 0], e[:, 1], color="tab:blue", lw=0.5)
         if len(mm):
-            e = ellipse_points(mm, d["final_landmark_covs"], k)
+            e = _ellipse_polyline(mm, d["final_landmark_covs"], k)
             ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
             ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map")
         ax.set_xlim(lo[0], hi[0])
@@ -284,11 +283,9 @@ def _path_figure(out: Path, name: str, rows, paths, plt) -> str:
     if maps and len(maps[0]):
         ax.plot(maps[0][:, 0], maps[0][:, 1], "+", color="g", ms=3,
                 label=f"map of {labels[0]} ({len(maps[0])})")
-    # frame the reference: dead reckoning may leave by hundreds of metres
-    lo, hi = ref[:, :2].min(axis=0), ref[:, :2].max(axis=0)
-    pad = 0.1 * (hi - lo).max() + 5.0
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    lo, hi = _frame(ref)  # dead reckoning may leave by hundreds of metres
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

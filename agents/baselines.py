@@ -1,7 +1,7 @@
 """Baseline policies behind Stable-Baselines3's ``predict`` signature.
 
 ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``,
-so one :func:`agents.evaluate.evaluate` runs them and trained models alike. Each works
+so one episode loop (:func:`uhs_lab.run_episode`) runs them and trained models alike. Each works
 on one (non-vectorised) ``SLAMBelief`` env with a ``Dict`` observation and steers from
 the *estimated* pose ``obs["pose_mean"]``.
 """
@@ -219,3 +219,12 @@ class GreedyInfoExplorer:
             self.action = np.array([self.action[0], cands[best]], dtype=np.float32)
         self.t += 1
         return self.action.copy(), state
+
+
+def make_baselines(env, seed: int = 0) -> dict:
+    """The baseline policies for ``env`` (an active-SLAM task env), by name:
+    ``random``, ``lawnmower``, ``greedy_info`` and ``frontier``."""
+    return {"random": RandomPolicy(env.action_space, seed),
+            "lawnmower": lawnmower_controller(env),
+            "greedy_info": GreedyInfoExplorer(env),
+            "frontier": FrontierExplorer(env)}

@@ -25,6 +25,8 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from filters import find_slam_wrapper
+
 
 def _half_logdet(covs: np.ndarray) -> np.ndarray:
     sign, logdet = np.linalg.slogdet(covs)
@@ -52,9 +54,11 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         prior_std: standard deviation of an unmapped landmark's prior [m].
 
     Example:
-        >>> from uhs_gym import make_slam_env
+        >>> import gymnasium as gym
         >>> from agents.rewards import ActiveSLAMReward
-        >>> env = ActiveSLAMReward(make_slam_env("random", filter="ekf"))
+        >>> from filters import SLAMBelief
+        >>> env = ActiveSLAMReward(SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="random"),
+        ...                                   "ekf"))
         >>> obs, info = env.reset(seed=0)
         >>> _, r, *_ , info = env.step(env.action_space.sample())
         >>> sorted(info["reward_terms"])
@@ -77,8 +81,6 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
         if not (math.isfinite(prior_std) and prior_std > 0):
             raise ValueError(f"prior_std must be > 0, got {prior_std!r}")
-        from filters.wrappers import find_slam_wrapper
-
         self.slam = find_slam_wrapper(env)  # ValueError if there is none
         if expected_landmarks is not None and expected_landmarks < 0:
             raise ValueError(f"expected_landmarks must be >= 0, got {expected_landmarks!r}")

@@ -2,7 +2,8 @@
 
 Both draw a new ``random`` landmark field from the reset seed every episode, run a
 filter (``filter="ekf"`` by default: the fastest) in :class:`filters.SLAMBelief` and
-reward with :class:`agents.rewards.ActiveSLAMReward`.
+reward with :class:`agents.rewards.ActiveSLAMReward`. ``import agents`` registers them
+(or name the module in the id: ``gym.make("agents:CarLikeSLAM-Explore-v0")``).
 """
 
 from __future__ import annotations
@@ -12,24 +13,30 @@ import math
 import gymnasium as gym
 import numpy as np
 
+import uhs_gym  # noqa: F401  (registers CarLikeSLAM-v0)
 from agents.rewards import ActiveSLAMReward
+from filters import SLAMBelief
 
 
 def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1600,
                  k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
-                 reward_kwargs: dict | None = None, **env_kwargs):
+                 reward_kwargs: dict | None = None, filter_options: dict | None = None,
+                 **env_kwargs):
     """Explore: map as much of a random field as possible in ``max_steps`` steps while
     keeping the pose uncertainty bounded (the potential-based information term pays for
-    both)."""
-    from uhs_gym.slam_env import make_slam_env
-
+    both). ``filter`` is a name of :func:`filters.available`, built for the env with
+    ``filter_options`` (and ``n_particles``); ``env_kwargs`` go to ``CarLikeSLAM-v0``."""
     env_kwargs.setdefault("randomize_field", True)
     # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
     env_kwargs.setdefault("collision_radius", 0.25)
+    options = dict(filter_options or {})
+    if n_particles is not None:
+        options["n_particles"] = n_particles
+    env = gym.make("CarLikeSLAM-v0", scenario="random", max_steps=max_steps,
+                   scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
     # info_joint_cov=False: SubprocVecEnv pickles info every step
-    env = make_slam_env("random", filter=filter, k_nearest=k_nearest, flatten=flatten,
-                        n_particles=n_particles, max_steps=max_steps, info_joint_cov=False,
-                        scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
+    env = SLAMBelief(env, filter, filter_options=options, k_nearest=k_nearest,
+                     flatten=flatten, info_joint_cov=False)
     return ActiveSLAMReward(env, **(reward_kwargs or {}))
 
 
@@ -68,10 +75,22 @@ class ReturnBonus(gym.Wrapper, gym.utils.RecordConstructorArgs):
 def make_loop_close(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 2400,
                     k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
                     reward_kwargs: dict | None = None, w_return: float = 1.0,
-                    w_final: float = 1.0, **env_kwargs):
+                    w_final: float = 1.0, filter_options: dict | None = None, **env_kwargs):
     """LoopClose: explore, then come back to the start and reduce the final pose
     uncertainty (an end-of-episode bonus on top of the Explore reward)."""
     env = make_explore(filter=filter, n_landmarks=n_landmarks, max_steps=max_steps,
                        k_nearest=k_nearest, flatten=flatten, n_particles=n_particles,
-                       reward_kwargs=reward_kwargs, **env_kwargs)
+                       reward_kwargs=reward_kwargs, filter_options=filter_options,
+                       **env_kwargs)
     return ReturnBonus(env, w_return=w_return, w_final=w_final)
+
+
+TASKS = {"CarLikeSLAM-Explore-v0": "agents.tasks:make_explore",
+         "CarLikeSLAM-LoopClose-v0": "agents.tasks:make_loop_close"}
+
+
+def register_tasks() -> None:
+    """Register the task ids with Gymnasium (idempotent)."""
+    for env_id, entry_point in TASKS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, disable_env_checker=True)

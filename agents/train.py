@@ -20,7 +20,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
-import uhs_gym  # noqa: F401  (registers the tasks)
+from agents.tasks import register_tasks
 
 ALGOS = ("ppo", "sac")
 
@@ -34,6 +34,11 @@ def _sb3():
     return sb3
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter,
+                    argparse.RawDescriptionHelpFormatter):
+    """``--help`` with the module docstring as written and every default shown."""
+
+
 def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = None):
     """A picklable env factory for SB3's vectorised envs."""
     kwargs = dict(env_kwargs or {})
@@ -41,6 +46,7 @@ def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = Non
     def _make():
         from stable_baselines3.common.monitor import Monitor
 
+        register_tasks()  # a spawned worker imports this module afresh
         env = gym.make(task, filter=filter, **kwargs)
         env.reset(seed=seed)
         return Monitor(env)
@@ -108,19 +114,22 @@ def load_model(path: str | Path):
     return (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=ALGOS, default="ppo")
-    p.add_argument("--task", default="CarLikeSLAM-Explore-v0")
-    p.add_argument("--timesteps", type=int, default=100_000)
-    p.add_argument("--filter", default="ekf")
-    p.add_argument("--n-envs", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-freq", type=int, default=10_000)
-    p.add_argument("--out", default="runs/train")
+def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", help="task id")
+    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps")
+    p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
+    p.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv if > 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the model and the envs")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
+    p.add_argument("--out", default="runs/train", help="output folder")
     p.add_argument("--env-kwargs", default="{}", help="JSON dict of task keyword arguments")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m agents.train") -> int:
+    args = build_parser(prog).parse_args(argv)
     train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed, args.out,
           json.loads(args.env_kwargs), args.eval_freq, verbose=1)
     print(f"saved {Path(args.out) / 'model.zip'}")

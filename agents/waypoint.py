@@ -7,9 +7,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from uhs_gym._validation import as_float_array, check_choice, check_positive
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.vehicle import VehicleParams
+from uhs_gym.validation import as_float_array, check_choice, check_positive
 
 PoseFn = Callable[[object], np.ndarray]
 

@@ -21,9 +21,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import uhs_gym  # noqa: F401
-from agents.evaluate import baselines, evaluate, format_table
+import agents  # noqa: F401  (registers the tasks)
+from agents.baselines import make_baselines
 from agents.train import load_model, train
+from uhs_lab.evaluate import evaluate, format_table
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> dict:
     model = load_model(out / "model.zip")
     env = gym.make("CarLikeSLAM-Explore-v0", **env_kwargs)
     results = {"PPO (trained)": evaluate(model, env, args.episodes, seed=10_000)}
-    for name, policy in baselines(env, seed=args.seed).items():
+    for name, policy in make_baselines(env, seed=args.seed).items():
         results[name] = evaluate(policy, env, args.episodes, seed=10_000)
     table = format_table(results)
     (out / "evaluation.md").write_text(

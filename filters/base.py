@@ -14,16 +14,15 @@ Input is validated here, once, before any state changes: a bad call raises a
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from uhs_gym._validation import as_float_array
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.vehicle import VehicleParams
+from uhs_gym.validation import as_float_array
 
 ASSOCIATIONS = ("known", "nn", "jcbb", "ml")
 
@@ -77,17 +76,6 @@ class Belief:
     __hash__ = None  # mutable arrays inside: not hashable
 
 
-def _same(a, b) -> bool:
-    """Structural equality that understands numpy arrays inside containers."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.array_equal(np.asarray(a), np.asarray(b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return bool(a == b)
-
-
 def _check_cov(name: str, value, dim: int) -> np.ndarray:
     cov = as_float_array(name, value, (dim, dim))
     if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
@@ -110,31 +98,6 @@ class SLAMFilter(ABC):
 
     #: association rules this filter implements
     supported_associations: tuple[str, ...] = ("known",)
-
-    def __init_subclass__(cls, **kwargs) -> None:
-        # record the outermost constructor call: two filters built with the same class
-        # and arguments compare equal (Gymnasium compares wrapper specs that hold them)
-        super().__init_subclass__(**kwargs)
-        init = cls.__dict__.get("__init__")
-        if init is None:
-            return
-
-        @functools.wraps(init)
-        def recording_init(self, *args, **kw):
-            if not hasattr(self, "_config"):
-                self._config = (args, kw)
-            init(self, *args, **kw)
-
-        cls.__init__ = recording_init
-
-    def __eq__(self, other: object) -> bool:
-        """Same class and same constructor arguments (not the same state)."""
-        if not isinstance(other, SLAMFilter):
-            return NotImplemented
-        return type(self) is type(other) and _same(getattr(self, "_config", None),
-                                                   getattr(other, "_config", None))
-
-    __hash__ = None  # equality is by configuration, and filters are mutable
 
     def __init__(self, vehicle: VehicleParams | None = None, motion_noise_cov=None,
                  sensor_noise_cov=None, association: str = "known") -> None:

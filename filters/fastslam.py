@@ -29,8 +29,11 @@ from abc import abstractmethod
 
 import numpy as np
 
+from filters import moments
 from filters.base import Belief, SLAMFilter
+from filters.existence import Existence, inv2
 from filters.landmark_store import DenseStore, LandmarkStore, TreeStore
+from filters.moments import sym
 from filters.resampling import (
     RESAMPLERS,
     effective_sample_size,
@@ -41,7 +44,6 @@ from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import (
     inverse_observe,
     inverse_observe_jacobians,
-    observe,
     observe_with_jacobians,
 )
 from uhs_gym.models.vehicle import motion, motion_jacobians
@@ -51,27 +53,11 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 # ---------------------------------------------------------------------- batched 2x2 algebra
 
-def inv2(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse and determinant of ``(..., 2, 2)`` matrices (closed form)."""
-    a, b, c, d = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]
-    det = a * d - b * c
-    inv = np.empty_like(s)
-    inv[..., 0, 0] = d / det
-    inv[..., 0, 1] = -b / det
-    inv[..., 1, 0] = -c / det
-    inv[..., 1, 1] = a / det
-    return inv, det
-
-
 def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
     """``log N(nu; 0, S)`` for ``nu (..., 2)``, ``S (..., 2, 2)``."""
     s_inv, det = inv2(s)
     d2 = np.einsum("...i,...ij,...j->...", nu, s_inv, nu)
     return -0.5 * (d2 + np.log(det)) - LOG_2PI
-
-
-def sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 class FastSLAM(SLAMFilter):
@@ -140,12 +126,8 @@ class FastSLAM(SLAMFilter):
             raise ValueError(f"store must be one of ['dense', 'tree'], got {store!r}")
         if not (math.isfinite(new_landmark_nis) and new_landmark_nis > 0):
             raise ValueError(f"new_landmark_nis must be > 0, got {new_landmark_nis!r}")
-        if not (logodds_hit >= 0 and logodds_miss >= 0 and
-                logodds_min < 0 < logodds_max and logodds_min < logodds_confirm < logodds_max):
-            raise ValueError(
-                "need logodds_hit, logodds_miss >= 0 and logodds_min < 0 < logodds_max with "
-                f"logodds_confirm between; got hit={logodds_hit!r}, miss={logodds_miss!r}, "
-                f"min={logodds_min!r}, max={logodds_max!r}, confirm={logodds_confirm!r}")
+        self.existence_model = Existence(logodds_hit, logodds_miss, logodds_min, logodds_max,
+                                         logodds_confirm, merge_nis)
         if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
             raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
         if not 0.0 < fov_deg <= 360.0:
@@ -158,14 +140,6 @@ class FastSLAM(SLAMFilter):
         self.store_kind = store
         self.ml_sample = bool(ml_sample)
         self.existence = (association == "ml") if existence is None else bool(existence)
-        self.logodds_hit = float(logodds_hit)
-        self.logodds_miss = float(logodds_miss)
-        self.logodds_min = float(logodds_min)
-        self.logodds_max = float(logodds_max)
-        self.logodds_confirm = float(logodds_confirm)
-        if not (math.isfinite(merge_nis) and merge_nis >= 0):
-            raise ValueError(f"merge_nis must be >= 0, got {merge_nis!r}")
-        self.merge_nis = float(merge_nis)
         self.max_range = max_range
         self.half_fov = math.radians(fov_deg) / 2.0
         self.belief_map = belief_map
@@ -253,9 +227,13 @@ class FastSLAM(SLAMFilter):
             self._update_landmarks(zi, slots, is_new, labels)
             assoc_best[j] = labels[best]
         if self.existence and self.n_slots:
-            self._negative_evidence(used)
-            if self.merge_nis > 0 and plans:
-                self._merge_duplicates(np.stack([p[1] for p in plans], axis=1))
+            ex = self.existence_model
+            ex.negative_evidence(self.store, self.n_slots, self.poses, used, self.max_range,
+                                 self.half_fov)
+            if ex.merge_nis > 0 and plans:
+                ex.merge_duplicates(self.store, self.n_slots, self.poses,
+                                    np.stack([p[1] for p in plans], axis=1),
+                                    self.sensor_noise_cov)
         self.logw, w = normalise_log_weights(self.logw)
         self.last_ess = effective_sample_size(w)
         if self.last_ess < self.resample_threshold * n:
@@ -317,54 +295,6 @@ class FastSLAM(SLAMFilter):
             labels[old] = lm["labels"][np.arange(n)[old], slots[old]]
         return slots, is_new, labels
 
-    def _negative_evidence(self, used: np.ndarray) -> None:
-        """Log-odds down for landmarks in the footprint that were not seen; remove the
-        ones that fall below ``logodds_min``."""
-        c = self.n_slots
-        lm = self.store.get_all(c)
-        pose = self.poses
-        dx = lm["means"][..., 0] - pose[:, None, 0]
-        dy = lm["means"][..., 1] - pose[:, None, 1]
-        inside = lm["active"] & ~used[:, :c]
-        if self.max_range is not None:
-            inside &= dx * dx + dy * dy <= self.max_range**2
-        if self.half_fov < math.pi:
-            inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - pose[:, None, 2])) <= self.half_fov
-        r, s = np.nonzero(inside)
-        if r.size == 0:
-            return
-        lo = lm["logodds"][r, s] - self.logodds_miss
-        self.store.set_many(r, s, logodds=lo, active=lo >= self.logodds_min)
-
-    def _merge_duplicates(self, touched: np.ndarray) -> None:
-        """Remove the younger of two landmarks of a particle that are statistically the
-        same point; only pairs involving a landmark touched this scan (``(N, k)`` slots)
-        are checked."""
-        c = self.n_slots
-        lm = self.store.get_all(c)
-        n, k = touched.shape
-        r = np.arange(n)[:, None]
-        mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]  # (N, k, ...)
-        d = mu_t[:, :, None, :] - lm["means"][:, None, :, :]  # (N, k, C, 2)
-        # the laser's own resolution at the touched landmark, in Cartesian: G_z R G_z^T
-        z = observe(self.poses[:, None, :], mu_t)
-        _, gz = inverse_observe_jacobians(self.poses[:, None, :], z)
-        r_cart = gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)
-        s_inv, _ = inv2((sig_t + r_cart)[:, :, None] + lm["covs"][:, None])
-        d2 = np.einsum("nkci,nkcij,nkcj->nkc", d, s_inv, d)
-        same = (d2 < self.merge_nis) & lm["active"][:, None, :] & \
-            lm["active"][r, touched][:, :, None]
-        same[np.arange(n)[:, None], np.arange(k)[None, :], touched] = False  # itself
-        if not same.any():
-            return
-        rows, obs, other = np.nonzero(same)
-        mine = touched[rows, obs]
-        # the younger (larger label) of the pair goes
-        lab = lm["labels"]
-        victim = np.where(lab[rows, other] > lab[rows, mine], other, mine)
-        pairs = np.unique(np.stack([rows, victim], axis=1), axis=0)
-        self.store.set_many(pairs[:, 0], pairs[:, 1], active=np.zeros(len(pairs), bool))
-
     def _update_landmarks(self, zi, slots, is_new, labels) -> None:
         """Landmark EKF updates (associated) and initialisations (new) from the poses."""
         n = self.n_particles
@@ -384,8 +314,7 @@ class FastSLAM(SLAMFilter):
             mu = mu + np.einsum("nij,nj->ni", gain, nu)
             sig = sym(sig - gain @ s @ np.swapaxes(gain, -1, -2))
             self.store.set(r, slots[old], means=mu, covs=sig,
-                           logodds=np.minimum(lm["logodds"][old] + self.logodds_hit,
-                                              self.logodds_max))
+                           logodds=self.existence_model.hit_logodds(lm["logodds"][old]))
         if is_new.any():
             r = rows[is_new]
             pose = self.poses[r]
@@ -431,44 +360,30 @@ class FastSLAM(SLAMFilter):
         confirmed (tentative ones may be clutter)."""
         if not self.existence:
             return lm["active"]
-        return lm["active"] & (lm["logodds"] >= self.logodds_confirm)
+        return self.existence_model.reported(lm)
 
-    def spread_factor(self, w: np.ndarray) -> float:
-        """Small-sample factor for the particle spread, ``n_e / (n_e - 4)`` (at most 5).
+    def spread_factor(self, w: np.ndarray | None = None) -> float:
+        """Small-sample factor ``n_e / (n_e - 4)`` of the particle spread under weights
+        ``w`` (default: the current ones), ``n_e`` counted over the particles' Eve
+        indices (:func:`filters.moments.spread_factor`).
 
-        ``n_e = 1 / sum_g W_g^2`` counts the effectively independent samples: ``W_g`` is
-        the weight of the particles descending from one particle at reset (its *Eve
-        index*, Lee & Whiteley 2018), because resampled siblings are not independent.
-        A 3x3 covariance estimated from ``n`` Gaussian samples (scatter about the mean)
-        has ``E[S^-1] = n / (n - 4) * Sigma^-1``: the NEES, the fusion gates and the
-        fusion itself invert it, so uncorrected the estimate reads as overconfident by
-        about that factor (with N = 100 particles and 2-s submaps, n_e is about 20).
-
-        With ``spread_correction`` only the *pose* block of the spread is scaled: the
-        pose covariance is pure sample spread, while landmark blocks are dominated by
-        the particles' analytic EKF covariances; pose-landmark cross terms are left
-        alone, so the regression of the pose on the landmarks (what a fusion uses to
-        correct the pose) is unchanged and only the residual pose uncertainty grows.
+        With ``spread_correction`` only the *pose* block of the spread is scaled
+        (:func:`filters.moments.moment_match` says why).
         """
-        groups = np.bincount(self.eve, weights=w, minlength=self.n_particles)
-        n_e = 1.0 / float(np.sum(groups**2))
-        return n_e / (n_e - 4.0) if n_e > 5.0 else 5.0
+        return moments.spread_factor(self.eve, self.weights if w is None else w)
 
-    def _pose_moments(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = self.poses
-        ref = p[0, 2]
-        dphi = wrap_angle(p[:, 2] - ref)
-        mean = np.array([w @ p[:, 0], w @ p[:, 1], wrap_angle(ref + w @ dphi)])
-        d = np.stack([p[:, 0] - mean[0], p[:, 1] - mean[1], wrap_angle(p[:, 2] - mean[2])], 1)
-        spread = (d * w[:, None]).T @ d
-        if self.spread_correction:
-            spread = spread * self.spread_factor(w)
-        cov = spread + np.einsum("n,nij->ij", w, self._pose_spread_cov())
-        return mean, sym(cov)
+    def pose_moments(self, w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted pose mean ``(3,)`` and covariance ``(3, 3)`` under weights ``w``
+        (default: the current ones): the particle spread (scaled by :meth:`spread_factor`
+        with ``spread_correction``) plus the mean per-particle pose covariance."""
+        self._require_reset()
+        w = self.weights if w is None else w
+        factor = self.spread_factor(w) if self.spread_correction else 1.0
+        return moments.pose_moments(self.poses, w, self._pose_spread_cov(), factor)
 
     def _belief(self) -> Belief:
         logw, w = normalise_log_weights(self.logw)
-        mean, cov = self._pose_moments(w)
+        mean, cov = self.pose_moments(w)
         if self.belief_map == "best" or self.n_slots == 0:
             best = int(np.argmax(w))
             lm = self.store.get_particle(best, self.n_slots)
@@ -483,74 +398,25 @@ class FastSLAM(SLAMFilter):
             counters={**self.counters, "resamples": self.resample_count},
         )
 
-    def _label_moments(self, w: np.ndarray, min_weight: float = 0.5):
-        """Per label present in particles holding >= ``min_weight`` of the weight:
-        ``(labels (K,), weighted means (K, 2), covs (K, 2, 2), per-particle means
-        (N, K, 2), per-particle covs (N, K, 2, 2))`` — absent particles get the mean and
-        covariance of the present ones."""
-        c = self.n_slots
-        lm = self.store.get_all(c)
-        act = self._reported(lm)
-        labels = np.unique(lm["labels"][act])
-        if labels.size == 0:
-            e = np.empty(0, dtype=np.int64)
-            return e, np.empty((0, 2)), np.empty((0, 2, 2)), None
-        # slot of each label in each particle (labels are unique within a particle)
-        match = (lm["labels"][:, :, None] == labels[None, None, :]) & act[:, :, None]
-        present = match.any(axis=1)  # (N, K)
-        share = w @ present
-        keep = share >= min_weight
-        labels, match, present = labels[keep], match[:, :, keep], present[:, keep]
-        slot = np.argmax(match, axis=1)  # (N, K)
-        r = np.arange(self.n_particles)[:, None]
-        mu = lm["means"][r, slot]  # (N, K, 2)
-        sig = lm["covs"][r, slot]
-        wp = w[:, None] * present
-        wp = wp / wp.sum(axis=0, keepdims=True)
-        mu_bar = np.einsum("nk,nki->ki", wp, mu)
-        sig_bar = np.einsum("nk,nkij->kij", wp, sig)
-        mu = np.where(present[..., None], mu, mu_bar[None])
-        sig = np.where(present[..., None, None], sig, sig_bar[None])
-        d = mu - mu_bar[None]
-        cov = np.einsum("n,nkij->kij", w, sig) + np.einsum("n,nki,nkj->kij", w, d, d)
-        mu_all = np.einsum("n,nki->ki", w, mu)
-        return labels, mu_all, sym(cov), (mu, sig)
+    def _label_moments(self, w: np.ndarray):
+        lm = self.store.get_all(self.n_slots)
+        return moments.label_moments(lm["means"], lm["covs"], lm["labels"], self._reported(lm),
+                                     w)
 
     def posterior_gaussian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Moment-matched Gaussian over ``(pose, landmarks)`` (thesis eq. 3.16–3.19).
-
-        ``s_n = (x_v^n, m_1^n .. m_K^n)``, ``C_n = blockdiag(P_v^n, Sigma_1^n ..)``;
-        mean ``sum w_n s_n`` (heading as a circular mean) and covariance
-        ``sum w_n (C_n + d_n d_n^T)``. Landmarks correspond across particles by label
-        and are included when present in particles holding at least half the weight.
-        Returns ``(mean (3 + 2K,), cov (3 + 2K, 3 + 2K), labels (K,))``.
+        """Moment-matched Gaussian over ``(pose, landmarks)`` (thesis eq. 3.16–3.19,
+        :func:`filters.moments.moment_match`). Landmarks correspond across particles by
+        label and are included when present in particles holding at least half the
+        weight. Returns ``(mean (3 + 2K,), cov (3 + 2K, 3 + 2K), labels (K,))``.
         """
         self._require_reset()
         _, w = normalise_log_weights(self.logw)
-        pose_mean, _ = self._pose_moments(w)
+        pose_mean, _ = self.pose_moments(w)
         labels, _, _, per = self._label_moments(w)
-        n = self.n_particles
-        k = labels.size
-        s = np.zeros((n, 3 + 2 * k))
-        s[:, :3] = self.poses
-        blocks = np.zeros((n, 3 + 2 * k, 3 + 2 * k))
-        blocks[:, :3, :3] = self._pose_spread_cov()
-        if k:
-            mu, sig = per
-            s[:, 3:] = mu.reshape(n, 2 * k)
-            idx = np.arange(k)
-            b = blocks[:, 3:, 3:].reshape(n, k, 2, k, 2)
-            b[:, idx, :, idx, :] = np.swapaxes(sig, 0, 1)
-            blocks[:, 3:, 3:] = b.reshape(n, 2 * k, 2 * k)
-        mean = w @ s
-        mean[:3] = pose_mean
-        d = s - mean
-        d[:, 2] = wrap_angle(d[:, 2])
-        spread = (d * w[:, None]).T @ d
-        if self.spread_correction:
-            spread[:3, :3] *= self.spread_factor(w)  # the pose block only, see spread_factor
-        cov = np.einsum("n,nij->ij", w, blocks) + spread
-        return mean, sym(cov), labels
+        factor = self.spread_factor(w) if self.spread_correction else 1.0
+        pose_covs = self._pose_spread_cov()
+        mean, cov = moments.moment_match(self.poses, pose_covs, w, pose_mean, per, factor)
+        return mean, cov, labels
 
 
 class FastSLAM1(FastSLAM):

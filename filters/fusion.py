@@ -12,14 +12,17 @@ frame of ``x_o`` and independent of ``X``. Fusion stacks ``Z = [X; L]`` with
    as ``x_o ⊕ l_j``, with covariances and cross terms;
 3. marginalises the local part out.
 
-Two forms share this skeleton: ``"linear"`` (EKF: Jacobians of the compound operators)
-and ``"unscented"`` (UKF: sigma points over the variables each step touches, the rest of
-the state reached by statistical linear regression). In the linear-Gaussian case (known
+The three phases are :func:`associate`, the gated conditioning and the composition with
+marginalisation. Two :class:`FusionForm` strategies share them: :class:`LinearFusion`
+(EKF: Jacobians of the compound operators) and :class:`UnscentedFusion` (UKF: sigma
+points over the variables each step touches, the rest of the state reached by
+statistical linear regression). In the linear-Gaussian case (known
 origin heading) both reproduce the exact Kalman solution.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,150 +64,107 @@ def _kalman_noise_free(z_mean, z_cov, nu, s, p_zy, jitter=1e-12):
     return z_mean, 0.5 * (z_cov + z_cov.T)
 
 
-def _constraint_linear(z, P, o, pairs_cols):
-    """Stacked constraint values ``c (2p,)`` and Jacobian ``H (2p, nZ)``."""
-    nz = len(z)
-    p = len(pairs_cols)
-    c = np.zeros(2 * p)
-    h = np.zeros((2 * p, nz))
-    xo = z[o]
-    for k, (mc, lc) in enumerate(pairs_cols):
-        l = z[lc]
-        ja, jp = compose_point_jacobians(xo, l)
-        c[2 * k: 2 * k + 2] = z[mc] - compose_point(xo, l)
-        h[2 * k: 2 * k + 2, mc] = np.eye(2)
-        h[2 * k: 2 * k + 2, o] = -ja
-        h[2 * k: 2 * k + 2, lc] = -jp
-    return c, h
+class FusionForm(ABC):
+    """How the fusion linearises: the identity constraints and the composition.
 
-
-def _constraint_unscented(z, P, o, pairs_cols, rule: SigmaRule):
-    """``(c_mean, P_cc, P_Zc)`` by a UT over (x_o, the m and l of the pairs)."""
-    cols = np.concatenate([o] + [np.concatenate([mc, lc]) for mc, lc in pairs_cols])
-    p = len(pairs_cols)
-
-    def fn(pts):
-        xo = pts[:, :3]
-        out = np.empty((len(pts), 2 * p))
-        for k in range(p):
-            m = pts[:, 3 + 4 * k: 5 + 4 * k]
-            l = pts[:, 5 + 4 * k: 7 + 4 * k]
-            out[:, 2 * k: 2 * k + 2] = m - compose_point(xo, l)
-        return out
-
-    p_ss = P[np.ix_(cols, cols)]
-    c_mean, p_cc, p_sc = rule.transform(z[cols], p_ss, fn, in_angles=(2,))
-    return c_mean, p_cc, regress(P[:, cols], p_ss, p_sc)
-
-
-def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
-                P_l: np.ndarray, ids_l: np.ndarray, *, form: str = "linear",
-                rule: SigmaRule | None = None, gate: float = 13.82,
-                association: str = "ids", gate_accept: float = 9.21, gate_new: float = 25.0,
-                next_id: int = 0) -> FusionResult:
-    """Fuse a local submap Gaussian into the global one.
-
-    Args:
-        x_g, P_g, ids_g: global ``(x_o, m...)`` ``(3 + 2M,)``, covariance, ids ``(M,)``.
-        x_l, P_l, ids_l: local ``(x_v, l...)`` ``(3 + 2K,)``, covariance, labels ``(K,)``.
-        form: ``"linear"`` or ``"unscented"`` (then ``rule`` is the sigma-point rule).
-        gate: chi-square gate of each identity constraint (2 dof; default 99.9 %).
-        association: ``"ids"`` (local labels are global ids) or ``"nn"`` (gated nearest
-            neighbour of the composed local landmarks; ``gate_accept``/``gate_new``).
-        next_id: first id for new landmarks under ``"nn"``.
+    ``z``, ``P`` are the stacked ``[X; L]`` mean and covariance, ``o`` the columns of
+    ``x_o``; a pair's columns are ``(global landmark columns, local landmark columns)``.
     """
-    if form not in ("linear", "unscented"):
-        raise ValueError(f"form must be 'linear' or 'unscented', got {form!r}")
-    if form == "unscented" and rule is None:
-        raise ValueError("form='unscented' needs a sigma-point rule")
-    ng, nl = len(x_g), len(x_l)
-    m_g, k_l = (ng - 3) // 2, (nl - 3) // 2
-    z = np.concatenate([x_g, x_l])
-    P = np.zeros((ng + nl, ng + nl))
-    P[:ng, :ng] = P_g
-    P[ng:, ng:] = P_l
-    o = np.arange(3)
-    v = ng + np.arange(3)
 
-    def mcols(i):
-        return 3 + 2 * i + np.arange(2)
+    @abstractmethod
+    def gate_terms(self, z: np.ndarray, P: np.ndarray, o: np.ndarray,
+                   pairs_cols: list) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint value ``c (2p,)`` and its covariance ``S (2p, 2p)``."""
 
-    def lcols(j):
-        return ng + 3 + 2 * j + np.arange(2)
+    @abstractmethod
+    def update_terms(self, z: np.ndarray, P: np.ndarray, o: np.ndarray,
+                     pairs_cols: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(c, S, P_Zc)``: value, covariance and cross-covariance with the stack."""
 
-    # ---- association of local landmarks to global ones
-    slot_g = {int(g): i for i, g in enumerate(ids_g.tolist())}
-    pairs: list[tuple[int, int]] = []
-    unmatched: list[int] = []
-    if association == "ids":
-        for j, lab in enumerate(ids_l.tolist()):
-            i = slot_g.get(int(lab))
-            (pairs.append((i, j)) if i is not None else unmatched.append(j))
-    elif association == "nn":
-        if k_l and m_g:
-            lm_l = x_l[3:].reshape(k_l, 2)
-            comp = compose_point(x_g[:3], lm_l)
-            ja, jp = compose_point_jacobians(x_g[:3], lm_l)
-            cov_l = np.stack([P_l[np.ix_(lcols(j) - ng, lcols(j) - ng)] for j in range(k_l)])
-            s_comp = ja @ P_g[:3, :3] @ np.swapaxes(ja, 1, 2) + jp @ cov_l @ np.swapaxes(jp, 1, 2)
-            cov_g = np.stack([P_g[np.ix_(mcols(i), mcols(i))] for i in range(m_g)])
-            nu = comp[:, None, :] - x_g[3:].reshape(m_g, 2)[None]
-            s = s_comp[:, None] + cov_g[None]
-            d2 = np.einsum("kmi,kmij,kmj->km", nu, np.linalg.inv(s), nu)
-            assign = nearest_neighbour(d2, gate_accept, gate_new)
-        else:
-            assign = np.full(k_l, NEW)
-        for j, a in enumerate(assign.tolist()):
-            if a >= 0:
-                pairs.append((a, j))
-            elif a == NEW:
-                unmatched.append(j)
-    else:
-        raise ValueError(f"association must be 'ids' or 'nn', got {association!r}")
+    @abstractmethod
+    def compose(self, z: np.ndarray, P: np.ndarray, o: np.ndarray, v: np.ndarray,
+                new_cols: list[np.ndarray], keep: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Moments of ``(x_o ⊕ x_v, x_o ⊕ l_j for the new_cols)``: mean ``(3 + 2u,)``,
+        covariance and cross-covariance with the kept global landmarks ``keep``."""
 
-    # ---- per-pair chi-square gate, then one batch constraint update
-    accepted, rejected_local = [], []
-    for i, j in pairs:
-        cols = [(mcols(i), lcols(j))]
-        if form == "linear":
-            c, h = _constraint_linear(z, P, o, cols)
-            s = h @ P @ h.T
-        else:
-            c, s, _ = _constraint_unscented(z, P, o, cols, rule)
-        d2 = float(c @ np.linalg.solve(s + 1e-12 * np.eye(2), c))
-        (accepted if d2 < gate else rejected_local).append((i, j))
-    if accepted:
-        cols = [(mcols(i), lcols(j)) for i, j in accepted]
-        if form == "linear":
-            c, h = _constraint_linear(z, P, o, cols)
-            s = h @ P @ h.T
-            p_zy = P @ h.T
-        else:
-            c, s, p_zy = _constraint_unscented(z, P, o, cols, rule)
-        z, P = _kalman_noise_free(z, P, -c, s, p_zy)
-        z[2] = wrap_angle(z[2])
-        z[ng + 2] = wrap_angle(z[ng + 2])
 
-    # ---- compose: pose' = x_o ⊕ x_v, new landmarks x_o ⊕ l_j, marginalise the rest
-    u = len(unmatched)
-    in_cols = np.concatenate([o, v] + [lcols(j) for j in unmatched]).astype(np.int64)
-    keep_m = np.arange(3, ng)
-    if form == "linear":
+class LinearFusion(FusionForm):
+    """EKF form: Jacobians of the compound operators (DESIGN §10)."""
+
+    @staticmethod
+    def _constraint(z, o, pairs_cols):
+        """Stacked constraint values ``c (2p,)`` and Jacobian ``H (2p, nZ)``."""
+        p = len(pairs_cols)
+        c = np.zeros(2 * p)
+        h = np.zeros((2 * p, len(z)))
+        xo = z[o]
+        for k, (mc, lc) in enumerate(pairs_cols):
+            l = z[lc]
+            ja, jp = compose_point_jacobians(xo, l)
+            c[2 * k: 2 * k + 2] = z[mc] - compose_point(xo, l)
+            h[2 * k: 2 * k + 2, mc] = np.eye(2)
+            h[2 * k: 2 * k + 2, o] = -ja
+            h[2 * k: 2 * k + 2, lc] = -jp
+        return c, h
+
+    def gate_terms(self, z, P, o, pairs_cols):
+        c, h = self._constraint(z, o, pairs_cols)
+        return c, h @ P @ h.T
+
+    def update_terms(self, z, P, o, pairs_cols):
+        c, h = self._constraint(z, o, pairs_cols)
+        return c, h @ P @ h.T, P @ h.T
+
+    def compose(self, z, P, o, v, new_cols, keep):
+        u = len(new_cols)
         ja, jb = compose_pose_jacobians(z[o], z[v])
-        g = np.zeros((3 + 2 * u, ng + nl))
+        g = np.zeros((3 + 2 * u, len(z)))
         g[:3, o] = ja
         g[:3, v] = jb
-        new_mean = [compose_pose(z[o], z[v])]
-        for r, j in enumerate(unmatched):
-            pa, pp = compose_point_jacobians(z[o], z[lcols(j)])
+        mean = [compose_pose(z[o], z[v])]
+        for r, lc in enumerate(new_cols):
+            pa, pp = compose_point_jacobians(z[o], z[lc])
             g[3 + 2 * r: 5 + 2 * r, o] = pa
-            g[3 + 2 * r: 5 + 2 * r, lcols(j)] = pp
-            new_mean.append(compose_point(z[o], z[lcols(j)]))
-        new_mean = np.concatenate(new_mean)
+            g[3 + 2 * r: 5 + 2 * r, lc] = pp
+            mean.append(compose_point(z[o], z[lc]))
         gp = g @ P
-        p_nn = gp @ g.T
-        p_nm = gp[:, keep_m]
-    else:
+        return np.concatenate(mean), gp @ g.T, gp[:, keep]
+
+
+class UnscentedFusion(FusionForm):
+    """UKF form: sigma points over the variables each step touches; the rest of the
+    state is reached by statistical linear regression (:func:`filters.ukf.regress`)."""
+
+    def __init__(self, rule: SigmaRule) -> None:
+        if not isinstance(rule, SigmaRule):
+            raise ValueError(f"rule must be a SigmaRule, got {rule!r}")
+        self.rule = rule
+
+    def update_terms(self, z, P, o, pairs_cols):
+        cols = np.concatenate([o] + [np.concatenate([mc, lc]) for mc, lc in pairs_cols])
+        p = len(pairs_cols)
+
+        def fn(pts):
+            xo = pts[:, :3]
+            out = np.empty((len(pts), 2 * p))
+            for k in range(p):
+                m = pts[:, 3 + 4 * k: 5 + 4 * k]
+                l = pts[:, 5 + 4 * k: 7 + 4 * k]
+                out[:, 2 * k: 2 * k + 2] = m - compose_point(xo, l)
+            return out
+
+        p_ss = P[np.ix_(cols, cols)]
+        c_mean, p_cc, p_sc = self.rule.transform(z[cols], p_ss, fn, in_angles=(2,))
+        return c_mean, p_cc, regress(P[:, cols], p_ss, p_sc)
+
+    def gate_terms(self, z, P, o, pairs_cols):
+        c, s, _ = self.update_terms(z, P, o, pairs_cols)
+        return c, s
+
+    def compose(self, z, P, o, v, new_cols, keep):
+        u = len(new_cols)
+        in_cols = np.concatenate([o, v, *new_cols]).astype(np.int64)
 
         def fn(pts):
             xo, xv = pts[:, :3], pts[:, 3:6]
@@ -214,28 +174,165 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
             return np.concatenate(out, axis=1)
 
         p_ss = P[np.ix_(in_cols, in_cols)]
-        new_mean, p_nn, p_sn = rule.transform(z[in_cols], p_ss, fn, in_angles=(2, 5),
-                                              out_angles=(2,))
-        p_nm = regress(P[np.ix_(keep_m, in_cols)], p_ss, p_sn).T
-    n_new = 3 + 2 * u
-    n_out = n_new + len(keep_m)
+        mean, p_nn, p_sn = self.rule.transform(z[in_cols], p_ss, fn, in_angles=(2, 5),
+                                               out_angles=(2,))
+        return mean, p_nn, regress(P[np.ix_(keep, in_cols)], p_ss, p_sn).T
+
+
+def _form(form: str | FusionForm, rule: SigmaRule | None) -> FusionForm:
+    if isinstance(form, FusionForm):
+        return form
+    if form == "linear":
+        return LinearFusion()
+    if form == "unscented":
+        if rule is None:
+            raise ValueError("form='unscented' needs a sigma-point rule")
+        return UnscentedFusion(rule)
+    raise ValueError(f"form must be 'linear', 'unscented' or a FusionForm, got {form!r}")
+
+
+@dataclass
+class _Stack:
+    """The stacked ``[X; L]`` Gaussian and its column bookkeeping."""
+
+    z: np.ndarray
+    P: np.ndarray
+    ng: int
+
+    @property
+    def o(self) -> np.ndarray:
+        return np.arange(3)
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.ng + np.arange(3)
+
+    @staticmethod
+    def mcols(i: int) -> np.ndarray:
+        return 3 + 2 * i + np.arange(2)
+
+    def lcols(self, j: int) -> np.ndarray:
+        return self.ng + 3 + 2 * j + np.arange(2)
+
+
+def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
+              P_l: np.ndarray, ids_l: np.ndarray, association: str = "ids",
+              gate_accept: float = 9.21, gate_new: float = 25.0
+              ) -> tuple[list[tuple[int, int]], list[int]]:
+    """Pairs ``(global slot i, local index j)`` and the unmatched local indices.
+
+    ``"ids"``: the local labels are global ids. ``"nn"``: gated nearest neighbour of
+    the composed local landmarks ``x_o ⊕ l_j`` against the global ones (NIS with both
+    covariances); observations between the gates are neither paired nor new.
+    """
+    m_g, k_l = (len(x_g) - 3) // 2, (len(x_l) - 3) // 2
+    pairs: list[tuple[int, int]] = []
+    unmatched: list[int] = []
+    if association == "ids":
+        slot_g = {int(g): i for i, g in enumerate(ids_g.tolist())}
+        for j, lab in enumerate(ids_l.tolist()):
+            i = slot_g.get(int(lab))
+            (pairs.append((i, j)) if i is not None else unmatched.append(j))
+        return pairs, unmatched
+    if association != "nn":
+        raise ValueError(f"association must be 'ids' or 'nn', got {association!r}")
+    if k_l and m_g:
+        lm_l = x_l[3:].reshape(k_l, 2)
+        comp = compose_point(x_g[:3], lm_l)
+        ja, jp = compose_point_jacobians(x_g[:3], lm_l)
+        j2 = 3 + 2 * np.arange(k_l)[:, None] + np.arange(2)
+        cov_l = P_l[j2[:, :, None], j2[:, None, :]]
+        s_comp = ja @ P_g[:3, :3] @ np.swapaxes(ja, 1, 2) + jp @ cov_l @ np.swapaxes(jp, 1, 2)
+        i2 = 3 + 2 * np.arange(m_g)[:, None] + np.arange(2)
+        cov_g = P_g[i2[:, :, None], i2[:, None, :]]
+        nu = comp[:, None, :] - x_g[3:].reshape(m_g, 2)[None]
+        s = s_comp[:, None] + cov_g[None]
+        d2 = np.einsum("kmi,kmij,kmj->km", nu, np.linalg.inv(s), nu)
+        assign = nearest_neighbour(d2, gate_accept, gate_new)
+    else:
+        assign = np.full(k_l, NEW)
+    for j, a in enumerate(assign.tolist()):
+        if a >= 0:
+            pairs.append((a, j))
+        elif a == NEW:
+            unmatched.append(j)
+    return pairs, unmatched
+
+
+def _gate_and_condition(form: FusionForm, st: _Stack, pairs: list[tuple[int, int]],
+                        gate: float) -> tuple[list, list]:
+    """Chi-square gate per pair, then one batch noise-free update of the stack with the
+    accepted constraints; returns ``(accepted, rejected)`` pairs."""
+    accepted, rejected = [], []
+    for i, j in pairs:
+        c, s = form.gate_terms(st.z, st.P, st.o, [(st.mcols(i), st.lcols(j))])
+        d2 = float(c @ np.linalg.solve(s + 1e-12 * np.eye(2), c))
+        (accepted if d2 < gate else rejected).append((i, j))
+    if accepted:
+        cols = [(st.mcols(i), st.lcols(j)) for i, j in accepted]
+        c, s, p_zy = form.update_terms(st.z, st.P, st.o, cols)
+        st.z, st.P = _kalman_noise_free(st.z, st.P, -c, s, p_zy)
+        st.z[2] = wrap_angle(st.z[2])
+        st.z[st.ng + 2] = wrap_angle(st.z[st.ng + 2])
+    return accepted, rejected
+
+
+def _compose_and_marginalise(form: FusionForm, st: _Stack,
+                             unmatched: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The new global Gaussian ``(x_o ⊕ x_v, m..., x_o ⊕ l_new...)``: the composed
+    pose and new landmarks replace ``x_o`` and are appended; the local part is dropped."""
+    ng = st.ng
+    keep_m = np.arange(3, ng)
+    new_mean, p_nn, p_nm = form.compose(st.z, st.P, st.o, st.v,
+                                        [st.lcols(j) for j in unmatched], keep_m)
+    n_out = 3 + 2 * len(unmatched) + len(keep_m)
     x_out = np.empty(n_out)
     x_out[:3] = new_mean[:3]
-    x_out[3: ng] = z[keep_m]
+    x_out[3: ng] = st.z[keep_m]
     x_out[ng:] = new_mean[3:]
     P_out = np.empty((n_out, n_out))
     new_rows = np.concatenate([np.arange(3), np.arange(ng, n_out)])
     P_out[np.ix_(new_rows, new_rows)] = p_nn
-    P_out[np.ix_(new_rows, np.arange(3, ng))] = p_nm
-    P_out[np.ix_(np.arange(3, ng), new_rows)] = p_nm.T
-    P_out[3:ng, 3:ng] = P[np.ix_(keep_m, keep_m)]
-    P_out = 0.5 * (P_out + P_out.T)
+    P_out[np.ix_(new_rows, keep_m)] = p_nm
+    P_out[np.ix_(keep_m, new_rows)] = p_nm.T
+    P_out[3:ng, 3:ng] = st.P[np.ix_(keep_m, keep_m)]
+    return x_out, 0.5 * (P_out + P_out.T)
+
+
+def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
+                P_l: np.ndarray, ids_l: np.ndarray, *, form: str | FusionForm = "linear",
+                rule: SigmaRule | None = None, gate: float = 13.82,
+                association: str = "ids", gate_accept: float = 9.21, gate_new: float = 25.0,
+                next_id: int = 0) -> FusionResult:
+    """Fuse a local submap Gaussian into the global one.
+
+    Args:
+        x_g, P_g, ids_g: global ``(x_o, m...)`` ``(3 + 2M,)``, covariance, ids ``(M,)``.
+        x_l, P_l, ids_l: local ``(x_v, l...)`` ``(3 + 2K,)``, covariance, labels ``(K,)``.
+        form: a :class:`FusionForm`, or ``"linear"`` / ``"unscented"`` (then ``rule`` is
+            the sigma-point rule).
+        gate: chi-square gate of each identity constraint (2 dof; default 99.9 %).
+        association: ``"ids"`` (local labels are global ids) or ``"nn"`` (gated nearest
+            neighbour of the composed local landmarks; ``gate_accept``/``gate_new``).
+        next_id: first id for new landmarks under ``"nn"``.
+    """
+    strategy = _form(form, rule)
+    pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,
+                                 gate_accept, gate_new)
+    ng, nl = len(x_g), len(x_l)
+    P = np.zeros((ng + nl, ng + nl))
+    P[:ng, :ng] = P_g
+    P[ng:, ng:] = P_l
+    st = _Stack(np.concatenate([x_g, x_l]), P, ng)
+    accepted, rejected = _gate_and_condition(strategy, st, pairs, gate)
+    x_out, P_out = _compose_and_marginalise(strategy, st, unmatched)
+    u = len(unmatched)
     if association == "ids":
         new_ids = ids_l[unmatched].astype(np.int64)
     else:
         new_ids = np.arange(next_id, next_id + u, dtype=np.int64)
     return FusionResult(
         x=x_out, P=P_out, ids=np.concatenate([ids_g.astype(np.int64), new_ids]),
-        fused=len(accepted), rejected=len(rejected_local), new=u,
+        fused=len(accepted), rejected=len(rejected), new=u,
         matched_ids=ids_g[[i for i, _ in accepted]].astype(np.int64),
-        rejected_local=np.array([j for _, j in rejected_local], dtype=np.int64))
+        rejected_local=np.array([j for _, j in rejected], dtype=np.int64))

@@ -104,6 +104,16 @@ class GaussianSLAM(SLAMFilter):
     def n_landmarks(self) -> int:
         return (self.n - 3) // 2
 
+    @property
+    def ids(self) -> np.ndarray:
+        """Landmark ids ``(M,)`` in state order (a copy)."""
+        return self._ids.copy()
+
+    @property
+    def next_id(self) -> int:
+        """The id the next new landmark gets under unknown association."""
+        return self._next_id
+
     def _append(self, means: np.ndarray, p_new: np.ndarray, p_cross: np.ndarray,
                 ids: np.ndarray) -> None:
         """Add landmarks ``means (k, 2)`` with covariance ``p_new (2k, 2k)`` and
@@ -128,15 +138,32 @@ class GaussianSLAM(SLAMFilter):
         self._ids = np.concatenate([self._ids, ids.astype(np.int64)])
         self._x, self._P = x, P
 
-    def _set_state(self, x: np.ndarray, P: np.ndarray, ids: np.ndarray) -> None:
-        """Replace the whole state (used by the hybrid filters' fusion)."""
-        n = len(x)
-        if P.shape != (n, n) or len(ids) != (n - 3) // 2:
-            raise ValueError(f"inconsistent state: x {x.shape}, P {P.shape}, ids {len(ids)}")
-        self._x = np.array(x, dtype=float)
+    def set_state(self, x: np.ndarray, P: np.ndarray, ids: np.ndarray,
+                  next_id: int | None = None) -> None:
+        """Replace the whole state: mean ``x (3 + 2M,)``, covariance ``P`` and landmark
+        ``ids (M,)`` (what the hybrid filters' fusion produces); ``next_id`` moves the
+        id counter of unknown association (it never moves back). Validated first: on a
+        ``ValueError`` the filter is unchanged."""
+        self._require_reset()
+        x = np.asarray(x, dtype=float)
+        n = x.shape[0] if x.ndim == 1 else -1
+        P = np.asarray(P, dtype=float)
+        ids = np.asarray(ids)
+        if n < 3 or (n - 3) % 2 or P.shape != (n, n) or ids.shape != ((n - 3) // 2,):
+            raise ValueError(f"inconsistent state: x {x.shape}, P {P.shape}, ids {ids.shape}; "
+                             "need x (3 + 2M,), P (3 + 2M, 3 + 2M), ids (M,)")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+            raise ValueError("x and P must be finite")
+        if np.unique(ids).size != ids.size:
+            raise ValueError(f"ids must be distinct, got {ids.tolist()}")
+        if next_id is not None and (isinstance(next_id, bool) or int(next_id) != next_id):
+            raise ValueError(f"next_id must be an integer or None, got {next_id!r}")
+        self._x = x.copy()
         self._P = np.ascontiguousarray(0.5 * (P + P.T))
-        self._ids = np.asarray(ids, dtype=np.int64).copy()
+        self._ids = ids.astype(np.int64).copy()
         self._slot = {int(lid): i for i, lid in enumerate(self._ids.tolist())}
+        if next_id is not None:
+            self._next_id = max(self._next_id, int(next_id))
 
     def _cols(self, slots: np.ndarray) -> np.ndarray:
         """State indices of the pose and of the landmarks at ``slots``."""

@@ -34,7 +34,7 @@ import numpy as np
 from filters.base import Belief, SLAMFilter
 from filters.ekf import EKFSLAM
 from filters.fastslam import FastSLAM, FastSLAM1, FastSLAM2
-from filters.fusion import FusionResult, fuse_submap
+from filters.fusion import FusionForm, FusionResult, LinearFusion, UnscentedFusion, fuse_submap
 from filters.gaussian import GaussianSLAM
 from filters.ukf import UKFSLAM
 from uhs_gym.geometry import (
@@ -79,7 +79,6 @@ class HybridSLAM(SLAMFilter):
 
     supported_associations = ("known", "nn")
     global_cls: type[GaussianSLAM] = EKFSLAM
-    fusion_form = "linear"
     default_local = "fastslam1"
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
@@ -126,6 +125,11 @@ class HybridSLAM(SLAMFilter):
         self.max_spread = max_spread
         self.fusion_gate = float(fusion_gate)
         self.loop_closure_time = float(loop_closure_time)
+        self.fusion: FusionForm = self._fusion_form()
+
+    def _fusion_form(self) -> FusionForm:
+        """How submaps are fused (HybridSLAM: linearised)."""
+        return LinearFusion()
 
     # ------------------------------------------------------------------ cycle
 
@@ -177,14 +181,11 @@ class HybridSLAM(SLAMFilter):
         self._require_reset()
         x_l, P_l, labels = self.local.posterior_gaussian()
         g = self.global_
-        rule = getattr(g, "rule", None)
-        res = fuse_submap(g.x, g.P, g._ids, x_l, P_l, labels, form=self.fusion_form,
-                          rule=rule, gate=self.fusion_gate,
-                          association="ids" if self.association == "known" else "nn",
-                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g._next_id)
-        g._set_state(res.x, res.P, res.ids)
-        if self.association != "known":
-            g._next_id += res.new
+        known = self.association == "known"
+        res = fuse_submap(g.x, g.P, g.ids, x_l, P_l, labels, form=self.fusion,
+                          gate=self.fusion_gate, association="ids" if known else "nn",
+                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id)
+        g.set_state(res.x, res.P, res.ids, next_id=None if known else g.next_id + res.new)
         # loop closures: fused landmarks not seen for loop_closure_time seconds
         closures = 0
         for lid in res.matched_ids.tolist():
@@ -212,14 +213,14 @@ class HybridSLAM(SLAMFilter):
     def _belief(self) -> Belief:
         g = self.global_
         xo, poo = g.x[:3], g.P[:3, :3]
-        _, w = self.local.weights, self.local.weights
-        v_mean, v_cov = self.local._pose_moments(w)
+        w = self.local.weights
+        v_mean, v_cov = self.local.pose_moments(w)
         ja, jb = compose_pose_jacobians(xo, v_mean)
         pose = compose_pose(xo, v_mean)
         cov = ja @ poo @ ja.T + jb @ v_cov @ jb.T
-        ids, means, covs = g._ids.copy(), *g.landmark_blocks()
+        ids, means, covs = g.ids, *g.landmark_blocks()
         if self.association == "known" and self.local.n_slots:
-            lb = self.local._belief()
+            lb = self.local.belief(joint=False)
             fresh = ~np.isin(lb.landmark_ids, ids)
             if fresh.any():
                 lm = lb.landmark_means[fresh]
@@ -255,5 +256,8 @@ class UnscentedHybridSLAM(HybridSLAM):
     """
 
     global_cls = UKFSLAM
-    fusion_form = "unscented"
     default_local = "fastslam2"
+
+    def _fusion_form(self) -> FusionForm:
+        """Unscented fusion with the global UKF's own sigma-point rule."""
+        return UnscentedFusion(self.global_.rule)

@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from filters.base import Belief, SLAMFilter
+from filters.registry import available, make
 from uhs_gym.rendering import RenderLayer
 
 BELIEF_KEYS = ("pose_mean", "pose_cov", "landmarks", "landmark_covs", "landmark_mask",
@@ -48,7 +49,14 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     Args:
         env: a ``CarLikeSLAM-v0`` env (possibly wrapped).
-        filter: a :class:`~filters.SLAMFilter`.
+        filter: a filter name (:func:`filters.available`), built by
+            :func:`filters.make` for ``env`` with ``filter_options``; or a
+            :class:`~filters.SLAMFilter` instance. Only a name is recorded as plain data
+            in the env's spec, so ``env.spec.make()`` builds a fresh filter; an instance
+            is recorded as the object itself, and a copy made from the spec would share
+            it.
+        filter_options: options of the named filter (``association``, ``n_particles``,
+            ...); with an instance, leave it ``None``.
         k_nearest: landmark slots in the observation.
         expose: keys to include (default all of ``BELIEF_KEYS``).
         flatten: return one flat ``Box`` instead of a ``Dict``.
@@ -59,23 +67,36 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     Example:
         >>> import gymnasium as gym, uhs_gym
-        >>> from filters import EKFSLAM, SLAMBelief
-        >>> env = SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop"), EKFSLAM())
+        >>> from filters import SLAMBelief
+        >>> env = SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop"), "ekf",
+        ...                  filter_options={"association": "known"})
         >>> obs, info = env.reset(seed=0)
         >>> obs["pose_mean"].shape, info["belief"].n_landmarks
         ((3,), 0)
+        >>> env.spec.kwargs["filter"], type(env.filter).__name__
+        ('ekf', 'EKFSLAM')
     """
 
-    def __init__(self, env: gym.Env, filter: SLAMFilter, k_nearest: int = 8,
+    def __init__(self, env: gym.Env, filter: str | SLAMFilter = "ekf",
+                 filter_options: dict | None = None, k_nearest: int = 8,
                  expose: tuple[str, ...] | None = None, flatten: bool = False,
                  cov_bound: float = 1e4, info_joint_cov: bool = True) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, filter=filter, k_nearest=k_nearest,
-                                                 expose=expose, flatten=flatten,
-                                                 cov_bound=cov_bound,
+        gym.utils.RecordConstructorArgs.__init__(self, filter=filter,
+                                                 filter_options=filter_options,
+                                                 k_nearest=k_nearest, expose=expose,
+                                                 flatten=flatten, cov_bound=cov_bound,
                                                  info_joint_cov=info_joint_cov)
         gym.ObservationWrapper.__init__(self, env)
-        if not isinstance(filter, SLAMFilter):
-            raise ValueError(f"filter must be a filters.SLAMFilter, got {filter!r}")
+        if isinstance(filter, str):
+            if filter_options is not None and not isinstance(filter_options, dict):
+                raise ValueError(f"filter_options must be a dict or None, got {filter_options!r}")
+            filter = make(filter, env, **(filter_options or {}))
+        elif not isinstance(filter, SLAMFilter):
+            raise ValueError(f"filter must be a filter name ({available()}) or a "
+                             f"filters.SLAMFilter, got {filter!r}")
+        elif filter_options is not None:
+            raise ValueError("filter_options applies to a filter given by name; got a "
+                             f"{type(filter).__name__} instance and {filter_options!r}")
         if isinstance(k_nearest, bool) or not isinstance(k_nearest, (int, np.integer)) or \
                 k_nearest < 1:
             raise ValueError(f"k_nearest must be an integer >= 1, got {k_nearest!r}")

@@ -16,8 +16,8 @@ from agents.baselines import (
     SpinPolicy,
     lawnmower_route,
 )
-from agents.evaluate import evaluate, run_policy
 from agents.rewards import ActiveSLAMReward, CoverageReward
+from uhs_lab.evaluate import evaluate, run_policy
 
 TASKS = ["CarLikeSLAM-Explore-v0", "CarLikeSLAM-LoopClose-v0"]
 FILTERS = [("ekf", {}), ("ukf", {}), ("fastslam1", {"n_particles": 10}),
@@ -133,7 +133,7 @@ def test_loop_close_bonus_at_episode_end():
 
 
 def test_reward_wrapper_validation_and_coverage_reward():
-    from uhs_gym import make_slam_env
+    from uhs_lab import make_slam_env
 
     with pytest.raises(ValueError, match="w_info"):
         ActiveSLAMReward(make_slam_env("random", filter="ekf"), w_info=-1.0)

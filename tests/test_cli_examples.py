@@ -14,14 +14,14 @@ def run(*args):
 
 
 def test_cli_scenarios_lists_presets():
-    out = run("uhs_gym", "scenarios")
+    out = run("uhs_lab", "scenarios")
     assert out.returncode == 0, out.stderr
     assert "corridor" in out.stdout and "1800" in out.stdout and "double_loop" in out.stdout
 
 
 def test_cli_demo_writes_png_and_summary(tmp_path):
     png = tmp_path / "demo.png"
-    out = run("uhs_gym", "demo", "--scenario", "clusters", "--out", str(png), "--quiet")
+    out = run("uhs_lab", "demo", "--scenario", "clusters", "--out", str(png), "--quiet")
     assert out.returncode == 0, out.stderr
     assert "route completed" in out.stdout and "18 landmarks mapped (0 spurious) of 18" in \
         out.stdout
@@ -31,10 +31,45 @@ def test_cli_demo_writes_png_and_summary(tmp_path):
 
 
 def test_bench_env_prints_steps_per_second():
-    out = run("uhs_gym.bench", "env", "--scenarios", "loop", "--steps", "500", "--repeats", "1")
+    out = run("uhs_lab", "bench", "env", "--scenarios", "loop", "--steps", "500",
+              "--repeats", "1")
     assert out.returncode == 0, out.stderr
-    rate = float(out.stdout.split()[-2].replace(",", ""))
-    assert rate > 0
+    header, row = out.stdout.strip().splitlines()
+    assert header.startswith("# uhs_lab.bench env") and "BLAS threads 1" in header
+    name, landmarks, rate, unit = row.split()[1:]
+    assert (name, landmarks, unit) == ("loop", "L=75", "steps/s")
+    assert float(rate.replace(",", "")) > 0
+
+
+def test_every_command_has_help_with_defaults():
+    top = run("uhs_lab", "--help")
+    assert top.returncode == 0 and top.stdout.startswith("usage: python -m uhs_lab")
+    for cmd in ("scenarios", "demo", "experiment", "report", "bench", "train", "evaluate"):
+        assert cmd in top.stdout
+    demo = run("uhs_lab", "demo", "--help")
+    assert "(default: ukf)" in demo.stdout and "(default: loop)" in demo.stdout
+    train = run("uhs_lab", "train", "--help")
+    assert train.returncode == 0, train.stderr
+    assert train.stdout.startswith("usage: python -m uhs_lab train")
+    assert "(default: CarLikeSLAM-Explore-v0)" in train.stdout
+    evaluate = run("uhs_lab", "evaluate", "--help")
+    assert evaluate.returncode == 0 and "(default: 1000)" in evaluate.stdout
+
+
+def test_console_script_names_itself():
+    import shutil
+
+    exe = shutil.which("uhs-gym")
+    assert exe is not None, "the package install (pip install -e .) provides uhs-gym"
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120,
+                         check=False)
+    assert out.returncode == 0 and out.stdout.startswith("usage: uhs-gym")
+
+
+def test_unknown_experiment_name_is_a_clear_error(tmp_path):
+    out = run("uhs_lab", "experiment", "magic", "--out", str(tmp_path / "r"))
+    assert out.returncode == 2 and "magic" in out.stderr and "loop_closing" in out.stderr
+    assert not (tmp_path / "r").exists()
 
 
 def load_example(name):

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uhs_gym.experiments import EXPERIMENTS, RunSpec, read_table, run_experiment, run_specs
-from uhs_gym.experiments.report import write_report
+from uhs_lab.experiments import EXPERIMENTS, RunSpec, read_table, run_experiment, run_specs
+from uhs_lab.experiments.report import write_report
 
 
 def _specs():
@@ -28,12 +28,12 @@ def test_runner_is_deterministic_and_parallel_equals_serial(tmp_path):
 
 def test_cached_runs_perform_no_episode(tmp_path, monkeypatch):
     first = run_specs(_specs(), tmp_path, progress=False)
-    import uhs_gym.metrics
+    import uhs_lab.experiments.runner
 
     def boom(*args, **kwargs):
         raise AssertionError("an episode ran although it was cached")
 
-    monkeypatch.setattr(uhs_gym.metrics, "run_episode", boom)
+    monkeypatch.setattr(uhs_lab.experiments.runner, "run_episode", boom)
     second = run_specs(_specs(), tmp_path, progress=False)
     assert [r["position_rmse"] for r in first] == [r["position_rmse"] for r in second]
     assert all(r["status"] == "ok" for r in second)
@@ -88,7 +88,7 @@ def test_bad_arguments():
 
 
 def test_claim_comparisons_are_paired_and_need_significance():
-    from uhs_gym.experiments.definitions import _less, _paired
+    from uhs_lab.experiments.definitions import _less, _paired
 
     rng = np.random.default_rng(0)
     base = rng.normal(1.0, 0.5, 10)  # large seed-to-seed spread, shared by both labels
@@ -106,8 +106,8 @@ def test_claim_comparisons_are_paired_and_need_significance():
 
 
 def test_ellipse_points_lie_on_the_k_sigma_contour():
-    from uhs_gym.experiments.report import _ellipse_polyline
     from uhs_gym.rendering import ellipse_points
+    from uhs_lab.experiments.report import _ellipse_polyline
 
     means = np.array([[1.0, -2.0], [10.0, 5.0]])
     covs = np.array([[[4.0, 1.5], [1.5, 1.0]], [[0.25, 0.0], [0.0, 9.0]]])
@@ -124,7 +124,7 @@ def test_ellipse_points_lie_on_the_k_sigma_contour():
 
 
 def test_ellipse_gain_is_a_stated_round_enlargement():
-    from uhs_gym.experiments.report import _ellipse_gain
+    from uhs_lab.experiments.report import _ellipse_gain
 
     cov = np.tile(np.diag([0.01, 0.0025]), (5, 1, 1))  # 0.1 m major sd: 2 sigma = 0.2 m
     assert _ellipse_gain(cov, 100.0) == 5.0             # 0.5 m wanted on a 100 m plot
@@ -135,7 +135,7 @@ def test_ellipse_gain_is_a_stated_round_enlargement():
 
 
 def test_smoother_ratio_is_taken_within_the_same_world():
-    from uhs_gym.experiments.report import _smoother_reference, _world
+    from uhs_lab.experiments.report import _smoother_reference, _world
 
     rows = [dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.1),
             dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.3),

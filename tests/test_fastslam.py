@@ -6,15 +6,16 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import filters
 import uhs_gym
 from agents import WaypointController
 from filters import FastSLAM1, FastSLAM2, SLAMBelief
 from filters.fastslam import gauss_loglik
 from filters.landmark_store import DenseStore, TreeStore
 from filters.resampling import effective_sample_size, resample_indices
-from uhs_gym.metrics import map_metrics, run_episode
+from uhs_gym.metrics import map_metrics
 from uhs_gym.models import observe
-from uhs_gym.slam_env import make_filter
+from uhs_lab import make_slam_env, run_episode
 
 R = np.diag([0.1**2, math.radians(1.0) ** 2])
 
@@ -72,7 +73,7 @@ def test_fastslam2_weight_is_the_predictive_density_of_z():
 def _impoverishment(cls, steps=1600):
     env = gym.make("CarLikeSLAM-v0", scenario="dense_road", max_detections=32,
                    scenario_kwargs=dict(noise="zero_sensor"))
-    f = make_filter("fastslam1" if cls is FastSLAM1 else "fastslam2", env, n_particles=100)
+    f = filters.make("fastslam1" if cls is FastSLAM1 else "fastslam2", env, n_particles=100)
     w = SLAMBelief(env, f)
     ctrl = WaypointController.from_env(w)
     obs, _ = w.reset(seed=0)
@@ -100,13 +101,13 @@ def test_sample_impoverishment_fastslam1_collapses_fastslam2_does_not():
 @pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
 def test_tracks_loop_with_known_association(cls):
     name = "fastslam1" if cls is FastSLAM1 else "fastslam2"
-    rec = run_episode(uhs_gym.make_slam_env("loop", filter=name, n_particles=50), seed=0)
+    rec = run_episode(make_slam_env("loop", filter=name, n_particles=50), seed=0)
     assert rec.summary["completed"] and rec.summary["mapped"] == 75
     assert rec.summary["position_rmse"] < 1.0 and rec.summary["map_rmse"] < 1.0
 
 
 def _final_rmse(name, seeds, **kw):
-    fin = [run_episode(uhs_gym.make_slam_env("loop", filter=name, **kw), seed=s)
+    fin = [run_episode(make_slam_env("loop", filter=name, **kw), seed=s)
            .summary["final_position_error"] for s in seeds]
     return float(np.sqrt(np.mean(np.square(fin))))
 
@@ -124,7 +125,7 @@ def test_fastslam2_final_error_monte_carlo():
 
 
 def _clutter_run(existence, seed, steps=None):
-    env = uhs_gym.make_slam_env("random", filter="fastslam2", n_particles=50,
+    env = make_slam_env("random", filter="fastslam2", n_particles=50,
                                 expose_ids=False, clutter_rate=2.0,
                                 filter_options=dict(association="ml", existence=existence))
     run_episode(env, seed=seed, max_steps=steps)
@@ -140,7 +141,7 @@ def test_clutter_does_not_become_landmarks_with_negative_evidence():
 
 
 def _run_store(store, seed=3, steps=600, association="known"):
-    env = uhs_gym.make_slam_env("loop", filter="fastslam2", n_particles=30,
+    env = make_slam_env("loop", filter="fastslam2", n_particles=30,
                                 expose_ids=association == "known",
                                 filter_options=dict(store=store, association=association,
                                                     ml_sample=association == "ml"))
@@ -253,15 +254,15 @@ def test_posterior_gaussian_is_the_moment_match_of_the_particles():
 
 
 def test_determinism_and_the_filters_own_generator():
-    a = run_episode(uhs_gym.make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
-    b = run_episode(uhs_gym.make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
-    c = run_episode(uhs_gym.make_slam_env("clusters", filter="ekf"), seed=2)
+    a = run_episode(make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
+    b = run_episode(make_slam_env("clusters", filter="fastslam1", n_particles=20), seed=2)
+    c = run_episode(make_slam_env("clusters", filter="ekf"), seed=2)
     np.testing.assert_array_equal(a.steps["est_pose"], b.steps["est_pose"])
     np.testing.assert_array_equal(a.steps["true_pose"], c.steps["true_pose"])
 
 
 def test_wrapper_fills_particle_slots():
-    env = uhs_gym.make_slam_env("loop", filter="fastslam2", n_particles=30)
+    env = make_slam_env("loop", filter="fastslam2", n_particles=30)
     obs, info = env.reset(seed=0)
     for _ in range(20):
         obs, *_, info = env.step(np.array([0.0, 0.0], np.float32))

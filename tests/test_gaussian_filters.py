@@ -7,11 +7,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import filters
 import uhs_gym
 from agents import WaypointController
 from filters import EKFSLAM, UKFSLAM, SLAMBelief
 from filters.sigma_points import CentralDifference, MerweScaled
-from uhs_gym.metrics import chi2_band, map_metrics, run_episode
+from uhs_gym.metrics import chi2_band, map_metrics
 from uhs_gym.models import (
     VehicleParams,
     inverse_observe,
@@ -20,7 +21,7 @@ from uhs_gym.models import (
     observe,
     observe_jacobians,
 )
-from uhs_gym.slam_env import make_filter
+from uhs_lab import make_slam_env, run_episode
 
 R = np.diag([0.1**2, math.radians(1.0) ** 2])
 Q = np.diag([0.3**2, math.radians(3.0) ** 2])
@@ -160,7 +161,7 @@ def test_unscented_transform_angle_output_is_averaged_as_an_angle():
 
 
 def _nees_runs(filter_name, n_runs, steps):
-    recs = [run_episode(uhs_gym.make_slam_env("loop", filter=filter_name), seed=s,
+    recs = [run_episode(make_slam_env("loop", filter=filter_name), seed=s,
                         max_steps=steps) for s in range(n_runs)]
     nees = np.array([r.steps["nees"] for r in recs])
     nis = np.array([r.steps["nis"] for r in recs])
@@ -201,7 +202,7 @@ def test_consistency_full_lap_30_runs(filter_name):
 @pytest.mark.parametrize("cls", [EKFSLAM, UKFSLAM])
 def test_covariance_stays_symmetric_psd_for_20000_steps_unknown_association(cls):
     env = gym.make("CarLikeSLAM-v0", scenario="loop", expose_ids=False, max_steps=25_000)
-    f = make_filter("ekf" if cls is EKFSLAM else "ukf", env, association="nn")
+    f = filters.make("ekf" if cls is EKFSLAM else "ukf", env, association="nn")
     w = SLAMBelief(env, f)
     ctrl = WaypointController.from_env(w, n_loops=4)
     obs, _ = w.reset(seed=0)
@@ -221,7 +222,7 @@ def test_covariance_stays_symmetric_psd_for_20000_steps_unknown_association(cls)
 @pytest.mark.parametrize("filter_name, association", [("ekf", "nn"), ("ukf", "nn"),
                                                       ("ekf", "jcbb")])
 def test_unknown_association_maps_uniform_with_few_spurious(filter_name, association):
-    env = uhs_gym.make_slam_env("uniform", filter=filter_name, expose_ids=False,
+    env = make_slam_env("uniform", filter=filter_name, expose_ids=False,
                                 filter_options=dict(association=association))
     rec = run_episode(env, seed=0)
     b = env.belief
@@ -234,7 +235,7 @@ def test_unknown_association_maps_uniform_with_few_spurious(filter_name, associa
 def _wrong_associations(association, steps=800):
     env = gym.make("CarLikeSLAM-v0", scenario="dense_road",
                    scenario_kwargs=dict(noise="zero_sensor"))
-    f = make_filter("ekf", env, association=association)
+    f = filters.make("ekf", env, association=association)
     w = SLAMBelief(env, f)
     ctrl = WaypointController.from_env(w)
     obs, info = w.reset(seed=0)

@@ -11,7 +11,8 @@ import uhs_gym
 from filters import EKFSLAM, UKFSLAM, HybridSLAM, SLAMBelief, UnscentedHybridSLAM
 from filters.fusion import fuse_submap
 from filters.sigma_points import MerweScaled
-from uhs_gym.metrics import chi2_band, run_episode
+from uhs_gym.metrics import chi2_band
+from uhs_lab import make_slam_env, run_episode
 
 
 def _random_gaussian(rng, n, scale):
@@ -120,7 +121,7 @@ def test_hybrid_equals_single_filter_on_near_linear_data(hybrid_cls, single_cls)
 
 
 def test_fusion_keeps_covariance_psd_and_maps_every_seen_landmark():
-    env = uhs_gym.make_slam_env("loop", filter="uhs", n_particles=40)
+    env = make_slam_env("loop", filter="uhs", n_particles=40)
     rec = run_episode(env, seed=1)
     g = env.filter.global_
     P = g.P
@@ -134,7 +135,7 @@ def test_fusion_keeps_covariance_psd_and_maps_every_seen_landmark():
 
 
 def test_wrapper_reports_fusion_events():
-    env = uhs_gym.make_slam_env("loop", filter="hybrid", n_particles=20,
+    env = make_slam_env("loop", filter="hybrid", n_particles=20,
                                 submap={"submap_steps": 16})
     obs, _ = env.reset(seed=0)
     events = []
@@ -148,7 +149,7 @@ def test_wrapper_reports_fusion_events():
 
 
 def _mc(name, seeds, steps=None, **kw):
-    recs = [run_episode(uhs_gym.make_slam_env("loop", filter=name, **kw), seed=s,
+    recs = [run_episode(make_slam_env("loop", filter=name, **kw), seed=s,
                         max_steps=steps) for s in seeds]
     rmse = np.mean([r.summary["position_rmse"] for r in recs])
     n = min(len(r.steps["nees"]) for r in recs)
@@ -199,8 +200,8 @@ def test_uhs_nees_inside_band_with_500_particles():
 
 
 def test_determinism_and_bad_input():
-    a = run_episode(uhs_gym.make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
-    b = run_episode(uhs_gym.make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
+    a = run_episode(make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
+    b = run_episode(make_slam_env("clusters", filter="uhs", n_particles=20), seed=3)
     np.testing.assert_array_equal(a.steps["est_pose"], b.steps["est_pose"])
     f = UnscentedHybridSLAM(n_particles=10)
     f.reset(np.zeros(3), seed=0)
@@ -219,4 +220,4 @@ def test_determinism_and_bad_input():
         with pytest.raises(ValueError, match=name):
             HybridSLAM(**bad)
     with pytest.raises(ValueError, match="submap"):
-        uhs_gym.make_slam_env("loop", filter="ekf", submap={"submap_steps": 10})
+        make_slam_env("loop", filter="ekf", submap={"submap_steps": 10})

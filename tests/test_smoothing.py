@@ -5,13 +5,12 @@ import pytest
 
 pytest.importorskip("gtsam", reason="gtsam is not installed (extra 'gtsam')")
 
-import uhs_gym  # noqa: E402
 from filters.smoothing import ISAM2SLAM  # noqa: E402
-from uhs_gym.metrics import run_episode  # noqa: E402
+from uhs_lab import make_slam_env, run_episode  # noqa: E402
 
 
 def test_isam2_is_at_least_as_accurate_as_ekf_and_consistent():
-    recs = {f: [run_episode(uhs_gym.make_slam_env("loop", filter=f), seed=s, max_steps=1600)
+    recs = {f: [run_episode(make_slam_env("loop", filter=f), seed=s, max_steps=1600)
                 for s in range(2)] for f in ("isam2", "ekf")}
 
     def mean(f, k):

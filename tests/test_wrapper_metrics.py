@@ -8,18 +8,16 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import uhs_gym
 from agents import WaypointController
 from filters import EKFSLAM, UKFSLAM, SLAMBelief
 from uhs_gym.metrics import (
-    EpisodeRecord,
     chi2_band,
     map_metrics,
     monte_carlo_summary,
     nees,
     orientation_error,
-    run_episode,
 )
+from uhs_lab import EpisodeRecord, make_slam_env, run_episode
 
 WRAPPED_CHECK = ".*different from the unwrapped.*"
 
@@ -27,7 +25,7 @@ WRAPPED_CHECK = ".*different from the unwrapped.*"
 @pytest.mark.parametrize("filter_name, kw", [("ekf", {}), ("ukf", {"flatten": True}),
                                              ("ekf", {"expose": ("pose_mean", "pose_cov")})])
 def test_wrapper_passes_gymnasium_and_sb3_checkers(filter_name, kw):
-    env = uhs_gym.make_slam_env("loop", filter=filter_name, **kw)
+    env = make_slam_env("loop", filter=filter_name, **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=WRAPPED_CHECK)
@@ -36,11 +34,11 @@ def test_wrapper_passes_gymnasium_and_sb3_checkers(filter_name, kw):
                               reason="stable-baselines3 is not installed")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3.check_env(uhs_gym.make_slam_env("loop", filter=filter_name, **kw), warn=True)
+        sb3.check_env(make_slam_env("loop", filter=filter_name, **kw), warn=True)
 
 
 def test_shapes_fixed_as_landmarks_accumulate_and_info_matches_obs():
-    env = uhs_gym.make_slam_env("loop", filter="ekf", k_nearest=4)
+    env = make_slam_env("loop", filter="ekf", k_nearest=4)
     ctrl = WaypointController.from_env(env)
     obs, info = env.reset(seed=0)
     shapes = {k: v.shape for k, v in obs.items()}
@@ -80,22 +78,24 @@ def test_attaching_a_filter_never_changes_the_true_trajectory():
         return np.array(out), obs
 
     raw, raw_obs = poses(gym.make("CarLikeSLAM-v0", scenario="loop", clutter_rate=1.0))
-    wrapped, _ = poses(uhs_gym.make_slam_env("loop", filter="ukf", clutter_rate=1.0))
+    wrapped, _ = poses(make_slam_env("loop", filter="ukf", clutter_rate=1.0))
     np.testing.assert_array_equal(raw, wrapped)
 
 
 def test_same_seed_same_belief():
     beliefs = []
     for _ in range(2):
-        rec = run_episode(uhs_gym.make_slam_env("clusters", filter="ekf"), seed=11)
+        rec = run_episode(make_slam_env("clusters", filter="ekf"), seed=11)
         beliefs.append(rec.steps["est_pose"])
     np.testing.assert_array_equal(beliefs[0], beliefs[1])
 
 
 def test_wrapper_validation():
     env = gym.make("CarLikeSLAM-v0")
-    with pytest.raises(ValueError, match="filter"):
-        SLAMBelief(env, "ekf")
+    with pytest.raises(ValueError, match="filter must be a filter name"):
+        SLAMBelief(env, 42)
+    with pytest.raises(ValueError, match="filter_options applies to a filter given by name"):
+        SLAMBelief(env, EKFSLAM(), filter_options={"association": "nn"})
     with pytest.raises(ValueError, match="k_nearest"):
         SLAMBelief(env, EKFSLAM(), k_nearest=0)
     with pytest.raises(ValueError, match="expose"):
@@ -103,11 +103,11 @@ def test_wrapper_validation():
     with pytest.raises(ValueError, match="expose_ids"):
         SLAMBelief(gym.make("CarLikeSLAM-v0", expose_ids=False), EKFSLAM())
     with pytest.raises(ValueError, match="filter must be one of"):
-        uhs_gym.make_slam_env("loop", filter="magic")
+        make_slam_env("loop", filter="magic")
 
 
 def test_wrapper_renders_estimate():
-    env = uhs_gym.make_slam_env("loop", filter="ekf", render_mode="rgb_array")
+    env = make_slam_env("loop", filter="ekf", render_mode="rgb_array")
     ctrl = WaypointController.from_env(env)
     obs, _ = env.reset(seed=0)
     for _ in range(200):
@@ -118,7 +118,7 @@ def test_wrapper_renders_estimate():
 
 def test_async_vector_env_with_wrapper_is_picklable():
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: uhs_gym.make_slam_env("clusters", filter="ekf") for _ in range(2)])
+        [lambda: make_slam_env("clusters", filter="ekf") for _ in range(2)])
     obs, _ = envs.reset(seed=[0, 1])
     for _ in range(10):
         obs, *_ = envs.step(np.zeros((2, 2), np.float32))
@@ -152,7 +152,7 @@ def test_map_metrics_nearest_matching_counts_spurious():
 
 
 def test_run_episode_record_round_trip(tmp_path):
-    rec = run_episode(uhs_gym.make_slam_env("clusters", filter="ukf"), seed=1, max_steps=300)
+    rec = run_episode(make_slam_env("clusters", filter="ukf"), seed=1, max_steps=300)
     assert rec.steps["nees"].shape == (300,) and rec.summary["steps"] == 300
     path = rec.save(tmp_path / "run")
     back = EpisodeRecord.load(path)

@@ -13,19 +13,11 @@ from gymnasium.envs.registration import register, registry
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models import Gaussian, Mixture, SensorParams, StudentT, VehicleParams
 from uhs_gym.scenarios import Scenario, list_scenarios, make_scenario, register_scenario
-from uhs_gym.slam_env import make_slam_env
 
 __version__ = "0.1.0"
 
 if "CarLikeSLAM-v0" not in registry:
     register(id="CarLikeSLAM-v0", entry_point="uhs_gym.envs.carlike_slam:CarLikeSLAMEnv")
-# active-SLAM tasks (agents/tasks.py; imported only when made)
-if "CarLikeSLAM-Explore-v0" not in registry:
-    register(id="CarLikeSLAM-Explore-v0", entry_point="agents.tasks:make_explore",
-             disable_env_checker=True)
-if "CarLikeSLAM-LoopClose-v0" not in registry:
-    register(id="CarLikeSLAM-LoopClose-v0", entry_point="agents.tasks:make_loop_close",
-             disable_env_checker=True)
 
 __all__ = [
     "Gaussian",
@@ -38,5 +30,4 @@ __all__ = [
     "make_scenario",
     "register_scenario",
     "wrap_angle",
-    "make_slam_env",
 ]

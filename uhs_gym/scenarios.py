@@ -20,7 +20,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uhs_gym._validation import as_float_array, check_int, check_positive
 from uhs_gym.models.noise import (
     Gaussian,
     NoiseModel,
@@ -29,6 +28,7 @@ from uhs_gym.models.noise import (
     default_sensor_noise,
 )
 from uhs_gym.models.sensor import SensorParams
+from uhs_gym.validation import as_float_array, check_int, check_positive
 
 
 @dataclass(frozen=True)

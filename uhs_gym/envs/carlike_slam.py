@@ -9,13 +9,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uhs_gym._validation import check_choice, check_int, check_positive, check_range
 from uhs_gym.models.noise import NoiseModel, check_noise
 from uhs_gym.models.sensor import SensorParams
 from uhs_gym.models.vehicle import VehicleParams
 from uhs_gym.rendering import Renderer, RenderLayer
 from uhs_gym.scenarios import Scenario, make_scenario
 from uhs_gym.simulation import World
+from uhs_gym.validation import check_choice, check_int, check_positive, check_range
 
 ACTION_MODES = ("speed", "accel")
 

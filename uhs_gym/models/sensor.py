@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uhs_gym._validation import check_positive, check_range
 from uhs_gym.geometry import wrap_angle
+from uhs_gym.validation import check_positive, check_range
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
+
+import filters
+from uhs_gym import datasets
+from uhs_gym.models.noise import Gaussian, Mixture, StudentT
+from uhs_lab.episode import run_episode
+from uhs_lab.slam_env import make_slam_env
 
 TRACE_KEYS = ("time", "position_error", "orientation_error", "nees", "nis", "nis_dof",
               "pose_std", "pose_cov", "true_pose", "est_pose", "n_landmarks", "ess",
@@ -52,8 +59,6 @@ def _noise(spec: dict | None):
     """Noise models from JSON-able specs: {"kind": "gaussian"|"mixture"|"student_t", ...}."""
     if spec is None:
         return None
-    from uhs_gym.models.noise import Gaussian, Mixture, StudentT
-
     kind = spec.get("kind", "gaussian")
     args = {k: v for k, v in spec.items() if k != "kind"}
     cls = {"gaussian": Gaussian, "mixture": Mixture, "student_t": StudentT}.get(kind)
@@ -64,9 +69,6 @@ def _noise(spec: dict | None):
 
 def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
     """Run one spec (or read it from the cache in ``out``); returns its table row."""
-    from uhs_gym.metrics import run_episode
-    from uhs_gym.slam_env import make_slam_env
-
     row: dict[str, Any] = {"key": spec.key(), "experiment": spec.experiment,
                            "label": spec.label, "scenario": spec.scenario,
                            "filter": spec.filter, "seed": spec.seed,
@@ -82,14 +84,13 @@ def run_one(spec: RunSpec, out: str | Path | None = None) -> dict[str, Any]:
         for name in ("motion_noise", "sensor_noise"):
             if name in env_kwargs:
                 env_kwargs[name] = _noise(env_kwargs[name])
-        options = dict(spec.filter_options)
-        for name in ("motion_noise_cov", "sensor_noise_cov"):
-            if name in options:
-                options[name] = np.asarray(options[name], dtype=float)
+        # the options stay plain data (covariances as nested lists): they are the
+        # env spec's record of the filter
         env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
                             scenario_seed=spec.seed if spec.params.get("field_per_seed")
                             else 0, scenario_kwargs=spec.scenario_kwargs,
-                            filter_options=options, info_joint_cov=False, **env_kwargs)
+                            filter_options=dict(spec.filter_options), info_joint_cov=False,
+                            **env_kwargs)
         rec = run_episode(env, seed=spec.seed, max_steps=spec.max_steps)
         row.update({k: v for k, v in rec.summary.items()
                     if isinstance(v, (int, float, str, bool)) or v is None})
@@ -119,9 +120,6 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any], cache: Path | None) -> dict
     """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``); the trace
     (``time``, ``position_error``, ``est_xy``, ``ref_xy``, dead reckoning's ``dr_xy`` at the
     reference times, the final ``map_xy``) goes to ``KEY.npz`` next to the cache."""
-    from uhs_gym import datasets
-    from uhs_gym.slam_env import _filter_classes
-
     row = dict(row)
     try:
         name = spec.scenario.split(":", 1)[1]
@@ -130,13 +128,9 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any], cache: Path | None) -> dict
         data_dir = Path(spec.params.get("data_dir", "../shared/data")) / name
         run = getattr(datasets, DATASET_LOADERS[name])(data_dir)
         options = dict(spec.filter_options)
-        for key in ("motion_noise_cov", "sensor_noise_cov"):
-            if key in options:
-                options[key] = np.asarray(options[key], dtype=float)
         if spec.n_particles is not None:
             options["n_particles"] = spec.n_particles
-        cls = _filter_classes()[spec.filter]
-        filt = cls(vehicle=run.vehicle, **options)
+        filt = filters.make(spec.filter, vehicle=run.vehicle, **options)
         ranges = {k: spec.params[k] for k in ("max_range", "min_range") if k in spec.params}
         # ``duration``: seconds of data from the run's start (None: all of it)
         duration = spec.params.get("duration")
@@ -181,12 +175,8 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1,
     todo = [(s, out) for s in specs]
     rows: list[dict[str, Any]]
     if jobs <= 1:
-        from tqdm import tqdm
-
         rows = [run_one(s, o) for s, o in tqdm(todo, disable=not progress, unit="run")]
     else:
-        from tqdm import tqdm
-
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             rows = list(tqdm(pool.map(_run_star, todo), total=len(todo), disable=not progress,
                              unit="run"))

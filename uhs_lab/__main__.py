@@ -1,5 +1,5 @@
 import sys
 
-from uhs_gym.cli import main
+from uhs_lab.cli import main
 
 sys.exit(main())

@@ -1,4 +1,5 @@
-"""Small helpers that turn bad input into a ``ValueError`` naming the parameter."""
+"""Input checks shared by every layer: bad input becomes a ``ValueError`` naming the
+parameter, the value and what is allowed."""
 
 from __future__ import annotations
 

@@ -10,15 +10,15 @@ particle counts for the test suite; ``"full"`` is the CLI default.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from uhs_gym.experiments.runner import RunSpec
-from uhs_gym.metrics import monte_carlo_summary
+import filters
+from uhs_gym.metrics import chi2_band, monte_carlo_summary
+from uhs_lab.experiments.runner import RunSpec
 
 Rows = list[dict]
 
@@ -76,7 +76,7 @@ def _diff_text(a: str, b: str, m: float, h: float) -> str:
 def _with_smoother(entries: list, label: str, **kw) -> list:
     """Append the iSAM2 smoother (known association) as the accuracy yardstick of a group
     of configurations, when gtsam is installed; ``kw`` as a RunSpec entry."""
-    if importlib.util.find_spec("gtsam") is not None:
+    if "isam2" in filters.available():
         entries.append((label, dict(filter="isam2", **kw)))
     return entries
 
@@ -225,8 +225,6 @@ def _loop_specs(runs, scale):
 
 
 def _judge_loop(rows):
-    from uhs_gym.metrics import chi2_band
-
     u = _mean(rows, "uhs/200", "mean_nees")
     runs = sum(1 for r in rows if r.get("label") == "uhs/200")
     lo, hi = chi2_band(3, 1)

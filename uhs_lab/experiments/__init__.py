@@ -1,11 +1,11 @@
 """Reproducible Monte Carlo experiments (thesis Chapter 5): definitions, runner, report.
 
-    python -m uhs_gym experiment loop_closing --runs 20 --jobs 2 --out results/
-    python -m uhs_gym report results/
+    python -m uhs_lab experiment loop_closing --runs 20 --jobs 2 --out results/
+    python -m uhs_lab report results/
 """
 
-from uhs_gym.experiments.definitions import EXPERIMENTS, Claim, Experiment
-from uhs_gym.experiments.runner import RunSpec, read_table, run_one, run_specs
+from uhs_lab.experiments.definitions import EXPERIMENTS, Claim, Experiment
+from uhs_lab.experiments.runner import RunSpec, read_table, run_one, run_specs
 
 
 def run_experiment(name: str, runs: int = 10, jobs: int = 1, out: str = "results",

@@ -1,4 +1,4 @@
-"""Benchmarks that print figures: ``python -m uhs_gym.bench {env,filters}``.
+"""Benchmarks that print figures: ``python -m uhs_lab bench {env,filters,rl}``.
 
 Timings, not assertions: run on an idle machine. The benchmark measures one core: it
 re-executes itself with ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL) unless
@@ -13,7 +13,14 @@ import os
 import sys
 import time
 
+import gymnasium as gym
 import numpy as np
+
+from agents.train import make_vec
+from filters import EKFSLAM, UKFSLAM, FastSLAM1, FastSLAM2, HybridSLAM, UnscentedHybridSLAM
+from uhs_gym.models import observe
+from uhs_lab.episode import run_episode
+from uhs_lab.slam_env import make_slam_env
 
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -21,10 +28,6 @@ _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 def bench_env(scenarios: list[str], steps: int, repeats: int) -> list[tuple[str, float]]:
     """Raw env steps/s through ``gym.make`` (default wrappers on, no rendering) with a
     constant action; the best of ``repeats`` runs is reported."""
-    import gymnasium as gym
-
-    import uhs_gym  # noqa: F401
-
     rows = []
     for name in scenarios:
         env = gym.make("CarLikeSLAM-v0", scenario=name)
@@ -46,8 +49,6 @@ def bench_env(scenarios: list[str], steps: int, repeats: int) -> list[tuple[str,
 
 
 def _mapped_filter(cls, n_landmarks: int, rng: np.random.Generator, **options):
-    from uhs_gym.models import observe
-
     f = cls(**options)
     f.reset(np.zeros(3), np.diag([0.01, 0.01, 1e-3]), seed=0)
     lms = rng.uniform(-60, 60, (n_landmarks, 2))
@@ -65,8 +66,6 @@ def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
     observations of already-mapped landmarks, with ``n_landmarks`` in the map.
     ``window``: observe only a window of that many landmarks that slides by one every
     few steps (what a robot sees while it drives), instead of any landmark."""
-    from uhs_gym.models import observe
-
     best = np.inf
     for rep in range(repeats):
         rng = np.random.default_rng(rep)
@@ -90,8 +89,6 @@ def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
 
 def bench_filters(sizes: list[int], steps: int, repeats: int) -> list[tuple[str, int, float]]:
     """Time per step (predict + update of a 5-observation scan) vs mapped landmarks."""
-    from filters import EKFSLAM, UKFSLAM
-
     rows = []
     for name, cls, opts in (("EKF-SLAM", EKFSLAM, {}),
                             ("UKF-SLAM (merwe)", UKFSLAM, {}),
@@ -112,8 +109,6 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                     repeats: int) -> None:
     """FastSLAM rows: time per step with 5 known observations, and the per-particle
     cost per observation; dense vs tree store, and the tree's payoff at M = 5000."""
-    from filters import FastSLAM1, FastSLAM2
-
     for cls in (FastSLAM1, FastSLAM2):
         for n in particles:
             for store in ("dense", "tree"):
@@ -122,8 +117,6 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                 print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<5d} {store:<5} "
                       f"{1e3 * t:8.3f} ms/step  {1e6 * t / (5 * n):6.2f} us/particle/obs",
                       flush=True)
-    from uhs_gym.models import observe
-
     for store in ("dense", "tree"):
         rng = np.random.default_rng(0)
         f, lms = _mapped_filter(FastSLAM1, 5000, rng, n_particles=100, store=store,
@@ -144,10 +137,6 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
 def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
     """HybridSLAM / UHS rows (N = 100): time per step including the amortised fusions,
     and a full ``loop`` run with UHS against real time."""
-    from filters import HybridSLAM, UnscentedHybridSLAM
-    from uhs_gym.metrics import run_episode
-    from uhs_gym.slam_env import make_slam_env
-
     for cls in (HybridSLAM, UnscentedHybridSLAM):
         for m in sizes:
             t = time_filter_step(cls, m, steps=steps, repeats=repeats, window=20,
@@ -168,10 +157,6 @@ def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
 def bench_rl(steps: int, repeats: int) -> None:
     """Full-stack steps/s (env + EKF belief + reward) on Explore-v0 (random field, 100
     landmarks): single process, and SB3's SubprocVecEnv with 2 workers."""
-    import gymnasium as gym
-
-    import uhs_gym  # noqa: F401
-
     env = gym.make("CarLikeSLAM-Explore-v0", filter="ekf", max_steps=10**7)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps, 2)).astype(np.float32)
@@ -187,10 +172,6 @@ def bench_rl(steps: int, repeats: int) -> None:
         best = max(best, steps / (time.perf_counter() - t0))
     print(f"rl  Explore-v0 + EKF belief + reward, 1 process      {best:>9,.0f} steps/s",
           flush=True)
-    try:
-        from agents.train import make_vec
-    except ImportError:  # pragma: no cover
-        return
     venv = make_vec("CarLikeSLAM-Explore-v0", "ekf", 2, seed=0,
                     env_kwargs={"max_steps": 10**7})
     venv.reset()
@@ -211,31 +192,37 @@ def _single_thread(argv: list[str]) -> None:
     env = dict(os.environ, UHS_BENCH_CHILD="1")
     for v in _THREAD_VARS:
         env.setdefault(v, "1")
-    os.execve(sys.executable, [sys.executable, "-m", "uhs_gym.bench", *argv], env)
+    os.execve(sys.executable, [sys.executable, "-m", "uhs_lab.bench", *argv], env)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog="python -m uhs_gym.bench", description=__doc__)
+    helper = argparse.ArgumentDefaultsHelpFormatter
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", action="store_true",
                         help="keep the BLAS thread settings of the environment")
     sub = parser.add_subparsers(dest="what", required=True)
-    p = sub.add_parser("env", help="raw environment steps per second")
-    p.add_argument("--scenarios", nargs="+", default=["loop", "corridor"])
-    p.add_argument("--steps", type=int, default=20000)
-    p.add_argument("--repeats", type=int, default=3)
-    p = sub.add_parser("filters", help="filter time per step vs map size")
-    p.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 400, 800])
-    p.add_argument("--particles", nargs="+", type=int, default=[100, 1000])
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--repeats", type=int, default=3)
-    p = sub.add_parser("rl", help="full-stack steps/s for RL (env + belief + reward)")
-    p.add_argument("--steps", type=int, default=10000)
-    p.add_argument("--repeats", type=int, default=2)
+    p = sub.add_parser("env", help="raw environment steps per second", formatter_class=helper)
+    p.add_argument("--scenarios", nargs="+", default=["loop", "corridor"], help="presets")
+    p.add_argument("--steps", type=int, default=20000, help="steps per repeat")
+    p.add_argument("--repeats", type=int, default=3, help="repeats (the best is reported)")
+    p = sub.add_parser("filters", help="filter time per step vs map size",
+                       formatter_class=helper)
+    p.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 400, 800],
+                   help="mapped landmarks M")
+    p.add_argument("--particles", nargs="+", type=int, default=[100, 1000],
+                   help="particle counts N")
+    p.add_argument("--steps", type=int, default=200, help="steps per repeat")
+    p.add_argument("--repeats", type=int, default=3, help="repeats (the best is reported)")
+    p = sub.add_parser("rl", help="full-stack steps/s for RL (env + belief + reward)",
+                       formatter_class=helper)
+    p.add_argument("--steps", type=int, default=10000, help="steps per repeat")
+    p.add_argument("--repeats", type=int, default=2, help="repeats (the best is reported)")
     args = parser.parse_args(argv)
     if not args.threads:
         _single_thread(argv)
-    print(f"# uhs_gym.bench {args.what}: python {sys.version.split()[0]}, numpy "
+    print(f"# uhs_lab.bench {args.what}: python {sys.version.split()[0]}, numpy "
           f"{np.__version__}, BLAS threads {os.environ.get('OPENBLAS_NUM_THREADS', 'default')}",
           flush=True)
     if args.what == "env":
@@ -250,4 +237,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m uhs_lab.bench"))

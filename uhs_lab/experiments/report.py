@@ -1,4 +1,4 @@
-"""``python -m uhs_gym report DIR``: figures (PNG) and ``REPORT.md`` from a results
+"""``python -m uhs_lab report DIR``: figures (PNG) and ``REPORT.md`` from a results
 directory written by the experiment runner."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from uhs_gym.experiments.definitions import EXPERIMENTS
-from uhs_gym.experiments.runner import read_table
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
+from uhs_lab.experiments.definitions import EXPERIMENTS
+from uhs_lab.experiments.runner import read_table
 
 
 def _natural(label: str):

@@ -1,0 +1,117 @@
+"""Landmark existence for particle filters: log-odds with negative evidence (thesis §3.6.3).
+
+Each particle's landmark carries a log-odds of existence: ``+hit`` when associated,
+``-miss`` when inside the sensor footprint and not seen; below ``minimum`` it is removed
+from that particle, so clutter does not stay in the map. Log-odds are clamped at
+``maximum`` so that a landmark that stops being seen (a duplicate, a moved object) goes
+within a bounded number of scans, and only landmarks at or above ``confirm`` (seen again
+after creation; a new one starts at 0) are part of the estimate. Two landmarks of one
+particle that the laser cannot tell apart are duplicates: the younger goes.
+
+The functions act on a :class:`~filters.landmark_store.LandmarkStore` over the particle
+axis (no loop over particles or landmarks).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from filters.landmark_store import LandmarkStore
+from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.sensor import inverse_observe_jacobians, observe
+
+
+def inv2(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse and determinant of ``(..., 2, 2)`` matrices (closed form)."""
+    a, b, c, d = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]
+    det = a * d - b * c
+    inv = np.empty_like(s)
+    inv[..., 0, 0] = d / det
+    inv[..., 0, 1] = -b / det
+    inv[..., 1, 0] = -c / det
+    inv[..., 1, 1] = a / det
+    return inv, det
+
+
+@dataclass(frozen=True)
+class Existence:
+    """Log-odds existence settings (dimensionless log-odds; ``merge_nis`` a squared
+    Mahalanobis distance, 0 turns merging off)."""
+
+    hit: float = 1.0
+    miss: float = 0.6
+    minimum: float = -1.5
+    maximum: float = 4.0
+    confirm: float = 0.5
+    merge_nis: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not (self.hit >= 0 and self.miss >= 0 and self.minimum < 0 < self.maximum
+                and self.minimum < self.confirm < self.maximum):
+            raise ValueError(
+                "need logodds_hit, logodds_miss >= 0 and logodds_min < 0 < logodds_max with "
+                f"logodds_confirm between; got hit={self.hit!r}, miss={self.miss!r}, "
+                f"min={self.minimum!r}, max={self.maximum!r}, confirm={self.confirm!r}")
+        if not (math.isfinite(self.merge_nis) and self.merge_nis >= 0):
+            raise ValueError(f"merge_nis must be >= 0, got {self.merge_nis!r}")
+
+    def reported(self, lm: dict[str, np.ndarray]) -> np.ndarray:
+        """Slots that are part of the estimate: active and confirmed."""
+        return lm["active"] & (lm["logodds"] >= self.confirm)
+
+    def hit_logodds(self, logodds: np.ndarray) -> np.ndarray:
+        """Log-odds after an association (clamped at ``maximum``)."""
+        return np.minimum(logodds + self.hit, self.maximum)
+
+    def negative_evidence(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
+                          used: np.ndarray, max_range: float | None,
+                          half_fov: float) -> None:
+        """Log-odds down for landmarks in the footprint (``max_range`` [m], ``half_fov``
+        [rad]) that were not seen this scan (``used (N, >= n_slots)``); the ones that fall
+        below ``minimum`` are removed."""
+        lm = store.get_all(n_slots)
+        dx = lm["means"][..., 0] - poses[:, None, 0]
+        dy = lm["means"][..., 1] - poses[:, None, 1]
+        inside = lm["active"] & ~used[:, :n_slots]
+        if max_range is not None:
+            inside &= dx * dx + dy * dy <= max_range**2
+        if half_fov < math.pi:
+            inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - poses[:, None, 2])) <= half_fov
+        r, s = np.nonzero(inside)
+        if r.size == 0:
+            return
+        lo = lm["logodds"][r, s] - self.miss
+        store.set_many(r, s, logodds=lo, active=lo >= self.minimum)
+
+    def merge_duplicates(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
+                         touched: np.ndarray, sensor_noise_cov: np.ndarray) -> None:
+        """Remove the younger of two landmarks of a particle that are statistically the
+        same point; only pairs involving a landmark touched this scan (``(N, k)`` slots)
+        are checked. The pair's covariance is the sum of theirs plus the laser noise in
+        Cartesian at the landmark (``G_z R G_z^T``)."""
+        lm = store.get_all(n_slots)
+        n, k = touched.shape
+        r = np.arange(n)[:, None]
+        mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]  # (N, k, ...)
+        d = mu_t[:, :, None, :] - lm["means"][:, None, :, :]  # (N, k, C, 2)
+        # the laser's own resolution at the touched landmark, in Cartesian: G_z R G_z^T
+        z = observe(poses[:, None, :], mu_t)
+        _, gz = inverse_observe_jacobians(poses[:, None, :], z)
+        r_cart = gz @ sensor_noise_cov @ np.swapaxes(gz, -1, -2)
+        s_inv, _ = inv2((sig_t + r_cart)[:, :, None] + lm["covs"][:, None])
+        d2 = np.einsum("nkci,nkcij,nkcj->nkc", d, s_inv, d)
+        same = (d2 < self.merge_nis) & lm["active"][:, None, :] & \
+            lm["active"][r, touched][:, :, None]
+        same[np.arange(n)[:, None], np.arange(k)[None, :], touched] = False  # itself
+        if not same.any():
+            return
+        rows, obs, other = np.nonzero(same)
+        mine = touched[rows, obs]
+        # the younger (larger label) of the pair goes
+        lab = lm["labels"]
+        victim = np.where(lab[rows, other] > lab[rows, mine], other, mine)
+        pairs = np.unique(np.stack([rows, victim], axis=1), axis=0)
+        store.set_many(pairs[:, 0], pairs[:, 1], active=np.zeros(len(pairs), bool))

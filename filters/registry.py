@@ -1,0 +1,150 @@
+"""The filter registry: build any SLAM filter by name, optionally matched to an env.
+
+    >>> import filters
+    >>> filters.available()[:4]
+    ['ekf', 'ukf', 'fastslam1', 'fastslam2']
+    >>> f = filters.make("ukf", sigma_points="cdkf")
+    >>> type(f).__name__
+    'UKFSLAM'
+
+With an ``env`` (a ``CarLikeSLAM-v0``, possibly wrapped) the filter gets the env's
+vehicle, noise covariances matched to the world's (:func:`matched_noise_covs`) and the
+laser's footprint (``max_range``; ``fov_deg`` for the particle filters); every one of
+these is overridden by an explicit option.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from filters.base import SLAMFilter
+
+#: name -> "module:ClassName" of the built-in filters (imported when made)
+_BUILTIN = {
+    "ekf": "filters.ekf:EKFSLAM",
+    "ukf": "filters.ukf:UKFSLAM",
+    "fastslam1": "filters.fastslam:FastSLAM1",
+    "fastslam2": "filters.fastslam:FastSLAM2",
+    "hybrid": "filters.hybrid:HybridSLAM",
+    "uhs": "filters.hybrid:UnscentedHybridSLAM",
+    "isam2": "filters.smoothing:ISAM2SLAM",
+}
+#: names whose filter needs an optional package: name -> (module, extra)
+_OPTIONAL = {"isam2": ("gtsam", "gtsam")}
+_USER: dict[str, Callable[..., SLAMFilter]] = {}
+
+#: filters that take the sensor's field of view (negative evidence, association reach)
+_FOV_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
+
+
+def available() -> list[str]:
+    """Names :func:`make` accepts here (``isam2`` only when gtsam is installed)."""
+    names = [n for n in _BUILTIN
+             if n not in _OPTIONAL or importlib.util.find_spec(_OPTIONAL[n][0]) is not None]
+    return names + [n for n in _USER if n not in names]
+
+
+def register(name: str, factory: Callable[..., SLAMFilter]) -> None:
+    """Make a user filter buildable by name (``factory(**options)`` returns a
+    :class:`~filters.SLAMFilter`); built-in names cannot be replaced."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    if name in _BUILTIN:
+        raise ValueError(f"name {name!r} is a built-in filter; choose another name")
+    if not callable(factory):
+        raise ValueError(f"factory must be callable, got {factory!r}")
+    _USER[name] = factory
+
+
+def filter_class(name: str) -> Callable[..., SLAMFilter]:
+    """The class (or registered factory) behind ``name``."""
+    if name in _USER:
+        return _USER[name]
+    if name not in _BUILTIN:
+        raise ValueError(f"filter must be one of {available()}, got {name!r}")
+    if name in _OPTIONAL and importlib.util.find_spec(_OPTIONAL[name][0]) is None:
+        module, extra = _OPTIONAL[name]
+        raise ImportError(f"filter {name!r} needs the optional package {module!r}: "
+                          f'pip install -c constraints.txt -e ".[{extra}]"')
+    module, cls_name = _BUILTIN[name].split(":")
+    return getattr(importlib.import_module(module), cls_name)
+
+
+def accepted_options(factory: Callable[..., Any]) -> set[str] | None:
+    """Keyword options a filter class accepts (following ``**options`` up its bases);
+    ``None`` when it takes any keyword."""
+    names: set[str] = set()
+    chain = factory.__mro__ if inspect.isclass(factory) else (factory,)
+    for owner in chain:
+        fn = owner.__init__ if inspect.isclass(owner) else owner
+        if inspect.isclass(owner) and "__init__" not in owner.__dict__:
+            continue
+        params = inspect.signature(fn).parameters.values()
+        names |= {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            names.discard("self")
+            return names
+    return None
+
+
+def matched_noise_covs(env) -> tuple[np.ndarray, np.ndarray]:
+    """The filter noise covariances that match the env's world noise (its nominal
+    Gaussian part), floored so that a noise-free world still gives a proper filter:
+    ``(0.01 m/s, 0.1 deg)`` on odometry and ``(0.01 m, 0.1 deg)`` on the laser.
+    Returns ``(Q_u (2, 2), R (2, 2))``."""
+    base = env.unwrapped
+    q = base.motion_noise.nominal_cov.copy()
+    r = base.sensor_noise.nominal_cov.copy()
+    q_floor = np.array([0.01**2, math.radians(0.1) ** 2])
+    r_floor = np.array([0.01**2, math.radians(0.1) ** 2])
+    q[np.diag_indices(2)] = np.maximum(np.diag(q), q_floor)
+    r[np.diag_indices(2)] = np.maximum(np.diag(r), r_floor)
+    return q, r
+
+
+def make(name: str, env=None, **options: Any) -> SLAMFilter:
+    """Build filter ``name`` (one of :func:`available`) with ``options``.
+
+    Args:
+        name: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``, ``"hybrid"``,
+            ``"uhs"``, ``"isam2"`` (needs gtsam) or a :func:`register`-ed name.
+        env: a ``CarLikeSLAM-v0`` env to match: its vehicle, :func:`matched_noise_covs`,
+            the laser's ``max_range`` and (particle filters) ``fov_deg``.
+        **options: the filter's constructor options; they override the env's values.
+
+    Raises:
+        ValueError: unknown name, an option the filter does not take, or
+            ``association="known"`` on an env that hides the landmark ids.
+        ImportError: ``isam2`` without gtsam (the message names the extra to install).
+    """
+    factory = filter_class(name)
+    accepted = accepted_options(factory)
+    if env is not None:
+        base = env.unwrapped
+        for attr in ("vehicle", "motion_noise", "sensor_noise", "sensor", "expose_ids"):
+            if not hasattr(base, attr):
+                raise ValueError(f"env must be a CarLikeSLAM-v0 environment (missing {attr!r})")
+        q, r = matched_noise_covs(env)
+        options.setdefault("motion_noise_cov", q)
+        options.setdefault("sensor_noise_cov", r)
+        options.setdefault("vehicle", base.vehicle)
+        if accepted is None or "max_range" in accepted:
+            options.setdefault("max_range", base.sensor.max_range)
+        if name in _FOV_FILTERS:
+            options.setdefault("fov_deg", base.sensor.fov_deg)
+        if options.get("association", "known") == "known" and not base.expose_ids:
+            raise ValueError("association='known' needs expose_ids=True; pass association='nn' "
+                             "or 'jcbb' (or 'ml' for particle filters)")
+    if accepted is not None:
+        unknown = sorted(set(options) - accepted)
+        if unknown:
+            raise ValueError(f"filter {name!r} does not take option(s) {unknown}; it takes "
+                             f"{sorted(accepted)}")
+    return factory(**options)

@@ -1,0 +1,168 @@
+"""Command line of the study layer: ``python -m uhs_lab COMMAND`` (or ``uhs-gym COMMAND``).
+
+Commands: ``scenarios`` (list the presets), ``demo`` (a SLAM run on a route: PNG and
+summary), ``experiment`` (the thesis' Monte Carlo experiments, cached), ``report``
+(figures and REPORT.md of a results folder), ``bench`` (benchmarks), ``train`` and
+``evaluate`` (active-SLAM policies; the ``rl`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+import filters
+from uhs_gym.metrics import chi2_band
+from uhs_gym.scenarios import list_scenarios, make_scenario
+from uhs_lab.episode import run_episode
+from uhs_lab.slam_env import make_slam_env
+
+HELP = argparse.ArgumentDefaultsHelpFormatter
+
+
+def _prog() -> str:
+    """How this CLI was started, for usage lines (``uhs-gym`` or ``python -m uhs_lab``)."""
+    name = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    return name if name == "uhs-gym" else "python -m uhs_lab"
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    print(f"{'name':<12} {'landmarks':>9} {'arena [m]':>15} {'route [m]':>9} {'range [m]':>9} "
+          f"{'speed':>6}  description")
+    for name in list_scenarios():
+        s = make_scenario(name, seed=args.seed)
+        w, h = s.size
+        print(f"{name:<12} {s.n_landmarks:>9d} {f'{w:.0f} x {h:.0f}':>15} "
+              f"{s.route_length:>9.0f} {s.sensor.max_range:>9.0f} {s.cruise_speed:>6.1f}  "
+              f"{s.description}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    """SLAM demo: drive the route with the waypoint controller while a filter maps."""
+    options = {"association": args.association}
+    env = make_slam_env(args.scenario, filter=args.filter, render_mode="rgb_array",
+                        scenario_seed=args.seed, filter_options=options,
+                        expose_ids=args.association == "known")
+    rec = run_episode(env, seed=args.seed, progress=not args.quiet)
+    s = rec.summary
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    env.save_frame(str(out))
+    lo, hi = chi2_band(3, 1)
+    status = "route completed" if s["completed"] else f"stopped ({s['terminated_by'] or 'time'})"
+    print(f"{args.scenario} + {type(env.filter).__name__} ({args.association} association): "
+          f"{status} in {s['steps']} steps ({s['sim_seconds']:.1f} s simulated, "
+          f"{s['wall_seconds']:.2f} s wall, {s['ms_per_step']:.3f} ms/step)")
+    print(f"  position RMSE {s['position_rmse']:.3f} m, final error "
+          f"{s['final_position_error']:.3f} m, orientation RMSE "
+          f"{math.degrees(s['orientation_rmse']):.2f} deg")
+    nis_text = (f"NIS per dof {s['mean_nis_per_dof']:.2f}" if math.isfinite(
+        s["mean_nis_per_dof"]) else "no NIS (the filter reports no scan innovations)")
+    print(f"  mean pose NEES {s['mean_nees']:.2f} (3 dof; single-step 95% band "
+          f"[{lo:.2f}, {hi:.2f}]), {nis_text}")
+    print(f"  map: {int(s['mapped'])} landmarks mapped ({int(s['spurious'])} spurious) of "
+          f"{s['landmarks_true']}, RMSE {s['map_rmse']:.3f} m, "
+          f"{100 * s['map_in_2sigma']:.0f}% inside their 2-sigma ellipse")
+    print(f"  frame (true path green, estimate magenta, 2-sigma ellipses) written to {out}")
+    env.close()
+    return 0 if s["completed"] else 1
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from uhs_lab.experiments import EXPERIMENTS, run_experiment
+
+    names = list(EXPERIMENTS) if args.names == ["all"] else args.names
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown:
+        print(f"error: experiment names must be among {sorted(EXPERIMENTS)} or 'all', "
+              f"got {unknown}", file=sys.stderr)
+        return 2
+    for name in names:
+        rows = run_experiment(name, runs=args.runs, jobs=args.jobs, out=args.out,
+                              scale=args.scale, progress=not args.quiet)
+        failed = sum(r.get("status") == "error" for r in rows)
+        print(f"{name}: {len(rows)} runs ({failed} failed), table in {args.out}/results.csv")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from uhs_lab.experiments.report import write_report
+
+    print(f"report written to {write_report(args.dir)}")
+    return 0
+
+
+def _cmd_bench(rest: list[str]) -> int:
+    from uhs_lab import bench
+
+    return bench.main(rest, prog=f"{_prog()} bench")
+
+
+def _cmd_train(rest: list[str]) -> int:
+    from agents import train
+
+    return train.main(rest, prog=f"{_prog()} train")
+
+
+def _cmd_evaluate(rest: list[str]) -> int:
+    from uhs_lab import evaluate
+
+    return evaluate.main(rest, prog=f"{_prog()} evaluate")
+
+
+#: commands with a parser of their own: everything after the name goes to it
+PASSTHROUGH = {"bench": _cmd_bench, "train": _cmd_train, "evaluate": _cmd_evaluate}
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog or _prog(), description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("scenarios", help="list the scenario presets", formatter_class=HELP)
+    p.add_argument("--seed", type=int, default=0, help="generator seed of the presets")
+    p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("demo", help="SLAM demo: waypoint controller + filter, PNG + summary",
+                       formatter_class=HELP)
+    p.add_argument("--scenario", default="loop", help="scenario preset")
+    p.add_argument("--filter", default="ukf", choices=filters.available(), help="filter")
+    p.add_argument("--association", default="known", help="known, nn or jcbb (ml: particles)")
+    p.add_argument("--seed", type=int, default=0, help="scenario and episode seed")
+    p.add_argument("--out", default="demo.png", help="PNG path for the final frame")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("experiment", help="run thesis experiments (Monte Carlo, cached)",
+                       formatter_class=HELP)
+    p.add_argument("names", nargs="+", help="experiment names, or 'all'")
+    p.add_argument("--runs", type=int, default=10, help="seeds per configuration")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    p.add_argument("--out", default="results", help="results folder (cache and table)")
+    p.add_argument("--scale", choices=("small", "full"), default="full", help="study size")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_experiment)
+    p = sub.add_parser("report", help="figures and REPORT.md from a results folder",
+                       formatter_class=HELP)
+    p.add_argument("dir", help="results folder of 'experiment'")
+    p.set_defaults(func=_cmd_report)
+    for name, text in (
+            ("bench", "benchmarks: env, filters, rl (see 'bench --help')"),
+            ("train", "train an active-SLAM policy with SB3 (see 'train --help')"),
+            ("evaluate", "evaluate policies and baselines on a task (see 'evaluate --help')")):
+        p = sub.add_parser(name, help=text, add_help=False)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in PASSTHROUGH:
+        return PASSTHROUGH[argv[0]](argv[1:])
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

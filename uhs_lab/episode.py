@@ -1,0 +1,235 @@
+"""The one episode loop: drive a controller or policy, record estimation metrics.
+
+:func:`run_episode` serves the demo, the experiments, the benchmarks and policy
+evaluation alike (a waypoint route, a baseline explorer or a trained SB3 model).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents import WaypointController
+from filters import SLAMBelief, SLAMFilter, find_slam_wrapper
+from uhs_gym.metrics import map_metrics, nis, orientation_error, pose_nees, position_error
+
+STEP_KEYS = ("time", "true_pose", "est_pose", "pose_std", "pose_cov", "position_error",
+             "orientation_error", "nees", "nis", "nis_dof", "n_landmarks", "ess", "reward",
+             "step_seconds")
+
+
+@dataclass
+class EpisodeRecord:
+    """A tidy record of one run: per-step arrays and a summary.
+
+    ``steps`` maps names to arrays of length T: ``time`` [s], ``true_pose (T, 3)``,
+    ``est_pose (T, 3)``, ``pose_std (T, 3)``, ``position_error`` [m],
+    ``orientation_error`` [rad], ``pose_cov (T, 3, 3)``, ``nees``, ``nis`` and ``nis_dof``
+    (NaN / 0 on steps without an update), ``n_landmarks``, ``ess`` (NaN for Gaussian
+    filters), ``reward``, ``step_seconds``.
+    ``final_map``: the map at the end, ``landmark_means (M, 2)`` and ``landmark_covs
+    (M, 2, 2)`` [m, m^2], and the ``true_landmarks (L, 2)``.
+    """
+
+    steps: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    config: dict[str, Any] = field(default_factory=dict)
+    final_map: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def arrays(self, keys=None) -> dict[str, np.ndarray]:
+        """The ``.npz`` content: the step arrays (those in ``keys``, default all) and the
+        final map under ``final_*`` names."""
+        steps = {k: v for k, v in self.steps.items() if keys is None or k in keys}
+        return {**steps, **{f"final_{k}": v for k, v in self.final_map.items()}}
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (``.npz`` with the arrays) and ``path`` + ``.json`` (summary)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path.with_suffix(".npz"), **self.arrays())
+        with open(path.with_suffix(".json"), "w") as fh:
+            json.dump({"summary": self.summary, "config": self.config}, fh, indent=2,
+                      default=_json_default)
+        return path.with_suffix(".npz")
+
+    @classmethod
+    def load(cls, path: str | Path) -> EpisodeRecord:
+        path = Path(path)
+        with np.load(path.with_suffix(".npz")) as data:
+            steps = {k: data[k] for k in data.files if not k.startswith("final_")}
+            final = {k[6:]: data[k] for k in data.files if k.startswith("final_")}
+        with open(path.with_suffix(".json")) as fh:
+            meta = json.load(fh)
+        return cls(steps=steps, summary=meta["summary"], config=meta.get("config", {}),
+                   final_map=final)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def had_scan(info: dict) -> bool:
+    """Whether this step had a scan (``detected_ids`` is empty otherwise)."""
+    return len(info.get("detected_ids", ())) > 0
+
+
+def _attach(env: gym.Env, filter: SLAMFilter | None) -> tuple[gym.Env, SLAMBelief]:
+    """The env to step and the SLAMBelief in it (attaching ``filter`` if given)."""
+    if filter is not None:
+        try:
+            find_slam_wrapper(env)
+        except ValueError:
+            wrapped = SLAMBelief(env, filter)
+            return wrapped, wrapped
+        raise ValueError("env already runs a filter (SLAMBelief); pass filter=None")
+    try:
+        return env, find_slam_wrapper(env)
+    except ValueError:
+        raise ValueError("filter must be given when env has no SLAMBelief wrapper") from None
+
+
+def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
+                seed: int | None = 0, max_steps: int | None = None,
+                stop_when_done: bool = True, map_match: str | None = None,
+                progress: bool = False) -> EpisodeRecord:
+    """Drive one episode and record estimation metrics every step.
+
+    Args:
+        env: a ``CarLikeSLAM-v0`` env, or one with a ``SLAMBelief`` in its wrapper chain
+            (a ``make_slam_env`` env, an active-SLAM task); then ``filter`` must be
+            ``None``.
+        filter: a :class:`filters.SLAMFilter` to attach (wrapped here).
+        controller: anything with SB3's ``predict(obs, state, episode_start,
+            deterministic)`` — a baseline, a trained model; default: the waypoint
+            controller on the scenario's route, from the true pose.
+        seed: reset seed (environment and, derived from it, the filter).
+        max_steps: stop after this many steps (default: episode end).
+        stop_when_done: stop once the controller reports ``done`` (route finished).
+        map_match: ``"ids"`` or ``"nearest"`` for the map metrics (default: ``"ids"``
+            under known association, else ``"nearest"``).
+        progress: show a tqdm progress bar.
+
+    The summary holds the estimation metrics (``position_rmse``, ``mean_nees``,
+    ``map_rmse``, ...) and the policy's (``return``, ``path_length`` [m], ``final_nees``
+    and ``term_NAME``: each reward term of ``info["reward_terms"]`` summed).
+    """
+    env, slam = _attach(env, filter)
+    filt = slam.filter
+    base = env.unwrapped
+    if controller is None:
+        controller = WaypointController.from_env(env)
+    if map_match is None:
+        map_match = "ids" if filt.association == "known" else "nearest"
+    obs, info = env.reset(seed=seed)
+    if hasattr(controller, "reset"):
+        controller.reset()
+    rows: dict[str, list] = {k: [] for k in STEP_KEYS}
+    terms: dict[str, float] = {}
+    limit = max_steps if max_steps is not None else math.inf
+    steps, path, prev_xy = 0, 0.0, np.asarray(info["true_pose"][:2], float)
+    state, start = None, True
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = max_steps if max_steps is not None else base.max_steps
+        bar = tqdm(total=total, unit="step", mininterval=0.5,
+                   desc=f"{type(filt).__name__} on {base.scenario.name}")
+    t_start = time.perf_counter()
+    while steps < limit:
+        action, state = controller.predict(obs, state=state, episode_start=np.array([start]),
+                                           deterministic=True)
+        start = False
+        t0 = time.perf_counter()
+        obs, reward, terminated, truncated, info = env.step(action)
+        dt_step = time.perf_counter() - t0
+        steps += 1
+        b = info["belief"]
+        true = info["true_pose"]
+        rows["time"].append(info["time"])
+        rows["true_pose"].append(true)
+        rows["est_pose"].append(b.pose_mean)
+        rows["pose_std"].append(np.sqrt(np.maximum(np.diag(b.pose_cov), 0.0)))
+        rows["pose_cov"].append(b.pose_cov)
+        rows["position_error"].append(float(position_error(b.pose_mean, true)))
+        rows["orientation_error"].append(float(orientation_error(b.pose_mean, true)))
+        rows["nees"].append(pose_nees(b.pose_mean, b.pose_cov, true))
+        innov = getattr(filt, "last_innovation", None) if had_scan(info) else None
+        if innov is not None:
+            rows["nis"].append(nis(*innov))
+            rows["nis_dof"].append(len(innov[0]))
+        else:
+            rows["nis"].append(math.nan)
+            rows["nis_dof"].append(0)
+        rows["n_landmarks"].append(b.n_landmarks)
+        rows["ess"].append(math.nan if b.ess is None else float(b.ess))
+        rows["reward"].append(float(reward))
+        rows["step_seconds"].append(dt_step)
+        for k, v in info.get("reward_terms", {}).items():
+            terms[k] = terms.get(k, 0.0) + float(v)
+        xy = np.asarray(true[:2], float)
+        path += float(np.hypot(*(xy - prev_xy)))
+        prev_xy = xy
+        if bar is not None:
+            bar.update(1)
+        if terminated or truncated or (stop_when_done and getattr(controller, "done", False)):
+            break
+    wall = time.perf_counter() - t_start
+    if bar is not None:
+        bar.close()
+    arrays = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    final = info["belief"]
+    summary = {
+        **_estimation_summary(arrays, steps, wall),
+        "landmarks_true": int(len(info["true_landmarks"])),
+        "completed": bool(getattr(controller, "done", False)),
+        "terminated_by": info.get("event"),
+        "return": float(np.sum(arrays["reward"])),
+        "path_length": path,
+        **map_metrics(final, info["true_landmarks"], by=map_match),
+        **{f"counter_{k}": v for k, v in final.counters.items()
+           if isinstance(v, (int, float))},
+        **{f"term_{k}": v for k, v in terms.items()},
+    }
+    config = {"filter": type(filt).__name__, "association": filt.association, "seed": seed,
+              "scenario": getattr(base.scenario, "name", "?")}
+    final_map = {"landmark_means": np.asarray(final.landmark_means, float).reshape(-1, 2),
+                 "landmark_covs": np.asarray(final.landmark_covs, float).reshape(-1, 2, 2),
+                 "true_landmarks": np.asarray(info["true_landmarks"], float).reshape(-1, 2)}
+    return EpisodeRecord(steps=arrays, summary=summary, config=config, final_map=final_map)
+
+
+def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,
+                        wall: float) -> dict[str, Any]:
+    """Trajectory-level figures of the per-step arrays (NaN for an empty episode)."""
+    if not steps:
+        return {"steps": 0, "sim_seconds": 0.0, "wall_seconds": wall, **dict.fromkeys(
+            ("ms_per_step", "position_rmse", "final_position_error", "orientation_rmse",
+             "mean_nees", "final_nees", "mean_nis_per_dof"), math.nan)}
+    pe, oe, ne = arrays["position_error"], arrays["orientation_error"], arrays["nees"]
+    finite_nees = ne[np.isfinite(ne)]
+    has_nis = arrays["nis_dof"] > 0
+    return {
+        "steps": steps,
+        "sim_seconds": float(arrays["time"][-1]),
+        "wall_seconds": wall,
+        "ms_per_step": 1e3 * float(np.mean(arrays["step_seconds"])),
+        "position_rmse": float(np.sqrt(np.mean(pe**2))),
+        "final_position_error": float(pe[-1]),
+        "orientation_rmse": float(np.sqrt(np.mean(oe**2))),
+        "mean_nees": float(np.mean(finite_nees)) if finite_nees.size else math.nan,
+        "final_nees": float(ne[-1]),
+        "mean_nis_per_dof": float(np.sum(arrays["nis"][has_nis]) / np.sum(
+            arrays["nis_dof"][has_nis])) if has_nis.any() else math.nan,
+    }

@@ -1,0 +1,97 @@
+"""Evaluate policies (trained SB3 models and baselines) on an active-SLAM task.
+
+    python -m uhs_lab evaluate MODEL.zip --task CarLikeSLAM-Explore-v0 --episodes 10
+    python -m uhs_lab evaluate --baselines --task CarLikeSLAM-Explore-v0 --episodes 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import agents  # noqa: F401  (registers the active-SLAM tasks)
+from agents.baselines import make_baselines
+from uhs_gym.metrics import monte_carlo_summary
+from uhs_lab.episode import run_episode
+
+#: summary entries of :func:`run_episode` reported per policy
+METRICS = ("return", "mapped", "final_position_error", "final_nees", "path_length", "steps")
+TABLE_COLUMNS = ("return", "mapped", "final_position_error", "final_nees", "path_length")
+
+
+def run_policy(policy, env: gym.Env, seed: int, max_steps: int | None = None) -> dict:
+    """One episode of ``policy`` on a task env: the :data:`METRICS`, the episode's end
+    ``event`` and each reward term summed (``term_NAME``), from :func:`run_episode`."""
+    rec = run_episode(env, controller=policy, seed=seed, max_steps=max_steps,
+                      stop_when_done=False)
+    s = rec.summary
+    out = {k: float(s[k]) for k in METRICS}
+    out["event"] = s["terminated_by"]
+    out.update({k: v for k, v in s.items() if k.startswith("term_")})
+    return out
+
+
+def evaluate(policy, env: gym.Env, episodes: int = 10, seed: int = 1000,
+             max_steps: int | None = None) -> dict:
+    """Mean and 95% half-width of each metric over ``episodes`` seeded episodes."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    runs = [run_policy(policy, env, seed + k, max_steps) for k in range(episodes)]
+    keys = [k for k in runs[0] if k != "event"]
+    summary: dict = {k: monte_carlo_summary(np.array([r.get(k, math.nan) for r in runs],
+                                                     dtype=float)) for k in keys}
+    summary["episodes"] = episodes
+    return summary
+
+
+def format_table(results: dict[str, dict]) -> str:
+    """A Markdown table of :func:`evaluate` results, one row per policy."""
+    cols = TABLE_COLUMNS
+    lines = ["| policy | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for name, s in results.items():
+        cells = []
+        for c in cols:
+            mean, half = s[c]
+            cells.append(f"{mean:.2f} ± {half:.2f}" if math.isfinite(half) else f"{mean:.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("model", nargs="?", help="SB3 model .zip (omit with --baselines)")
+    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", help="task id")
+    p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
+    p.add_argument("--episodes", type=int, default=10, help="seeded episodes per policy")
+    p.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
+    p.add_argument("--baselines", action="store_true", help="also evaluate the baselines")
+    p.add_argument("--json", help="write the results here")
+    return p
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab evaluate") -> int:
+    args = build_parser(prog).parse_args(argv)
+    env = gym.make(args.task, filter=args.filter)
+    results = {}
+    if args.model:
+        from agents.train import load_model
+
+        results["trained"] = evaluate(load_model(args.model), env, args.episodes, args.seed)
+    if args.baselines or not args.model:
+        for name, pol in make_baselines(env).items():
+            results[name] = evaluate(pol, env, args.episodes, args.seed)
+    print(format_table(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(prog="python -m uhs_lab.evaluate"))

@@ -325,6 +325,21 @@ class FastSLAM(SLAMFilter):
                            logodds=np.zeros(r.size), active=np.ones(r.size, dtype=bool),
                            labels=labels[is_new])
 
+    def resample(self, idx: np.ndarray | None = None) -> None:
+        """Resample now: particle ``k`` becomes a copy of particle ``idx[k]`` (default:
+        indices drawn from the weights by the filter's ``resampling`` scheme); weights
+        become uniform and the Eve indices follow their ancestors."""
+        self._require_reset()
+        n = self.n_particles
+        if idx is None:
+            idx = resample_indices(self.weights, self.rng, self.resampling)
+        idx = np.asarray(idx)
+        if idx.shape != (n,) or not np.issubdtype(idx.dtype, np.integer) or \
+                idx.min() < 0 or idx.max() >= n:
+            raise ValueError(f"idx must be {n} integers in [0, {n}), got {idx!r}")
+        self._resample(idx)
+        self.resample_count += 1
+
     def _resample(self, idx: np.ndarray) -> None:
         self.poses = self.poses[idx]
         self.eve = self.eve[idx]
@@ -480,7 +495,11 @@ class FastSLAM2(FastSLAM):
                              + fu @ self.motion_noise_cov @ np.swapaxes(fu, -1, -2))
         self.poses = motion(self.poses, u, dt, self.vehicle)
 
-    def _full_innovation(self, zi, pose, pcov, mu, sig):
+    def proposal_innovation(self, zi, pose, pcov, mu, sig):
+        """FastSLAM 2.0's innovation of ``zi (2,)`` at the proposal ``N(pose, pcov)`` for
+        a landmark ``N(mu, sig)`` (batched): ``(nu, S, H_v)`` with ``nu = z - h(pose, mu)``
+        (bearing wrapped) and ``S = H_v pcov H_v^T + H_m sig H_m^T + R`` — the density
+        that weights the particle."""
         zhat, hx, hm = observe_with_jacobians(pose, mu)
         s = (hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
              + hx @ pcov @ np.swapaxes(hx, -1, -2))
@@ -489,7 +508,7 @@ class FastSLAM2(FastSLAM):
         return nu, s, hx
 
     def _loglik_all(self, zi, lm):
-        nu, s, _ = self._full_innovation(zi, self.poses[:, None, :],
+        nu, s, _ = self.proposal_innovation(zi, self.poses[:, None, :],
                                          self.pose_covs[:, None, :, :], lm["means"],
                                          lm["covs"])
         return gauss_loglik(nu, s)
@@ -508,7 +527,7 @@ class FastSLAM2(FastSLAM):
         add = np.full(self.n_particles, self.log_p0)
         if old.any():
             r = np.flatnonzero(old)
-            nu, s, hx = self._full_innovation(zi, self.poses[r], self.pose_covs[r],
+            nu, s, hx = self.proposal_innovation(zi, self.poses[r], self.pose_covs[r],
                                               lm["means"][r], lm["covs"][r])
             add[r] = gauss_loglik(nu, s)
             self._condition(r, nu, s, hx)
@@ -516,7 +535,7 @@ class FastSLAM2(FastSLAM):
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         r = np.flatnonzero(rows_mask)
-        nu, s, hx = self._full_innovation(zi, self.poses[r], self.pose_covs[r],
+        nu, s, hx = self.proposal_innovation(zi, self.poses[r], self.pose_covs[r],
                                           lm["means"][r, slots[r]], lm["covs"][r, slots[r]])
         self._condition(r, nu, s, hx)
 

@@ -127,7 +127,7 @@ def make(name: str, env=None, **options: Any) -> SLAMFilter:
     factory = filter_class(name)
     accepted = accepted_options(factory)
     if env is not None:
-        base = env.unwrapped
+        base = getattr(env, "unwrapped", env)
         for attr in ("vehicle", "motion_noise", "sensor_noise", "sensor", "expose_ids"):
             if not hasattr(base, attr):
                 raise ValueError(f"env must be a CarLikeSLAM-v0 environment (missing {attr!r})")

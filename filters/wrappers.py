@@ -73,8 +73,11 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         >>> obs, info = env.reset(seed=0)
         >>> obs["pose_mean"].shape, info["belief"].n_landmarks
         ((3,), 0)
-        >>> env.spec.kwargs["filter"], type(env.filter).__name__
-        ('ekf', 'EKFSLAM')
+        >>> env.spec.additional_wrappers[-1].kwargs["filter"]
+        'ekf'
+        >>> copy = env.spec.make()  # a fresh env with a fresh filter
+        >>> type(copy.filter).__name__, copy.filter is env.filter
+        ('EKFSLAM', False)
     """
 
     def __init__(self, env: gym.Env, filter: str | SLAMFilter = "ekf",

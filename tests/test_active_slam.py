@@ -14,6 +14,7 @@ from agents.baselines import (
     GreedyInfoExplorer,
     RandomPolicy,
     SpinPolicy,
+    lawnmower_controller,
     lawnmower_route,
 )
 from agents.rewards import ActiveSLAMReward, CoverageReward
@@ -115,10 +116,15 @@ def test_greedy_information_explorer_maps_more_than_random():
     assert np.mean(greedy) > np.mean(rand) + 5
 
 
-def test_frontier_and_lawnmower_baselines_run():
+def test_frontier_and_lawnmower_baselines_drive_and_map():
     env = gym.make("CarLikeSLAM-Explore-v0", max_steps=300)
-    res = evaluate(FrontierExplorer(env), env, episodes=2)
-    assert res["mapped"][0] > 0 and res["episodes"] == 2
+    for policy in (FrontierExplorer(env), lawnmower_controller(env)):
+        res = evaluate(policy, env, episodes=2)
+        assert res["episodes"] == 2 and res["steps"][0] == 300
+        # 300 steps at cruise speed is ~17 m, with ~20 landmarks in the 20 m laser range; a
+        # policy that stood still, or a belief that mapped nothing, would fail
+        assert res["path_length"][0] > 10.0, type(policy).__name__
+        assert res["mapped"][0] >= 10, type(policy).__name__
     route = lawnmower_route((-50, 50, -50, 50), 20.0, 10.0)
     assert route.shape[1] == 2 and np.all(np.abs(route) <= 40)
     with pytest.raises(ValueError, match="spacing"):
@@ -141,11 +147,15 @@ def test_reward_wrapper_validation_and_coverage_reward():
         ActiveSLAMReward(gym.make("CarLikeSLAM-v0"))
     env = CoverageReward(gym.make("CarLikeSLAM-v0", scenario="clusters"))
     env.reset(seed=0)
-    total = sum(env.step(np.array([-0.2, 0.0], np.float32))[4]["reward_terms"]["discovery"]
-                for _ in range(300))
-    assert total > 0
+    total, info = 0.0, {}
+    for _ in range(300):
+        *_, info = env.step(np.array([-0.2, 0.0], np.float32))
+        total += info["reward_terms"]["discovery"]
+    # one point per true landmark detected for the first time, none twice
+    assert total == info["n_seen"] and total >= 1
 
 
+@pytest.mark.integration
 def test_short_ppo_run_beats_random():
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
     from agents.train import load_model, train

@@ -1,5 +1,6 @@
 """CarLikeSLAM-v0: API contract, determinism, sensing, dead reckoning, validation."""
 
+import contextlib
 import math
 import warnings
 
@@ -272,16 +273,21 @@ def test_nonfinite_action_raises(bad):
     (dict(vehicle={"wheelbase": 3}), "vehicle"),
 ])
 def test_invalid_config_names_the_parameter(kwargs, name):
-    with pytest.raises(ValueError, match=name):
+    # gymnasium itself warns about an unknown render mode before the env rejects it
+    warns = (pytest.warns(UserWarning, match="render_mode='ascii'") if "render_mode" in kwargs
+             else contextlib.nullcontext())
+    with warns, pytest.raises(ValueError, match=name):
         gym.make("CarLikeSLAM-v0", **kwargs)
 
 
-def test_rgb_array_frames(monkeypatch):
+def test_rgb_array_frames():
+    from uhs_gym.rendering import Renderer
+
     env = gym.make("CarLikeSLAM-v0", scenario="loop", render_mode="rgb_array")
     env.reset(seed=0)
     f0 = env.render()
     assert f0.dtype == np.uint8 and f0.ndim == 3 and f0.shape[2] == 3
-    assert f0.shape[:2] == env.unwrapped._renderer.size[::-1]
+    assert f0.shape[:2] == Renderer(env.unwrapped.arena).size[::-1]
     from uhs_gym.rendering import LANDMARK_COLOUR
 
     lm_pixels = np.all(f0 == np.array(LANDMARK_COLOUR, np.uint8), axis=-1).sum()
@@ -315,7 +321,17 @@ def test_render_layers_are_drawn():
 
 
 def test_human_render_headless():
+    import pygame
+
+    from uhs_gym.rendering import Renderer
+
     env = gym.make("CarLikeSLAM-v0", scenario="clusters", render_mode="human")
     env.reset(seed=0)
     env.step(np.zeros(2, np.float32))
+    assert env.render() is None  # human mode draws to a window and returns nothing
+    window = pygame.display.get_surface()
+    assert window is not None and window.get_size() == Renderer(env.unwrapped.arena).size
+    pixels = pygame.surfarray.array3d(window)
+    assert pixels.std() > 0  # something was drawn
     env.close()
+    assert not pygame.display.get_init()

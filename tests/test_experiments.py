@@ -54,6 +54,7 @@ def test_failed_run_is_recorded(tmp_path):
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
+@pytest.mark.integration
 def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
     monkeypatch.chdir(Path(__file__).resolve().parents[1])  # data_dir ../shared/data
     names = [n for n in EXPERIMENTS if not n.startswith("real_") or DATA.is_dir()]
@@ -88,26 +89,26 @@ def test_bad_arguments():
 
 
 def test_claim_comparisons_are_paired_and_need_significance():
-    from uhs_lab.experiments.definitions import _less, _paired
+    from uhs_lab.experiments.definitions import is_less, paired_difference
 
     rng = np.random.default_rng(0)
     base = rng.normal(1.0, 0.5, 10)  # large seed-to-seed spread, shared by both labels
     rows = [dict(label=lab, seed=s, status="ok", position_rmse=float(base[s] + off))
             for s in range(10) for lab, off in (("a", 0.0), ("b", 0.05))]
-    m, h = _paired(rows, "a", "b")
+    m, h = paired_difference(rows, "a", "b")
     assert m == pytest.approx(-0.05) and h == pytest.approx(0.0, abs=1e-12)
-    assert _less(rows, "a", "b")[1:] == (True, True)   # paired: significant
-    assert _less(rows, "b", "a")[1:] == (False, False)
+    assert is_less(rows, "a", "b")[1:] == (True, True)   # paired: significant
+    assert is_less(rows, "b", "a")[1:] == (False, False)
     # +-0.5 alternating on a: the mean difference is still -0.05, now within the noise
     noisy = [dict(r, position_rmse=r["position_rmse"] + (0.5 * (-1) ** r["seed"]
                                                          if r["label"] == "a" else 0.0))
              for r in rows]
-    assert _less(noisy, "a", "b")[1:] == (False, True)
+    assert is_less(noisy, "a", "b")[1:] == (False, True)
 
 
 def test_ellipse_points_lie_on_the_k_sigma_contour():
     from uhs_gym.rendering import ellipse_points
-    from uhs_lab.experiments.report import _ellipse_polyline
+    from uhs_lab.experiments.report import ellipse_polyline
 
     means = np.array([[1.0, -2.0], [10.0, 5.0]])
     covs = np.array([[[4.0, 1.5], [1.5, 1.0]], [[0.25, 0.0], [0.0, 9.0]]])
@@ -118,24 +119,24 @@ def test_ellipse_points_lie_on_the_k_sigma_contour():
         np.testing.assert_allclose(d2, 4.0, rtol=1e-9)
         # the outline reaches the 2-sigma extent along each axis
         np.testing.assert_allclose(np.abs(d).max(axis=0), 2 * np.sqrt(np.diag(c)), rtol=5e-3)
-    line = _ellipse_polyline(means, covs, 2.0).reshape(2, 33, 2)
+    line = ellipse_polyline(means, covs, 2.0).reshape(2, 33, 2)
     assert np.all(np.isnan(line[:, -1]))  # separators between outlines
     np.testing.assert_allclose(line[:, :-1], ellipse_points(means, covs, 2.0, n=32))
 
 
 def test_ellipse_gain_is_a_stated_round_enlargement():
-    from uhs_lab.experiments.report import _ellipse_gain
+    from uhs_lab.experiments.report import ellipse_gain
 
     cov = np.tile(np.diag([0.01, 0.0025]), (5, 1, 1))  # 0.1 m major sd: 2 sigma = 0.2 m
-    assert _ellipse_gain(cov, 100.0) == 5.0             # 0.5 m wanted on a 100 m plot
-    assert _ellipse_gain(cov, 300.0) == 10.0
-    assert _ellipse_gain(cov, 1e4) == 10.0              # capped
-    assert _ellipse_gain(np.tile(np.eye(2), (3, 1, 1)), 100.0) == 1.0  # visible: as is
-    assert _ellipse_gain(np.zeros((0, 2, 2)), 100.0) == 1.0
+    assert ellipse_gain(cov, 100.0) == 5.0             # 0.5 m wanted on a 100 m plot
+    assert ellipse_gain(cov, 300.0) == 10.0
+    assert ellipse_gain(cov, 1e4) == 10.0              # capped
+    assert ellipse_gain(np.tile(np.eye(2), (3, 1, 1)), 100.0) == 1.0  # visible: as is
+    assert ellipse_gain(np.zeros((0, 2, 2)), 100.0) == 1.0
 
 
 def test_smoother_ratio_is_taken_within_the_same_world():
-    from uhs_lab.experiments.report import _smoother_reference, _world
+    from uhs_lab.experiments.report import smoother_reference, world_key
 
     rows = [dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.1),
             dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.3),
@@ -144,6 +145,6 @@ def test_smoother_ratio_is_taken_within_the_same_world():
             dict(filter="isam2", scenario="loop_size", side=200.0, status="error",
                  position_rmse=9.0),
             dict(filter="uhs", scenario="loop_size", side=200.0, status="ok", position_rmse=2.0)]
-    ref = _smoother_reference(rows)
-    assert ref == {_world(rows[0]): pytest.approx(0.2), _world(rows[2]): 1.0}
-    assert ref[_world(rows[4])] == 1.0  # UHS at 200 m is compared with iSAM2 at 200 m
+    ref = smoother_reference(rows)
+    assert ref == {world_key(rows[0]): pytest.approx(0.2), world_key(rows[2]): 1.0}
+    assert ref[world_key(rows[4])] == 1.0  # UHS at 200 m is compared with iSAM2 at 200 m

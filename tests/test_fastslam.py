@@ -61,7 +61,7 @@ def test_fastslam2_weight_is_the_predictive_density_of_z():
     xs = rng.multivariate_normal(x_hat, f.pose_covs[0], n)
     ms = rng.multivariate_normal(mu, sig, n)
     zs = observe(xs, ms) + rng.multivariate_normal(np.zeros(2), R, n)
-    nu, s, _ = f._full_innovation(np.zeros(2), x_hat[None], f.pose_covs[:1], mu[None],
+    nu, s, _ = f.proposal_innovation(np.zeros(2), x_hat[None], f.pose_covs[:1], mu[None],
                                   sig[None])
     zhat = -nu[0]
     np.testing.assert_allclose(zs.mean(axis=0), zhat, atol=5e-3)
@@ -297,10 +297,10 @@ def test_spread_factor_counts_independent_ancestors():
     f.reset(np.zeros(3), seed=0)
     w = np.full(100, 0.01)
     assert f.spread_factor(w) == pytest.approx(100 / 96)  # 100 distinct ancestors
-    f._resample(np.repeat(np.arange(20), 5))              # 20 ancestors, 5 copies each
+    f.resample(np.repeat(np.arange(20), 5))               # 20 ancestors, 5 copies each
     np.testing.assert_array_equal(f.eve, np.repeat(np.arange(20), 5))
     assert f.spread_factor(w) == pytest.approx(20 / 16)
-    f._resample(np.zeros(100, dtype=np.int64))            # one ancestor: saturates at 5
+    f.resample(np.zeros(100, dtype=np.int64))             # one ancestor: saturates at 5
     assert f.spread_factor(w) == 5.0
     # the factor scales exactly the pose block of the spread, nothing else
     pair = []
@@ -308,7 +308,7 @@ def test_spread_factor_counts_independent_ancestors():
         g = FastSLAM2(n_particles=100, spread_correction=corr)
         g.reset(np.zeros(3), np.diag([1.0, 4.0, 0.01]), seed=3)
         g.update(np.array([[10.0, 0.2], [12.0, -0.5]]), ids=[3, 4])
-        g._resample(np.repeat(np.arange(50), 2))
+        g.resample(np.repeat(np.arange(50), 2))
         g.predict([2.0, 0.1], 0.1)
         g.update(np.array([[9.0, 0.25], [11.0, -0.5]]), ids=[3, 4])
         pair.append(g)

@@ -178,7 +178,6 @@ def _check_consistency(nees, nis, dof, n_runs, min_inside):
     assert avg.mean() < hi_t * 1.35 and avg.mean() > lo_t * 0.8
     has = dof[0] > 0
     nis_avg = nis[:, has].sum(axis=0) / n_runs  # average NIS per scan, dof[0] per scan
-    lo_s, hi_s = chi2_band(1, n_runs)  # per-dof band of the average
     per_dof = nis_avg / dof[0, has]
     assert 0.9 < per_dof.mean() < 1.1
     assert np.mean((per_dof * dof[0, has] >= [chi2_band(d, n_runs)[0] for d in dof[0, has]])
@@ -199,15 +198,14 @@ def test_consistency_full_lap_30_runs(filter_name):
     _check_consistency(nees, nis, dof, 30, min_inside=0.9)
 
 
-@pytest.mark.parametrize("cls", [EKFSLAM, UKFSLAM])
-def test_covariance_stays_symmetric_psd_for_20000_steps_unknown_association(cls):
+def _psd_soak(cls, steps, min_landmarks):
     env = gym.make("CarLikeSLAM-v0", scenario="loop", expose_ids=False, max_steps=25_000)
     f = filters.make("ekf" if cls is EKFSLAM else "ukf", env, association="nn")
     w = SLAMBelief(env, f)
     ctrl = WaypointController.from_env(w, n_loops=4)
     obs, _ = w.reset(seed=0)
     worst = 0.0
-    for k in range(20_000):
+    for k in range(steps):
         obs, _, term, trunc, info = w.step(ctrl.predict(obs)[0])
         assert not (term or trunc)
         if k % 500 == 499:
@@ -216,7 +214,18 @@ def test_covariance_stays_symmetric_psd_for_20000_steps_unknown_association(cls)
             assert np.max(np.abs(P - P.T)) <= 1e-12 * np.trace(P)
             worst = min(worst, np.linalg.eigvalsh(P).min() / np.trace(P))
     assert worst >= -1e-9
-    assert f.n_landmarks >= 70
+    assert f.n_landmarks >= min_landmarks
+
+
+@pytest.mark.parametrize("cls", [EKFSLAM, UKFSLAM])
+def test_covariance_stays_symmetric_psd_over_a_lap_unknown_association(cls):
+    _psd_soak(cls, 5500, min_landmarks=70)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("cls", [EKFSLAM, UKFSLAM])
+def test_covariance_stays_symmetric_psd_for_20000_steps_unknown_association(cls):
+    _psd_soak(cls, 20_000, min_landmarks=70)
 
 
 @pytest.mark.parametrize("filter_name, association", [("ekf", "nn"), ("ukf", "nn"),
@@ -229,7 +238,7 @@ def test_unknown_association_maps_uniform_with_few_spurious(filter_name, associa
     mm = map_metrics(b, env.unwrapped.landmarks, by="nearest", max_distance=2.0)
     seen = rec.summary["landmarks_true"]
     assert mm["spurious"] < 0.02 * seen
-    assert mm["matched"] >= 0.9 * np.sum(env.unwrapped._seen)
+    assert mm["matched"] >= 0.9 * np.sum(env.unwrapped.seen)
 
 
 def _wrong_associations(association, steps=800):

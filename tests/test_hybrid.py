@@ -127,8 +127,8 @@ def test_fusion_keeps_covariance_psd_and_maps_every_seen_landmark():
     P = g.P
     assert np.max(np.abs(P - P.T)) < 1e-12
     assert np.linalg.eigvalsh(P).min() >= -1e-9 * np.trace(P)
-    seen = set(np.flatnonzero(env.unwrapped._seen).tolist())
-    assert set(g._ids.tolist()) == seen and len(g._ids) == len(seen)
+    seen = set(np.flatnonzero(env.unwrapped.seen).tolist())
+    assert set(g.ids.tolist()) == seen and len(g.ids) == len(seen)
     c = rec.summary
     assert c["counter_fusions"] > 50 and c["counter_loop_closures"] > 0
     assert c["position_rmse"] < 1.0
@@ -157,7 +157,7 @@ def _mc(name, seeds, steps=None, **kw):
     return rmse, nees
 
 
-def _check_ranking_and_consistency(seeds, steps, min_inside, hs_min_inside=0.0):
+def _check_ranking_and_consistency(seeds, steps, min_inside, hs_min_inside):
     uhs, uhs_nees = _mc("uhs", seeds, steps, n_particles=100)
     hs, hs_nees = _mc("hybrid", seeds, steps, n_particles=100)
     fs2, _ = _mc("fastslam2", seeds, steps, n_particles=100)
@@ -169,8 +169,9 @@ def _check_ranking_and_consistency(seeds, steps, min_inside, hs_min_inside=0.0):
     assert np.mean((hs_nees >= lo) & (hs_nees <= hi)) >= hs_min_inside
 
 
+@pytest.mark.integration
 def test_ranking_and_nees_small_monte_carlo():
-    _check_ranking_and_consistency(range(3), 2400, min_inside=0.9)
+    _check_ranking_and_consistency(range(3), 2400, min_inside=0.9, hs_min_inside=0.9)
 
 
 @pytest.mark.slow
@@ -193,7 +194,7 @@ def test_without_spread_correction_the_submaps_are_overconfident():
 
 @pytest.mark.slow
 def test_uhs_nees_inside_band_with_500_particles():
-    """With 500 local particles UHS is consistent: 99.5 % of the steps inside (6 seeds)."""
+    """With 500 local particles UHS is consistent (10 seeds)."""
     _, nees = _mc("uhs", range(10), None, n_particles=500)
     lo, hi = chi2_band(3, 10)
     assert np.mean((nees >= lo) & (nees <= hi)) >= 0.95

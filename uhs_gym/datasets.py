@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from uhs_gym.models.vehicle import VehicleParams, motion
 
@@ -181,6 +182,24 @@ class ReplayResult:
     nis_per_dof: float
 
 
+def _landmark_rmse(run: RecordedRun, belief, association: str) -> float:
+    """Map RMSE [m] against the surveyed landmarks: pairs by id under known association,
+    by a one-to-one nearest assignment otherwise; NaN without survey or map."""
+    if run.landmarks is None or not belief.n_landmarks:
+        return math.nan
+    if association == "known":
+        index = {int(i): n for n, i in enumerate(run.landmark_ids.tolist())}
+        pairs = [(m, index[int(i)]) for m, i in enumerate(belief.landmark_ids.tolist())
+                 if int(i) in index]
+        e = np.array([belief.landmark_means[m] - run.landmarks[n] for m, n in pairs])
+    else:
+        dist = np.hypot(*(belief.landmark_means[:, None] - run.landmarks[None]).transpose(
+            2, 0, 1))
+        r, c = linear_sum_assignment(dist)
+        e = belief.landmark_means[r] - run.landmarks[c]
+    return float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
+
+
 def replay(run: RecordedRun, filt=None, association: str = "known", update: bool = True,
            t_end: float | None = None, max_range: float | None = None,
            min_range: float = 0.0) -> ReplayResult:
@@ -254,20 +273,7 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     if filt is not None and update:
         b = filt.belief()
         mapped = int(b.n_landmarks)
-        if run.landmarks is not None and mapped:
-            if association == "known":
-                index = {int(i): n for n, i in enumerate(run.landmark_ids.tolist())}
-                pairs = [(m, index[int(i)]) for m, i in enumerate(b.landmark_ids.tolist())
-                         if int(i) in index]
-                e = np.array([b.landmark_means[m] - run.landmarks[n] for m, n in pairs])
-            else:
-                from scipy.optimize import linear_sum_assignment
-
-                dist = np.hypot(*(b.landmark_means[:, None] - run.landmarks[None]).transpose(
-                    2, 0, 1))
-                r, c = linear_sum_assignment(dist)
-                e = b.landmark_means[r] - run.landmarks[c]
-            lm_rmse = float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
+        lm_rmse = _landmark_rmse(run, b, association)
     return ReplayResult(times=ref[:, 0], est_xy=est, ref_xy=ref[:, 1:3],
                         position_rmse=float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
                         landmark_rmse=lm_rmse, landmarks_mapped=mapped,

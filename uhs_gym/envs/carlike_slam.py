@@ -221,6 +221,13 @@ class CarLikeSLAMEnv(gym.Env):
         """True landmark positions ``(L, 2)`` (read-only)."""
         return self.world.landmarks
 
+    @property
+    def seen(self) -> np.ndarray:
+        """``(L,)`` bool: which true landmarks were detected since the reset (a copy;
+        ground truth, for metrics)."""
+        self._require_reset()
+        return self._seen.copy()
+
     # ------------------------------------------------------------------ Gymnasium API
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -242,7 +249,12 @@ class CarLikeSLAMEnv(gym.Env):
             self.render()
         return obs, info
 
+    def _require_reset(self) -> None:
+        if not hasattr(self, "_seen"):
+            raise RuntimeError("call reset() before step() or reading episode state")
+
     def step(self, action):
+        self._require_reset()
         action = np.asarray(action)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")

@@ -50,7 +50,8 @@ def _verdict(ok: bool, partly: bool = False) -> str:
     return "holds" if ok else ("partly" if partly else "does not hold")
 
 
-def _paired(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[float, float]:
+def paired_difference(rows: Rows, a: str, b: str,
+                      key: str = "position_rmse") -> tuple[float, float]:
     """Mean and 95 % half-width of ``a - b`` over the seeds both labels ran (the same
     seed drives the same world noise, so the difference is paired)."""
     def by_seed(label):
@@ -62,10 +63,10 @@ def _paired(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[flo
     return monte_carlo_summary(d)
 
 
-def _less(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[str, bool, bool]:
+def is_less(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[str, bool, bool]:
     """Is ``a`` below ``b``? ``(text, significant, point estimate below)``: significant
     when the paired 95 % interval of ``a - b`` lies below zero."""
-    m, h = _paired(rows, a, b, key)
+    m, h = paired_difference(rows, a, b, key)
     return _diff_text(a, b, m, h), bool(math.isfinite(h) and m + h < 0), bool(m < 0)
 
 
@@ -122,7 +123,7 @@ def _gauss_specs(runs, scale):
 def _judge_gauss(rows):
     e = _mean(rows, "ekf/mixture", "position_rmse") / _mean(rows, "ekf/gaussian", "position_rmse")
     u = _mean(rows, "ukf/mixture", "position_rmse") / _mean(rows, "ukf/gaussian", "position_rmse")
-    diff, sig, point = _less(rows, "ukf/mixture", "ekf/mixture")
+    diff, sig, point = is_less(rows, "ukf/mixture", "ekf/mixture")
     return (f"RMSE ratio mixture/Gaussian: EKF {e:.2f}, UKF {u:.2f}; {diff} m (paired 95 % CI)",
             _verdict(e > 1.2 and sig, partly=e > 1.2))
 
@@ -176,7 +177,7 @@ def _judge_mismatch(rows):
     for v in ("zero_motion", "zero_sensor"):
         u, f = _mean(rows, f"{v}/uhs/200", "position_rmse"), _mean(rows, f"{v}/fastslam2/200",
                                                                    "position_rmse")
-        diff, s_, p_ = _less(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
+        diff, s_, p_ = is_less(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
         out.append(f"{v}: UHS {u:.4f} m vs FastSLAM2(200) {f:.4f} m ({diff})")
         sig.append(s_)
         point.append(p_)
@@ -206,7 +207,7 @@ def _judge_sweep(rows):
     u_lo, f_lo = _mean(rows, f"uhs/{lo}", "position_rmse"), _mean(rows, f"fastslam2/{lo}",
                                                                   "position_rmse")
     f_hi = _mean(rows, f"fastslam2/{hi}", "position_rmse")
-    diff, sig, point = _less(rows, f"uhs/{lo}", f"fastslam2/{lo}")
+    diff, sig, point = is_less(rows, f"uhs/{lo}", f"fastslam2/{lo}")
     return (f"with N={lo}: UHS {u_lo:.3f} m, FastSLAM2 {f_lo:.3f} m ({diff}); FastSLAM2 at "
             f"N={hi} {f_hi:.3f} m", _verdict(sig, partly=point))
 
@@ -271,7 +272,7 @@ def _judge_loop_size_rmse(rows):
     sides = sorted({int(r["side"]) for r in rows if r.get("side")})
     parts, sig, point = [], [], []
     for s_ in sides:
-        diff, a, b = _less(rows, f"uhs/{s_}", f"fastslam2/{s_}")
+        diff, a, b = is_less(rows, f"uhs/{s_}", f"fastslam2/{s_}")
         parts.append(f"{s_} m: {diff}")
         sig.append(a)
         point.append(b)
@@ -295,7 +296,7 @@ def _dist_specs(runs, scale):
 def _judge_dist(rows):
     u_u, u_r = _mean(rows, "uniform/uhs", "position_rmse"), _mean(rows, "random/uhs",
                                                                    "position_rmse")
-    diff, sig, point = _less(rows, "uniform/uhs", "random/uhs")
+    diff, sig, point = is_less(rows, "uniform/uhs", "random/uhs")
     return (f"UHS (unknown association) RMSE uniform {u_u:.3f} m, random {u_r:.3f} m "
             f"({diff})", _verdict(sig, partly=point))
 
@@ -314,7 +315,7 @@ def _judge_double(rows):
     u, f = _mean(rows, "uhs/500", "position_rmse"), _mean(rows, "fastslam2/500", "position_rmse")
     # "at least as well": holds on the point estimate; partly while UHS is not
     # significantly worse; does not hold when the paired interval is above zero
-    m, h = _paired(rows, "uhs/500", "fastslam2/500")
+    m, h = paired_difference(rows, "uhs/500", "fastslam2/500")
     worse = bool(math.isfinite(h) and m - h > 0)
     return (f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m "
             f"({_diff_text('uhs/500', 'fastslam2/500', m, h)})",

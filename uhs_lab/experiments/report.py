@@ -162,7 +162,7 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     return fname
 
 
-def _ellipse_polyline(means: np.ndarray, covs: np.ndarray, k: float) -> np.ndarray:
+def ellipse_polyline(means: np.ndarray, covs: np.ndarray, k: float) -> np.ndarray:
     """The k-sigma outlines of :func:`uhs_gym.rendering.ellipse_points` as one ``(M * (n +
     1), 2)`` polyline, ellipses separated by NaN rows (one ``plot`` call for all)."""
     from uhs_gym.rendering import ellipse_points
@@ -172,7 +172,7 @@ def _ellipse_polyline(means: np.ndarray, covs: np.ndarray, k: float) -> np.ndarr
     return pts.reshape(-1, 2)
 
 
-def _ellipse_gain(covs: np.ndarray, extent: float, cap: float = 10.0) -> float:
+def ellipse_gain(covs: np.ndarray, extent: float, cap: float = 10.0) -> float:
     """Enlargement (1, 2, 5 or 10 at most) that makes the median 2-sigma ellipse about
     0.5 % of the plot ``extent`` [m] — sub-metre ellipses vanish on a 100-m map otherwise;
     the cap keeps the few large ones from covering the map."""
@@ -240,15 +240,15 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
         true, est, lm = d["true_pose"], d["est_pose"], d["final_true_landmarks"]
         lo, hi = _frame(true)
         mm, every = d["final_landmark_means"], max(1, len(est) // 25)
-        k = 2.0 * _ellipse_gain(d["final_landmark_covs"] if len(mm) else d["pose_cov"],
+        k = 2.0 * ellipse_gain(d["final_landmark_covs"] if len(mm) else d["pose_cov"],
                                 float((hi - lo).max()))
         ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
         ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
         ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
-        e = _ellipse_polyline(est[::every, :2], d["pose_cov"][::every, :2, :2], k)
+        e = ellipse_polyline(est[::every, :2], d["pose_cov"][::every, :2, :2], k)
         ax.plot(e[:, 0], e[:, 1], color="tab:blue", lw=0.5)
         if len(mm):
-            e = _ellipse_polyline(mm, d["final_landmark_covs"], k)
+            e = ellipse_polyline(mm, d["final_landmark_covs"], k)
             ax.plot(e[:, 0], e[:, 1], color="tab:red", lw=0.4)
             ax.plot(mm[:, 0], mm[:, 1], "+", color="tab:red", ms=3, label="map")
         ax.set_xlim(lo[0], hi[0])
@@ -301,19 +301,19 @@ def _path_figure(out: Path, name: str, rows, paths, plt) -> str:
 WORLD_KEYS = ("scenario", "side", "field", "noise", "variant")
 
 
-def _world(row) -> tuple:
+def world_key(row) -> tuple:
     """What the runs of a configuration drive through (scenario and its swept settings):
     configurations in the same world share a smoother reference."""
     return tuple(str(row.get(k)) for k in WORLD_KEYS)
 
 
-def _smoother_reference(rows) -> dict[tuple, float]:
+def smoother_reference(rows) -> dict[tuple, float]:
     """Mean position RMSE of the iSAM2 smoother's runs per world (the report's accuracy
     yardstick; filters' RMSE are shown as a ratio to it)."""
     acc: dict[tuple, list[float]] = defaultdict(list)
     for r in rows:
         if str(r.get("filter")) == "isam2" and r.get("status") == "ok":
-            acc[_world(r)].append(float(r["position_rmse"]))
+            acc[world_key(r)].append(float(r["position_rmse"]))
     return {w: float(np.mean(v)) for w, v in acc.items()}
 
 
@@ -352,7 +352,7 @@ def write_report(out: str | Path) -> Path:
                   "RMSE / smoother |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         in_band = _nees_in_band(out, sub)
-        ref = _smoother_reference(sub)
+        ref = smoother_reference(sub)
         for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
@@ -361,7 +361,7 @@ def write_report(out: str | Path) -> Path:
                 return monte_carlo_summary(np.array([r.get(k) if r.get(k) is not None
                                                      else np.nan for r in rows_], dtype=float))
 
-            r_ = ref.get(_world(ok[0])) if ok else None
+            r_ = ref.get(world_key(ok[0])) if ok else None
             ratio = col("position_rmse")[0] / r_ if r_ else math.nan
             band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "

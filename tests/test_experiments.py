@@ -54,6 +54,37 @@ def test_failed_run_is_recorded(tmp_path):
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+def test_every_experiment_definition_builds_its_filters(name):
+    """Each configuration of every experiment (full size) names a registered filter with
+    options it takes, and labels are unique per seed — checked without running."""
+    import filters
+
+    specs = EXPERIMENTS[name].specs(2, "full")
+    assert specs and {s.experiment for s in specs} == {name}
+    keys = [(s.label, s.seed) for s in specs]
+    assert len(keys) == len(set(keys))
+    # Monte Carlo experiments run every seed; a recorded dataset is replayed once
+    assert {s.seed for s in specs} == ({0} if name.startswith("real_") else {0, 1})
+    for s in {s.label: s for s in specs}.values():
+        options = dict(s.filter_options)
+        if s.n_particles is not None:
+            options["n_particles"] = s.n_particles
+        assert s.filter in filters.available()
+        filters.make(s.filter, **options)  # raises on an option the filter does not take
+
+
+def test_one_experiment_runs_small_and_reports(tmp_path):
+    rows = run_experiment("loop_closing", runs=1, out=str(tmp_path), scale="small",
+                          progress=False)
+    assert rows and all(r["status"] == "ok" for r in rows)
+    report = write_report(tmp_path).read_text()
+    assert "## loop_closing" in report and (tmp_path / "loop_closing_rmse.png").exists()
+    for claim in EXPERIMENTS["loop_closing"].claims:
+        line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
+        assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**"))
+
+
 @pytest.mark.integration
 def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
     monkeypatch.chdir(Path(__file__).resolve().parents[1])  # data_dir ../shared/data

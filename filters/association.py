@@ -1,7 +1,8 @@
-"""Data association shared by the Gaussian filters: gated nearest neighbour and JCBB.
+"""Data association rules: gated nearest neighbour and JCBB (Gaussian filters), and
+per-particle maximum likelihood (FastSLAM).
 
-Both work on linearised predictions of every candidate landmark: innovations ``nu``
-``(K, C, 2)`` of ``K`` observations against ``C`` candidates and their individual
+Nearest neighbour and JCBB work on linearised predictions of every candidate landmark:
+innovations ``nu`` ``(K, C, 2)`` of ``K`` observations against ``C`` candidates and their individual
 innovation covariances, giving the normalised innovation squared (NIS) matrix
 ``(K, C)``. An assignment is an array ``(K,)`` with a candidate index ``>= 0``,
 :data:`NEW` (start a new landmark) or :data:`REJECT` (ambiguous, not used).
@@ -138,3 +139,30 @@ def _groups(compatible: np.ndarray) -> list[list[int]]:
         if compatible[i].any():
             groups.setdefault(find(i), []).append(i)
     return list(groups.values())
+
+
+def max_likelihood(loglik: np.ndarray, log_p0: float,
+                   rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-particle maximum-likelihood association (thesis §3.6.1–3.6.2).
+
+    ``loglik (N, C)``: log-likelihood of one observation under each particle's candidate
+    landmarks (``-inf`` for non-candidates); ``log_p0``: the new-landmark likelihood.
+    Returns ``(choice (N,), chosen log-likelihood (N,))`` with ``choice == C`` for a new
+    landmark. With ``rng`` the association is drawn in proportion to the likelihoods
+    (Gumbel-max) instead of taken at the maximum.
+    """
+    n = loglik.shape[0]
+    full = np.concatenate([loglik, np.full((n, 1), log_p0)], axis=1)
+    if rng is not None:
+        choice = np.argmax(full + rng.gumbel(size=full.shape), axis=1)
+    else:
+        choice = np.argmax(full, axis=1)
+    return choice, full[np.arange(n), choice]
+
+
+def beyond_reach(means: np.ndarray, poses: np.ndarray, max_range: float) -> np.ndarray:
+    """``(N, C)`` mask of landmarks ``means (N, C, 2)`` farther from the particles'
+    ``poses (N, 3)`` than the laser could see them (``1.2 max_range + 5`` m: the margin
+    covers the landmarks' and poses' own uncertainty)."""
+    d = np.hypot(means[..., 0] - poses[:, None, 0], means[..., 1] - poses[:, None, 1])
+    return d > max_range * 1.2 + 5.0

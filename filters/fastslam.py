@@ -30,6 +30,7 @@ from abc import abstractmethod
 import numpy as np
 
 from filters import moments
+from filters.association import beyond_reach, max_likelihood
 from filters.base import Belief, SLAMFilter
 from filters.existence import Existence, inv2
 from filters.landmark_store import DenseStore, LandmarkStore, TreeStore
@@ -245,11 +246,11 @@ class FastSLAM(SLAMFilter):
         self.counters["associated"] += len(plans) - n_new_obs
 
     def _associate_ml(self, zi: np.ndarray, used: np.ndarray):
-        """Maximum-likelihood association of one observation in every particle."""
+        """Maximum-likelihood association of one observation in every particle
+        (:func:`filters.association.max_likelihood` over the particle's active landmarks
+        in reach, not yet used this scan); returns ``(slots, is_new, labels)``."""
         n = self.n_particles
         c = self.n_slots
-        logw_add = np.full(n, self.log_p0)
-        slots = np.full(n, -1, dtype=np.int64)
         if c:
             lm = self.store.get_all(c)
             # empty slots hold zeros: their (discarded) likelihood may divide by zero
@@ -257,43 +258,47 @@ class FastSLAM(SLAMFilter):
                 ll = self._loglik_all(zi, lm)
             ll[~lm["active"] | used[:, :c] | ~np.isfinite(ll)] = -np.inf
             if self.max_range is not None:
-                pose = self._association_pose()
-                d = np.hypot(lm["means"][..., 0] - pose[:, None, 0],
-                             lm["means"][..., 1] - pose[:, None, 1])
-                ll[d > self.max_range * 1.2 + 5.0] = -np.inf
-            full = np.concatenate([ll, np.full((n, 1), self.log_p0)], axis=1)
-            if self.ml_sample:
-                choice = np.argmax(full + self.rng.gumbel(size=full.shape), axis=1)
-            else:
-                choice = np.argmax(full, axis=1)
-            chosen_ll = full[np.arange(n), choice]
+                ll[beyond_reach(lm["means"], self._association_pose(), self.max_range)] = -np.inf
+            choice, logw_add = max_likelihood(ll, self.log_p0,
+                                              self.rng if self.ml_sample else None)
             is_new = choice == c
             slots = np.where(is_new, -1, choice)
-            logw_add = chosen_ll
             old = ~is_new
             if old.any():
                 self._propose(zi, lm, slots, old)
         else:
-            is_new = np.ones(n, dtype=bool)
             lm = None
+            logw_add = np.full(n, self.log_p0)
+            is_new = np.ones(n, dtype=bool)
+            slots = np.full(n, -1, dtype=np.int64)
         self.logw += logw_add
         labels = np.full(n, -1, dtype=np.int64)
         if is_new.any():
             labels[is_new] = self._next_label
             self._next_label += 1
-            free = np.zeros((n, c), dtype=bool) if lm is None else \
-                (~lm["active"] & ~used[:, :c])
-            has_free = free.any(axis=1) if c else np.zeros(n, dtype=bool)
-            first_free = np.argmax(free, axis=1) if c else np.zeros(n, dtype=np.int64)
-            new_slots = np.where(has_free, first_free, c)
-            slots = np.where(is_new, new_slots, slots)
-            if np.any(is_new & ~has_free):
-                self.n_slots = c + 1
-                self.store.ensure(c)
+            slots = np.where(is_new, self._new_slots(lm, used, is_new), slots)
         if lm is not None:
             old = ~is_new
             labels[old] = lm["labels"][np.arange(n)[old], slots[old]]
         return slots, is_new, labels
+
+    def _new_slots(self, lm: dict[str, np.ndarray] | None, used: np.ndarray,
+                   is_new: np.ndarray) -> np.ndarray:
+        """Slot for a new landmark in every particle: its first free (inactive, unused
+        this scan) slot, else a new slot at the end, grown once for all particles when a
+        particle that starts the landmark (``is_new``) has no free one."""
+        n, c = self.n_particles, self.n_slots
+        if lm is None or not c:
+            has_free = np.zeros(n, dtype=bool)
+            first_free = np.zeros(n, dtype=np.int64)
+        else:
+            free = ~lm["active"] & ~used[:, :c]
+            has_free = free.any(axis=1)
+            first_free = np.argmax(free, axis=1)
+        if np.any(is_new & ~has_free):
+            self.n_slots = c + 1
+            self.store.ensure(c)
+        return np.where(has_free, first_free, c)
 
     def _update_landmarks(self, zi, slots, is_new, labels) -> None:
         """Landmark EKF updates (associated) and initialisations (new) from the poses."""

@@ -84,8 +84,10 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                  filter_options: dict | None = None, k_nearest: int = 8,
                  expose: tuple[str, ...] | None = None, flatten: bool = False,
                  cov_bound: float = 1e4, info_joint_cov: bool = True) -> None:
+        # a copy: the spec must not follow later changes of the caller's dict
+        recorded = dict(filter_options) if isinstance(filter_options, dict) else filter_options
         gym.utils.RecordConstructorArgs.__init__(self, filter=filter,
-                                                 filter_options=filter_options,
+                                                 filter_options=recorded,
                                                  k_nearest=k_nearest, expose=expose,
                                                  flatten=flatten, cov_bound=cov_bound,
                                                  info_joint_cov=info_joint_cov)

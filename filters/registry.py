@@ -27,7 +27,7 @@ import numpy as np
 from filters.base import SLAMFilter
 
 #: name -> "module:ClassName" of the built-in filters (imported when made)
-_BUILTIN = {
+_BUILTIN: dict[str, str] = {
     "ekf": "filters.ekf:EKFSLAM",
     "ukf": "filters.ukf:UKFSLAM",
     "fastslam1": "filters.fastslam:FastSLAM1",
@@ -36,6 +36,8 @@ _BUILTIN = {
     "uhs": "filters.hybrid:UnscentedHybridSLAM",
     "isam2": "filters.smoothing:ISAM2SLAM",
 }
+#: the built-in names, installed or not (``isam2`` needs gtsam)
+BUILTIN_NAMES: tuple[str, ...] = tuple(_BUILTIN)
 #: names whose filter needs an optional package: name -> (module, extra)
 _OPTIONAL = {"isam2": ("gtsam", "gtsam")}
 _USER: dict[str, Callable[..., SLAMFilter]] = {}

@@ -70,6 +70,9 @@ def test_unknown_experiment_name_is_a_clear_error(tmp_path):
     out = run("uhs_lab", "experiment", "magic", "--out", str(tmp_path / "r"))
     assert out.returncode == 2 and "magic" in out.stderr and "loop_closing" in out.stderr
     assert not (tmp_path / "r").exists()
+    out = run("uhs_lab", "demo", "--filter", "magic", "--out", str(tmp_path / "d.png"))
+    assert out.returncode == 2 and "filter must be one of" in out.stderr
+    assert "Traceback" not in out.stderr and not (tmp_path / "d.png").exists()
 
 
 def load_example(name):

@@ -51,7 +51,7 @@ class Scenario:
             ``None`` = bounding box of landmarks and route with a margin.
         switch_distance: a waypoint counts as reached within this distance [m].
         time_budget: seconds the route may take; ``None`` = 1.3x the route time + 20 s.
-        description: one line for ``python -m uhs_gym scenarios``.
+        description: one line for the ``scenarios`` listing of the CLI.
     """
 
     landmarks: np.ndarray

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import filters
+from filters.registry import BUILTIN_NAMES
 from uhs_gym.metrics import chi2_band
 from uhs_gym.scenarios import list_scenarios, make_scenario
 from uhs_lab.episode import run_episode
@@ -128,7 +129,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="SLAM demo: waypoint controller + filter, PNG + summary",
                        formatter_class=HELP)
     p.add_argument("--scenario", default="loop", help="scenario preset")
-    p.add_argument("--filter", default="ukf", choices=filters.available(), help="filter")
+    p.add_argument("--filter", default="ukf", help="filter: "
+                   + ", ".join(dict.fromkeys([*BUILTIN_NAMES, *filters.available()])))
     p.add_argument("--association", default="known", help="known, nn or jcbb (ml: particles)")
     p.add_argument("--seed", type=int, default=0, help="scenario and episode seed")
     p.add_argument("--out", default="demo.png", help="PNG path for the final frame")
@@ -160,8 +162,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in PASSTHROUGH:
         return PASSTHROUGH[argv[0]](argv[1:])
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, ImportError) as exc:  # bad input: the message says what is allowed
+        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
 
 
 if __name__ == "__main__":

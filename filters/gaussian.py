@@ -18,6 +18,7 @@ from scipy.linalg.lapack import dpotrf, dtrtrs
 
 from filters.association import NEW, REJECT, jcbb, nearest_neighbour, nis_matrix
 from filters.base import Belief, SLAMFilter
+from filters.tracks import Tracks, TrackSettings
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import observe_with_jacobians
 
@@ -49,7 +50,15 @@ class GaussianSLAM(SLAMFilter):
         jcbb_confidence, jcbb_max_nodes: JCBB's joint chi-square confidence and its search
             budget per group of ambiguous observations.
         max_range: landmarks predicted beyond this range [m] are not association
-            candidates (default: no limit).
+            candidates (default: no limit); with ``fov_deg`` [deg] (default 360) it is
+            the footprint inside which an unseen landmark counts as negative evidence.
+        track_management: new landmarks start tentative and are confirmed after
+            ``confirm_hits`` associations within ``confirm_window`` scans, else deleted;
+            an existence log-odds (``logodds_hit``/``logodds_miss`` per scan, clamped at
+            ``logodds_max``) deletes landmarks that fall below ``logodds_min``
+            (:mod:`filters.tracks`). Default: on for unknown association, off for known
+            ids. Only confirmed landmarks are in the belief; :attr:`x` and :attr:`P`
+            hold the tentative ones too.
     """
 
     supported_associations = ("known", "nn", "jcbb")
@@ -57,7 +66,11 @@ class GaussianSLAM(SLAMFilter):
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
                  association: str = "known", gate_accept: float = 4.0, gate_new: float = 25.0,
                  jcbb_confidence: float = 0.99, jcbb_max_nodes: int = 2000,
-                 max_range: float | None = None) -> None:
+                 max_range: float | None = None, fov_deg: float = 360.0,
+                 track_management: bool | None = None, confirm_hits: int = 2,
+                 confirm_window: int = 10, logodds_hit: float = 1.0,
+                 logodds_miss: float = 0.6, logodds_min: float = -1.5,
+                 logodds_max: float = 4.0) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
         if not (math.isfinite(gate_accept) and gate_accept > 0):
             raise ValueError(f"gate_accept must be > 0, got {gate_accept!r}")
@@ -74,6 +87,16 @@ class GaussianSLAM(SLAMFilter):
         self.jcbb_confidence = float(jcbb_confidence)
         self.jcbb_max_nodes = int(jcbb_max_nodes)
         self.max_range = max_range
+        if not (math.isfinite(fov_deg) and 0.0 < fov_deg <= 360.0):
+            raise ValueError(f"fov_deg must be in (0, 360], got {fov_deg!r}")
+        self.half_fov = math.radians(fov_deg) / 2.0
+        if track_management is not None and not isinstance(track_management, (bool, np.bool_)):
+            raise ValueError(f"track_management must be True, False or None, "
+                             f"got {track_management!r}")
+        self.track_management = (association != "known") if track_management is None \
+            else bool(track_management)
+        self.track_settings = TrackSettings(confirm_hits, confirm_window, logodds_hit,
+                                            logodds_miss, logodds_min, logodds_max)
 
     # ------------------------------------------------------------------ state
 
@@ -84,6 +107,8 @@ class GaussianSLAM(SLAMFilter):
         self._slot: dict[int, int] = {}
         self._next_id = 0
         self._since_symmetrise = 0
+        self.tracks = Tracks(self.track_settings)
+        self.counters["deleted"] = 0
 
     @property
     def n(self) -> int:
@@ -137,6 +162,20 @@ class GaussianSLAM(SLAMFilter):
             self._slot[int(lid)] = m0 + off
         self._ids = np.concatenate([self._ids, ids.astype(np.int64)])
         self._x, self._P = x, P
+        self.tracks.add(k)
+
+    def _delete(self, remove: np.ndarray) -> None:
+        """Remove the landmarks where ``remove (M,)`` is true: their rows and columns of
+        ``x`` and ``P`` (one O(n^2) copy), ids and track state."""
+        keep = ~remove
+        cols = np.concatenate([np.arange(3), (3 + 2 * np.flatnonzero(keep))[:, None]
+                               + np.arange(2)], axis=None)
+        self._x = self._x[cols]
+        self._P = np.ascontiguousarray(self._P[np.ix_(cols, cols)])
+        self._ids = self._ids[keep]
+        self._slot = {int(lid): i for i, lid in enumerate(self._ids.tolist())}
+        self.tracks.keep(keep)
+        self.counters["deleted"] += int(remove.sum())
 
     def set_state(self, x: np.ndarray, P: np.ndarray, ids: np.ndarray,
                   next_id: int | None = None) -> None:
@@ -164,6 +203,10 @@ class GaussianSLAM(SLAMFilter):
         self._slot = {int(lid): i for i, lid in enumerate(self._ids.tolist())}
         if next_id is not None:
             self._next_id = max(self._next_id, int(next_id))
+        # a replaced state comes confirmed (e.g. a fused submap, whose particles managed
+        # their own landmarks' existence)
+        self.tracks = Tracks(self.track_settings)
+        self.tracks.add(len(self._ids), confirmed=True)
 
     def _cols(self, slots: np.ndarray) -> np.ndarray:
         """State indices of the pose and of the landmarks at ``slots``."""
@@ -235,6 +278,7 @@ class GaussianSLAM(SLAMFilter):
         nu = z[:, None, :] - zhat[None, :, :]
         nu[..., 1] = wrap_angle(nu[..., 1])
         nis = nis_matrix(nu, s)
+        self._near = cand[np.any(nis < self.gate_new, axis=0)]
         if self.association == "nn":
             local = nearest_neighbour(nis, self.gate_accept, self.gate_new)
         else:
@@ -268,8 +312,11 @@ class GaussianSLAM(SLAMFilter):
         k = len(z)
         self.last_association = np.full(k, -1, dtype=np.int64)
         self.last_innovation = None
+        self._near = np.empty(0, dtype=np.int64)
         if k == 0:
+            self._account_scan(np.empty(0, dtype=np.int64), 0)
             return
+        m_before = self.n_landmarks
         if self.association == "known":
             assign = np.full(k, REJECT, dtype=np.int64)
             for i, lid in enumerate(ids.tolist()):
@@ -302,6 +349,36 @@ class GaussianSLAM(SLAMFilter):
         self.counters["associated"] += int(matched.sum())
         self.counters["new_landmarks"] += int(is_new.sum())
         self.counters["rejected"] += int(np.sum(assign == REJECT))
+        self._account_scan(assign[matched], m_before)
+
+    def _account_scan(self, matched_slots: np.ndarray, m_before: int) -> None:
+        """Track management after a scan: hits for the associated landmarks, misses for
+        those predicted in the footprint with no observation near them (NIS below
+        ``gate_new``), then deletion of the expired and the improbable."""
+        if not self.track_management or not self.n_landmarks:
+            return
+        m = self.n_landmarks
+        associated = np.zeros(m, dtype=bool)
+        associated[matched_slots] = True
+        missed = self._in_footprint()
+        missed[m_before:] = False  # created by this scan
+        missed[associated] = False
+        missed[self._near] = False  # an ambiguous observation may have been it
+        remove = self.tracks.scan_done(associated, missed)
+        if remove.any():
+            self._delete(remove)
+
+    def _in_footprint(self) -> np.ndarray:
+        """``(M,)``: landmarks the laser should see from the current pose estimate."""
+        x = self.x
+        lm = x[3:].reshape(-1, 2)
+        dx, dy = lm[:, 0] - x[0], lm[:, 1] - x[1]
+        inside = np.ones(len(lm), dtype=bool)
+        if self.max_range is not None:
+            inside &= dx * dx + dy * dy <= self.max_range**2
+        if self.half_fov < math.pi:
+            inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - x[2])) <= self.half_fov
+        return inside
 
     @abstractmethod
     def _correct(self, z: np.ndarray, slots: np.ndarray) -> None:
@@ -328,11 +405,20 @@ class GaussianSLAM(SLAMFilter):
     def belief(self, joint: bool = True) -> Belief:
         self._require_reset()
         means, covs = self.landmark_blocks()
-        return Belief(
-            pose_mean=self.x[:3].copy(), pose_cov=self.P[:3, :3].copy(),
-            landmark_ids=self._ids.copy(), landmark_means=means, landmark_covs=covs,
-            joint_cov=self.P.copy() if joint else None, counters=dict(self.counters),
-        )
+        ids = self._ids.copy()
+        counters = dict(self.counters)
+        joint_cov = self.P.copy() if joint else None
+        if self.track_management:
+            ok = self.tracks.confirmed
+            counters["tentative"] = int(np.sum(~ok))
+            if not ok.all():  # tentative landmarks are not part of the estimate
+                means, covs, ids = means[ok], covs[ok], ids[ok]
+                cols = np.concatenate([np.arange(3), (3 + 2 * np.flatnonzero(ok))[:, None]
+                                       + np.arange(2)], axis=None)
+                joint_cov = self.P[np.ix_(cols, cols)] if joint else None
+        return Belief(pose_mean=self.x[:3].copy(), pose_cov=self.P[:3, :3].copy(),
+                      landmark_ids=ids, landmark_means=means, landmark_covs=covs,
+                      joint_cov=joint_cov, counters=counters)
 
     def _belief(self) -> Belief:
         return self.belief()

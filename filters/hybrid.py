@@ -114,8 +114,10 @@ class HybridSLAM(SLAMFilter):
                      spread_correction=spread_correction)
         lopts.update(local_options or {})
         self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
+        # the global filter is fed only fused submaps, whose landmarks the particles
+        # already confirmed: no track management of its own
         gopts = dict(association="known" if association == "known" else "nn",
-                     max_range=max_range)
+                     max_range=max_range, track_management=False)
         gopts.update(global_options or {})
         self.global_: GaussianSLAM = self.global_cls(**common, **gopts)
         self.n_particles = self.local.n_particles

@@ -9,8 +9,8 @@
 
 With an ``env`` (a ``CarLikeSLAM-v0``, possibly wrapped) the filter gets the env's
 vehicle, noise covariances matched to the world's (:func:`matched_noise_covs`) and the
-laser's footprint (``max_range``; ``fov_deg`` for the particle filters); every one of
-these is overridden by an explicit option.
+laser's footprint (``max_range`` and ``fov_deg``, for the filters that take them); every
+one of these is overridden by an explicit option.
 """
 
 from __future__ import annotations
@@ -42,8 +42,6 @@ BUILTIN_NAMES: tuple[str, ...] = tuple(_BUILTIN)
 _OPTIONAL = {"isam2": ("gtsam", "gtsam")}
 _USER: dict[str, Callable[..., SLAMFilter]] = {}
 
-#: filters that take the sensor's field of view (negative evidence, association reach)
-_FOV_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 
 def available() -> list[str]:
@@ -118,7 +116,7 @@ def make(name: str, env=None, **options: Any) -> SLAMFilter:
         name: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``, ``"hybrid"``,
             ``"uhs"``, ``"isam2"`` (needs gtsam) or a :func:`register`-ed name.
         env: a ``CarLikeSLAM-v0`` env to match: its vehicle, :func:`matched_noise_covs`,
-            the laser's ``max_range`` and (particle filters) ``fov_deg``.
+            the laser's ``max_range`` and ``fov_deg``.
         **options: the filter's constructor options; they override the env's values.
 
     Raises:
@@ -139,7 +137,7 @@ def make(name: str, env=None, **options: Any) -> SLAMFilter:
         options.setdefault("vehicle", base.vehicle)
         if accepted is None or "max_range" in accepted:
             options.setdefault("max_range", base.sensor.max_range)
-        if name in _FOV_FILTERS:
+        if accepted is None or "fov_deg" in accepted:
             options.setdefault("fov_deg", base.sensor.fov_deg)
         if options.get("association", "known") == "known" and not base.expose_ids:
             raise ValueError("association='known' needs expose_ids=True; pass association='nn' "

@@ -84,9 +84,25 @@ class SigmaRule(ABC):
         _wrap_cols(y_mean[None], out_angles)
         return (y_mean,) + self._covariances(a, y, y_mean, out_angles)
 
+    def batch_moments(self, pts: np.ndarray, a: np.ndarray, y: np.ndarray,
+                      out_angles: Sequence[int] = ()):
+        """:meth:`moments` for ``B`` outputs at once, ``y (2n + 1, B, m)``: each is the
+        transform of its own function of the same points. Returns ``y_mean (B, m)``,
+        ``P_yy (B, m, m)`` and ``P_xy (B, n, m)``; no cross-covariances between outputs."""
+        n = pts.shape[1]
+        wm = self.mean_weights(n)
+        dy0 = _wrap_cols(y - y[0], out_angles)
+        y_mean = y[0] + np.einsum("s,sbm->bm", wm, dy0)
+        _wrap_cols(y_mean, out_angles)
+        return (y_mean,) + self._batch_covariances(a, y, y_mean, out_angles)
+
     @abstractmethod
     def _covariances(self, a, y, y_mean, out_angles):
         """``(P_yy, P_xy)``."""
+
+    @abstractmethod
+    def _batch_covariances(self, a, y, y_mean, out_angles):
+        """``(P_yy (B, m, m), P_xy (B, n, m))`` for ``y (2n + 1, B, m)``."""
 
 
 class MerweScaled(SigmaRule):
@@ -136,6 +152,17 @@ class MerweScaled(SigmaRule):
         p_xy = (dx * wc[:, None]).T @ d
         return 0.5 * (p_yy + p_yy.T), p_xy
 
+    def _batch_covariances(self, a, y, y_mean, out_angles):
+        n = a.shape[0]
+        wc = self.mean_weights(n)
+        wc[0] += 1.0 - self.alpha**2 + self.beta
+        d = _wrap_cols(y - y_mean[None], out_angles)
+        p_yy = np.einsum("s,sbi,sbj->bij", wc, d, d)
+        c = self.spread(n)
+        dx = np.concatenate([np.zeros((1, n)), c * a.T, -c * a.T])
+        p_xy = np.einsum("s,si,sbj->bij", wc, dx, d)
+        return 0.5 * (p_yy + np.swapaxes(p_yy, 1, 2)), p_xy
+
 
 class CentralDifference(SigmaRule):
     """Second-order Stirling interpolation (central difference), step ``h`` (``sqrt(3)``
@@ -165,6 +192,17 @@ class CentralDifference(SigmaRule):
         p_yy = first.T @ first / (4 * h2) + second.T @ second * ((h2 - 1) / (4 * h2 * h2))
         p_xy = a @ first / (2 * self.h)
         return 0.5 * (p_yy + p_yy.T), p_xy
+
+    def _batch_covariances(self, a, y, y_mean, out_angles):
+        n = a.shape[0]
+        h2 = self.h**2
+        dp = _wrap_cols(y[1: n + 1] - y[0], out_angles)
+        dm = _wrap_cols(y[n + 1:] - y[0], out_angles)
+        first, second = dp - dm, dp + dm   # (n, B, m)
+        p_yy = (np.einsum("sbi,sbj->bij", first, first) / (4 * h2)
+                + np.einsum("sbi,sbj->bij", second, second) * ((h2 - 1) / (4 * h2 * h2)))
+        p_xy = np.einsum("ij,jbm->bim", a, first) / (2 * self.h)
+        return 0.5 * (p_yy + np.swapaxes(p_yy, 1, 2)), p_xy
 
 
 def make_rule(name: str, **kwargs) -> SigmaRule:

@@ -102,18 +102,24 @@ class UKFSLAM(GaussianSLAM):
         self._apply_gain(nu.ravel(), s, p_xz)
 
     def _initialise(self, z: np.ndarray, ids: np.ndarray) -> None:
+        """New landmarks in one batched step: each by its own unscented transform of
+        ``h^-1`` over ``(x_v, z_i)`` — 11 sigma points shared by all, whatever their
+        number — and the cross terms (with the map and between new landmarks, which are
+        correlated only through the pose) by statistical linear regression on ``x_v``."""
         k = len(z)
         P = self.P
         pvv = P[:3, :3]
-        mean = np.concatenate([self.x[:3], z.ravel()])
-        cov = np.zeros((3 + 2 * k, 3 + 2 * k))
+        cov = np.zeros((5, 5))
         cov[:3, :3] = pvv
-        cov[3:, 3:] = block_diag_repeat(self.sensor_noise_cov, k)
-
-        def g(pts):
-            return inverse_observe(pts[:, None, :3], pts[:, 3:].reshape(-1, k, 2)).reshape(
-                len(pts), 2 * k)
-
-        means, p_new, p_am = self.rule.transform(mean, cov, g)
-        p_cross = regress(P[:, :3], pvv, p_am[:3]).T
-        self._append(means.reshape(k, 2), p_new, p_cross, ids)
+        cov[3:, 3:] = self.sensor_noise_cov
+        pts, a = self.rule.points(np.concatenate([self.x[:3], np.zeros(2)]), cov)
+        zs = pts[:, None, 3:] + z[None]  # (11, k, 2): the points of each (x_v, z_i)
+        y = inverse_observe(pts[:, None, :3], zs)
+        means, p_ll, p_xl = self.rule.batch_moments(pts, a, y)
+        p_vl = np.swapaxes(p_xl[:, :3, :], 0, 1).reshape(3, 2 * k)  # P_v,l (3, 2k)
+        p_cross = regress(P[:, :3], pvv, p_vl).T  # (2k, n)
+        p_new = regress(p_vl.T, pvv, p_vl)        # between new landmarks, through x_v
+        idx = np.arange(k)
+        blocks = p_new.reshape(k, 2, k, 2)
+        blocks[idx, :, idx, :] = p_ll             # each landmark's own transform
+        self._append(means, blocks.reshape(2 * k, 2 * k), p_cross, ids)

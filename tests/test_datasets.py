@@ -83,7 +83,8 @@ def test_ekf_slam_on_acfr_unknown_association_with_jcbb():
     # gated NN 1.08 m with 34
     d = load_acfr_car_park(ACFR)
     res = replay_acfr(d, EKFSLAM(vehicle=d.vehicle, motion_noise_cov=Q, sensor_noise_cov=R,
-                                 association="jcbb", max_range=30.0), association="unknown")
+                                 association="jcbb", max_range=30.0, track_management=False),
+                      association="unknown")
     assert res.position_rmse < 1.0
     assert 15 <= res.landmarks_mapped <= 30 and res.landmark_rmse < 1.0
 
@@ -98,16 +99,23 @@ def test_victoria_park_loader_and_short_replay():
     q = np.diag([0.5**2, math.radians(3.0) ** 2])
     r = np.diag([0.2**2, math.radians(1.5) ** 2])
 
-    def ekf(max_range):
+    def ekf(max_range, **kw):
         f = EKFSLAM(vehicle=d.vehicle, motion_noise_cov=q, sensor_noise_cov=r,
-                    association="nn", gate_accept=9.21, max_range=30.0)
+                    association="nn", gate_accept=9.21, max_range=30.0, **kw)
         return replay(d, f, association="unknown", t_end=150.0, max_range=max_range)
 
-    near, every = ekf(30.0), ekf(None)
+    near, every = ekf(30.0, track_management=False), ekf(None, track_management=False)
     # measured: 1.57 m against GPS, dead reckoning 11.8 m over the first 128 s
     assert near.position_rmse < 2.5 and near.position_rmse < 0.2 * dr.position_rmse
     # trees beyond 30 m are rarely re-associated: using them maps ~4x as many "trees"
     assert 50 < near.landmarks_mapped < 0.5 * every.landmarks_mapped
+    # track management with the laser's real 180-deg footprint: as accurate (measured
+    # 1.56 m), about half the "trees" (56 of 107: single sightings are not kept); with
+    # the default 360 deg every tree behind the car is "missed" and the map is deleted
+    tracked = ekf(30.0, fov_deg=180.0)
+    assert tracked.position_rmse < 1.05 * near.position_rmse
+    assert 40 < tracked.landmarks_mapped < 0.7 * near.landmarks_mapped
+    assert ekf(30.0, fov_deg=360.0).landmarks_mapped < 0.3 * near.landmarks_mapped
     with pytest.raises(ValueError, match="max_range"):
         replay(d, None, t_end=30.0, max_range=-1.0)
     with pytest.raises(ValueError, match="min_range"):

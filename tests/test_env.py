@@ -164,7 +164,9 @@ def test_scan_period_ranges_bearings_and_ids():
 
 
 def test_fov_detection_prob_clutter_and_kmax():
-    env = CarLikeSLAMEnv(scenario="uniform", fov_deg=90.0, max_detections=3, clutter_rate=0.0)
+    # collision_radius=0: a sensing test; the car may drive through landmarks
+    env = CarLikeSLAMEnv(scenario="uniform", fov_deg=90.0, max_detections=3, clutter_rate=0.0,
+                         collision_radius=0.0)
     env.reset(seed=0)
     counts = []
     for _ in range(400):

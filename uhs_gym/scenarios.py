@@ -79,6 +79,13 @@ class Scenario:
         start = as_float_array("start_pose", self.start_pose, (3,))
         for arr in (lm, wp, start):
             arr.setflags(write=False)
+        if len(lm) > 1:
+            uniq, first, counts = np.unique(lm, axis=0, return_index=True, return_counts=True)
+            if np.any(counts > 1):
+                dup = uniq[counts > 1][0]
+                idx = np.flatnonzero(np.all(lm == dup, axis=1)).tolist()
+                raise ValueError(f"landmarks must be distinct points; landmarks {idx} are all "
+                                 f"at {dup.tolist()}")
         object.__setattr__(self, "landmarks", lm)
         object.__setattr__(self, "waypoints", wp)
         object.__setattr__(self, "start_pose", start)

@@ -200,6 +200,15 @@ class CarLikeSLAMEnv(gym.Env):
     def _set_scenario(self, scen: Scenario) -> None:
         if self._arena_arg is not None:
             scen = scen.with_(arena=self._arena_arg)  # validated by Scenario
+        if scen.n_landmarks and self.collision_radius > 0:
+            d = np.hypot(*(scen.landmarks - scen.start_pose[:2]).T)
+            if d.min() <= self.collision_radius:
+                i = int(np.argmin(d))
+                raise ValueError(
+                    f"scenario landmark {i} at {scen.landmarks[i].tolist()} lies within "
+                    f"collision_radius={self.collision_radius} m of the start pose "
+                    f"{scen.start_pose[:2].tolist()}: the episode would end at once; move it "
+                    "or lower collision_radius")
         self.scenario = scen
         self.arena = scen.arena
         self.n_landmarks = scen.n_landmarks
@@ -239,6 +248,7 @@ class CarLikeSLAMEnv(gym.Env):
         self.world.reset(self.scenario.start_pose)
         self._seen = np.zeros(self.n_landmarks, dtype=bool)
         self._n_seen = 0
+        self._ended: str | None = None
         self._steps = 0
         self._path = [(self.world.x, self.world.y)] if self.render_mode is not None else []
         self._last_detections = np.empty((0, 2))
@@ -255,6 +265,9 @@ class CarLikeSLAMEnv(gym.Env):
 
     def step(self, action):
         self._require_reset()
+        if self._ended is not None:
+            raise RuntimeError(f"the episode has terminated ({self._ended}); call reset() "
+                               "before stepping again")
         action = np.asarray(action)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
@@ -298,6 +311,7 @@ class CarLikeSLAMEnv(gym.Env):
         terminated = event is not None
         if terminated:
             reward -= self.crash_penalty
+            self._ended = event
         truncated = self._steps >= self.max_steps and not terminated
         if self.render_mode is not None:
             self._path.append((x, y))

@@ -22,6 +22,12 @@ from uhs_lab.experiments.runner import RunSpec
 
 Rows = list[dict]
 
+# The thesis' EKF/UKF-SLAM have no track management, and the committed report was made
+# without it; on the ACFR car park its defaults (tuned on simulated clutter, detection
+# probability 1) delete beacons that occlusion hides: EKF/JCBB 0.72 -> 0.95 m, 11 of 15
+# beacons mapped. With unknown association the Gaussian filters run as the classic ones.
+CLASSIC = {"track_management": False}
+
 
 @dataclass(frozen=True)
 class Claim:
@@ -140,7 +146,7 @@ def _nearby_specs(runs, scale):
         ("hybrid/100", dict(filter="hybrid", n_particles=n, **kw)),
         ("fastslam2/100", dict(filter="fastslam2", n_particles=n, **kw)),
         ("fastslam2/1000", dict(filter="fastslam2", n_particles=_particles(scale, 1000), **kw)),
-        ("ekf/nn", dict(filter="ekf", filter_options={"association": "nn"},
+        ("ekf/nn", dict(filter="ekf", filter_options={"association": "nn", **CLASSIC},
                         env_kwargs={"expose_ids": False}, **kw)),
     ])
 
@@ -324,6 +330,7 @@ def _judge_double(rows):
 
 # ------------------------------------------------------------------------------ real data
 
+
 ACFR_Q = [[0.3**2, 0.0], [0.0, math.radians(2.0) ** 2]]
 ACFR_R = [[0.1**2, 0.0], [0.0, math.radians(1.0) ** 2]]
 # Victoria Park: trees, NN association. Measured over the whole run (EKF, NN gate 9.21):
@@ -353,6 +360,8 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
             if assoc == "unknown":
                 opts["association"] = UNKNOWN[f]
                 opts["max_range"] = 30.0
+                if f in ("ekf", "ukf"):
+                    opts.update(CLASSIC)
             entries.append((f"{f}/{assoc}", dict(
                 scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
                 n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
@@ -377,8 +386,8 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
 def _real_vp_specs(runs, scale, data_dir="../shared/data"):
     entries = []
     common = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R, "max_range": VP_MAX_RANGE}
-    configs = [(f"{f}/{a}", f, dict(association=a, **({"gate_accept": GATE_99} if a == "nn"
-                                                       else {})))
+    configs = [(f"{f}/{a}", f, dict(association=a, **CLASSIC, **(
+        {"gate_accept": GATE_99} if a == "nn" else {})))
                for f in ("ekf", "ukf") for a in ("nn", "jcbb")]
     configs += [(f"{f}/{UNKNOWN[f]}/100", f, dict(
         association=UNKNOWN[f], fov_deg=LASER_FOV,

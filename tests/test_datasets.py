@@ -63,7 +63,8 @@ def test_acfr_backwards_time_is_reported(tmp_path):
     i, j = data_rows[5], data_rows[6]
     lines[i], lines[j] = lines[j], lines[i]
     (tmp_path / "gps.txt").write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match="gps.txt: time goes backwards"):
+    # the error names the file line of the row that went back (data row 7)
+    with pytest.raises(ValueError, match=rf"gps.txt:{j + 1}: time goes backwards"):
         load_acfr_car_park(tmp_path)
 
 
@@ -139,3 +140,72 @@ def test_utias_loader_row_counts_and_unicycle_replay():
     assert ekf.position_rmse < 0.7 * dr.position_rmse and ekf.landmarks_mapped == 15
     with pytest.raises(ValueError, match="robot"):
         load_utias(UTIAS / "MRCLAM_Dataset7", robot=9)
+
+
+# ------------------------------------------------------------ corrupted copies of the data
+
+
+def _copy(src, dst):
+    for f in src.iterdir():
+        if f.suffix in (".txt", ".dat"):
+            (dst / f.name).write_bytes(f.read_bytes())
+    return dst
+
+
+def _edit_row(path, k, edit):
+    """Apply ``edit(fields) -> fields`` to data row ``k`` (0-based) of a table file;
+    returns that row's 1-based line number."""
+    lines = path.read_text().splitlines()
+    rows = [i for i, line in enumerate(lines) if line.strip() and not line.startswith("#")]
+    i = rows[k]
+    lines[i] = " ".join(edit(lines[i].split()))
+    path.write_text("\n".join(lines) + "\n")
+    return i + 1
+
+
+@needs_acfr
+@pytest.mark.parametrize("case, file, edit, message", [
+    ("negative range", "beacon_detections.txt",
+     lambda f: f[:2] + ["-" + f[2]] + f[3:], r"range must be >= 0"),
+    ("fractional scan index", "beacon_detections.txt",
+     lambda f: [f[0] + ".5"] + f[1:], r"scan_index must be an integer"),
+    ("scan index out of order", "beacon_detections.txt",
+     lambda f: ["0"] + f[1:], r"scan_index goes backwards"),
+    ("detection at another scan's time", "beacon_detections.txt",
+     lambda f: f[:1] + [str(float(f[1]) + 0.05)] + f[2:], r"time [\d.]+ differs from scan"),
+    ("scan count mismatch", "laser_scans.txt",
+     lambda f: f[:2] + [str(int(float(f[2])) + 1)], r"scan 40 lists \d+ detections but"),
+])
+def test_acfr_corruptions_name_file_line_and_rule(tmp_path, case, file, edit, message):
+    d = _copy(ACFR, tmp_path)
+    line = _edit_row(d / file, 40, edit)
+    with pytest.raises(ValueError, match=rf"{file}:{line}: {message}"):
+        load_acfr_car_park(d)
+
+
+@needs_acfr
+def test_non_utf8_byte_even_in_a_comment_names_file_and_line(tmp_path):
+    d = _copy(ACFR, tmp_path)
+    raw = (d / "odometry.txt").read_bytes().split(b"\n")
+    raw.insert(3, b"# a comment with a Latin-1 \xe9")
+    (d / "odometry.txt").write_bytes(b"\n".join(raw))
+    with pytest.raises(ValueError, match=r"odometry.txt:4: not UTF-8 text \(byte 0xe9"):
+        load_acfr_car_park(d)
+
+
+@needs_vp
+def test_victoria_park_gps_cut_at_a_line_boundary_is_refused(tmp_path):
+    d = _copy(VP, tmp_path)
+    lines = (d / "gps.txt").read_text().splitlines(keepends=True)
+    (d / "gps.txt").write_text("".join(lines[: len(lines) // 2]))  # ends on a full line
+    with pytest.raises(ValueError, match=r"gps.txt: GPS times span .* the file looks truncated"):
+        load_victoria_park(d)
+
+
+@needs_utias
+def test_utias_cut_down_barcodes_are_refused(tmp_path):
+    d = _copy(UTIAS / "MRCLAM_Dataset7", tmp_path)
+    lines = (d / "Barcodes.dat").read_text().splitlines(keepends=True)
+    (d / "Barcodes.dat").write_text("".join(lines[:-8]))  # the last 8 subjects' barcodes
+    with pytest.raises(ValueError, match=r"Barcodes.dat: no barcode for subjects \[13, "):
+        load_utias(d, robot=1)

@@ -17,15 +17,22 @@ from scipy.optimize import linear_sum_assignment
 from uhs_gym.models.vehicle import VehicleParams, motion
 
 
-def load_table(path: str | Path, n_cols: int, *, min_rows: int = 1) -> np.ndarray:
+def load_table(path: str | Path, n_cols: int, *, min_rows: int = 1,
+               with_lines: bool = False):
     """Whitespace-separated numeric table, ``#`` comments allowed; every row must have
-    ``n_cols`` finite numbers."""
+    ``n_cols`` finite numbers and the file must be UTF-8 text. With ``with_lines`` also
+    returns each row's line number in the file (for error messages)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    rows = []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, start=1):
+    rows, lines = [], []
+    with open(path, "rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise ValueError(f"{path}:{lineno}: not UTF-8 text (byte "
+                                 f"{raw[exc.start]:#04x} at column {exc.start + 1})") from None
             text = line.split("#", 1)[0].strip()
             if not text:
                 continue
@@ -41,15 +48,44 @@ def load_table(path: str | Path, n_cols: int, *, min_rows: int = 1) -> np.ndarra
             if not all(math.isfinite(v) for v in vals):
                 raise ValueError(f"{path}:{lineno}: non-finite value in {line.strip()!r}")
             rows.append(vals)
+            lines.append(lineno)
     if len(rows) < min_rows:
         raise ValueError(f"{path}: expected at least {min_rows} data rows, got {len(rows)}")
-    return np.array(rows)
+    table = np.array(rows)
+    return (table, np.array(lines)) if with_lines else table
 
 
-def _check_increasing(path: Path, t: np.ndarray) -> None:
-    bad = np.flatnonzero(np.diff(t) < 0)
+class _Table:
+    """A loaded table with its file and line numbers, for errors that name the line."""
+
+    def __init__(self, path: Path, n_cols: int) -> None:
+        self.path = path
+        self.data, self.lines = load_table(path, n_cols, with_lines=True)
+
+    def fail(self, row: int, rule: str) -> None:
+        raise ValueError(f"{self.path}:{int(self.lines[row])}: {rule}")
+
+    def increasing(self, col: int, what: str = "time") -> None:
+        bad = np.flatnonzero(np.diff(self.data[:, col]) < 0)
+        if bad.size:
+            self.fail(int(bad[0]) + 1, f"{what} goes backwards ({self.data[bad[0] + 1, col]:g} "
+                      f"after {self.data[bad[0], col]:g})")
+
+
+def _check_integers(t: _Table, col: int, what: str) -> None:
+    bad = np.flatnonzero(np.mod(t.data[:, col], 1) != 0)
     if bad.size:
-        raise ValueError(f"{path}: time goes backwards at data row {int(bad[0]) + 2}")
+        t.fail(int(bad[0]), f"{what} must be an integer, got {t.data[bad[0], col]:g}")
+
+
+def _check_covers(t: _Table, col: int, odo: _Table, what: str, slack: float = 10.0) -> None:
+    """``t``'s times must span the odometry's (within ``slack`` s): a file cut short at a
+    line boundary parses cleanly and would otherwise load part of the run."""
+    t0, t1 = t.data[0, col], t.data[-1, col]
+    o0, o1 = odo.data[0, 0], odo.data[-1, 0]
+    if t0 > o0 + slack or t1 < o1 - slack:
+        raise ValueError(f"{t.path}: {what} span {t0:.2f}..{t1:.2f} s but the odometry runs "
+                         f"{o0:.2f}..{o1:.2f} s: the file looks truncated")
 
 
 @dataclass(frozen=True)
@@ -83,15 +119,42 @@ class RecordedRun:
 
 
 def _car_files(d: Path, det_name: str, det_cols: int):
-    odo = load_table(d / "odometry.txt", 3)
-    scans = load_table(d / "laser_scans.txt", 3)
-    det = load_table(d / det_name, det_cols)
-    for name, t in (("odometry.txt", odo[:, 0]), ("laser_scans.txt", scans[:, 1]),
-                    (det_name, det[:, 1])):
-        _check_increasing(d / name, t)
-    if np.any(det[:, 0] < 0) or np.any(det[:, 0] >= scans.shape[0]):
-        raise ValueError(f"{d / det_name}: scan_index outside 0..{scans.shape[0] - 1}")
-    return odo, scans, det
+    """Odometry, scans and detections of the ACFR car datasets, checked against each
+    other: scans numbered 0..S-1 in time order, every detection in a known scan at that
+    scan's time with a non-negative range, as many detections per scan as the scan file
+    lists, and the scans spanning the odometry."""
+    odo = _Table(d / "odometry.txt", 3)
+    scans = _Table(d / "laser_scans.txt", 3)
+    det = _Table(d / det_name, det_cols)
+    odo.increasing(0)
+    scans.increasing(1)
+    det.increasing(1)
+    _check_integers(scans, 0, "scan_index")
+    bad = np.flatnonzero(scans.data[:, 0] != np.arange(len(scans.data)))
+    if bad.size:
+        scans.fail(int(bad[0]), f"scan_index must count 0, 1, 2, ... in order, got "
+                                f"{scans.data[bad[0], 0]:g} at position {int(bad[0])}")
+    _check_integers(scans, 2, "the detection count")
+    _check_integers(det, 0, "scan_index")
+    det.increasing(0, "scan_index")
+    idx = det.data[:, 0]
+    bad = np.flatnonzero((idx < 0) | (idx >= len(scans.data)))
+    if bad.size:
+        det.fail(int(bad[0]), f"scan_index {idx[bad[0]]:g} outside 0..{len(scans.data) - 1}")
+    bad = np.flatnonzero(det.data[:, 2] < 0)
+    if bad.size:
+        det.fail(int(bad[0]), f"range must be >= 0, got {det.data[bad[0], 2]:g}")
+    bad = np.flatnonzero(np.abs(det.data[:, 1] - scans.data[idx.astype(int), 1]) > 1e-6)
+    if bad.size:
+        det.fail(int(bad[0]), f"time {det.data[bad[0], 1]:g} differs from scan "
+                              f"{idx[bad[0]]:g}'s time {scans.data[int(idx[bad[0]]), 1]:g}")
+    counts = np.bincount(idx.astype(int), minlength=len(scans.data))
+    bad = np.flatnonzero(counts != scans.data[:, 2])
+    if bad.size:
+        scans.fail(int(bad[0]), f"scan {int(bad[0])} lists {scans.data[bad[0], 2]:g} "
+                                f"detections but {det.path.name} holds {counts[bad[0]]}")
+    _check_covers(scans, 1, odo, "scan times")
+    return odo, scans.data, det.data
 
 
 def load_acfr_car_park(directory: str | Path) -> RecordedRun:
@@ -99,8 +162,10 @@ def load_acfr_car_park(directory: str | Path) -> RecordedRun:
     point; ids are the GPS-derived beacon associations (for known-association runs)."""
     d = Path(directory)
     odo, scans, det = _car_files(d, "beacon_detections.txt", 9)
-    gps = load_table(d / "gps.txt", 3)
-    _check_increasing(d / "gps.txt", gps[:, 0])
+    gps_t = _Table(d / "gps.txt", 3)
+    gps_t.increasing(0)
+    _check_covers(gps_t, 0, odo, "GPS times")
+    gps, odo = gps_t.data, odo.data
     beacons = load_table(d / "beacons_groundtruth.txt", 3)
     gt = load_table(d / "groundtruth_pose_derived.txt", 8)
     order = np.argsort(beacons[:, 0])
@@ -118,8 +183,10 @@ def load_victoria_park(directory: str | Path, max_gps_speed: float = 15.0) -> Re
     The start pose is the first GPS fix with heading 35.5 deg (SOURCE.md)."""
     d = Path(directory)
     odo, scans, det = _car_files(d, "tree_detections.txt", 6)
-    gps = load_table(d / "gps.txt", 3)
-    _check_increasing(d / "gps.txt", gps[:, 0])
+    gps_t = _Table(d / "gps.txt", 3)
+    gps_t.increasing(0)
+    _check_covers(gps_t, 0, odo, "GPS times")
+    gps, odo = gps_t.data, odo.data
     keep = [0]
     for i in range(1, len(gps)):
         j = keep[-1]
@@ -141,15 +208,24 @@ def load_utias(directory: str | Path, robot: int = 1) -> RecordedRun:
     d = Path(directory)
     if robot not in range(1, 6):
         raise ValueError(f"robot must be in 1..5, got {robot!r}")
-    bc = load_table(d / "Barcodes.dat", 2)
+    bc_t = _Table(d / "Barcodes.dat", 2)
     lm = load_table(d / "Landmark_Groundtruth.dat", 5)
-    gt = load_table(d / f"Robot{robot}_Groundtruth.dat", 4)
-    odo = load_table(d / f"Robot{robot}_Odometry.dat", 3)
-    ms = load_table(d / f"Robot{robot}_Measurement.dat", 4)
-    for name, t in ((f"Robot{robot}_Groundtruth.dat", gt[:, 0]),
-                    (f"Robot{robot}_Odometry.dat", odo[:, 0]),
-                    (f"Robot{robot}_Measurement.dat", ms[:, 0])):
-        _check_increasing(d / name, t)
+    tables = {k: _Table(d / f"Robot{robot}_{k}.dat", n)
+              for k, n in (("Groundtruth", 4), ("Odometry", 3), ("Measurement", 4))}
+    for t in tables.values():
+        t.increasing(0)
+    for k in ("Groundtruth", "Measurement"):
+        _check_covers(tables[k], 0, tables["Odometry"], f"{k.lower()} times")
+    gt, odo, ms = (tables[k].data for k in ("Groundtruth", "Odometry", "Measurement"))
+    bc = bc_t.data
+    _check_integers(bc_t, 0, "subject")
+    # every robot (1-5) and every surveyed landmark needs its barcode, or its sightings
+    # would be dropped as misreads without a word
+    needed = set(range(1, 6)) | set(lm[:, 0].astype(int).tolist())
+    missing = sorted(needed - set(bc[:, 0].astype(int).tolist()))
+    if missing:
+        raise ValueError(f"{bc_t.path}: no barcode for subjects {missing} (robots 1-5 and "
+                         "the landmarks of Landmark_Groundtruth.dat need one each)")
     t0 = gt[0, 0]
     for arr in (gt, odo, ms):
         arr[:, 0] -= t0
@@ -224,6 +300,9 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     if filt is not None:
         filt.reset(pose, seed=0)
     det = run.detections
+    if np.any(det[:, 2] < 0):
+        raise ValueError(f"run.detections holds negative ranges (row "
+                         f"{int(np.flatnonzero(det[:, 2] < 0)[0])}): a loader lets none through")
     in_range = det[:, 2] >= min_range
     if max_range is not None:
         in_range &= det[:, 2] <= max_range

@@ -76,12 +76,25 @@ class Belief:
     __hash__ = None  # mutable arrays inside: not hashable
 
 
-def _check_cov(name: str, value, dim: int) -> np.ndarray:
+#: eigenvalue range of a noise covariance a filter accepts [m^2, rad^2, (m/s)^2]: the
+#: smallest sensor variance keeps every 2x2 inverse and log-determinant finite
+MIN_SENSOR_VARIANCE, MAX_VARIANCE = 1e-12, 1e6
+#: longest prediction step [s]
+MAX_DT = 3600.0
+
+
+def _check_cov(name: str, value, dim: int, min_eig: float | None = None) -> np.ndarray:
     cov = as_float_array(name, value, (dim, dim))
     if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
         raise ValueError(f"{name} must be symmetric, got {cov.tolist()}")
-    if np.min(np.linalg.eigvalsh(cov)) < -1e-12 * max(1.0, np.trace(cov)):
+    eig = np.linalg.eigvalsh(cov)
+    if eig[0] < -1e-12 * max(1.0, np.trace(cov)):
         raise ValueError(f"{name} must be positive semi-definite, got {cov.tolist()}")
+    if eig[-1] > MAX_VARIANCE:
+        raise ValueError(f"{name} eigenvalues must be <= {MAX_VARIANCE:g}, got {cov.tolist()}")
+    if min_eig is not None and eig[0] < min_eig:
+        raise ValueError(f"{name} must be positive definite with eigenvalues >= {min_eig:g}, "
+                         f"got {cov.tolist()}")
     return cov
 
 
@@ -111,10 +124,8 @@ class SLAMFilter(ABC):
         if sensor_noise_cov is None:
             sensor_noise_cov = np.diag([0.1**2, math.radians(1.0) ** 2])
         self.motion_noise_cov = _check_cov("motion_noise_cov", motion_noise_cov, 2)
-        self.sensor_noise_cov = _check_cov("sensor_noise_cov", sensor_noise_cov, 2)
-        if np.min(np.linalg.eigvalsh(self.sensor_noise_cov)) <= 0:
-            raise ValueError("sensor_noise_cov must be positive definite, got "
-                             f"{self.sensor_noise_cov.tolist()}")
+        self.sensor_noise_cov = _check_cov("sensor_noise_cov", sensor_noise_cov, 2,
+                                           min_eig=MIN_SENSOR_VARIANCE)
         if association not in self.supported_associations:
             raise ValueError(f"association must be one of {list(self.supported_associations)} "
                              f"for {type(self).__name__}, got {association!r}")
@@ -143,9 +154,12 @@ class SLAMFilter(ABC):
         """Propagate with the measured control ``u = (v_e, alpha)`` over ``dt`` seconds."""
         self._require_reset()
         u = as_float_array("u", u, (2,))
+        if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, (int, float, np.integer,
+                                                                    np.floating)):
+            raise ValueError(f"dt must be a real number of seconds, got {dt!r}")
         dt = float(dt)
-        if not math.isfinite(dt) or dt < 0:
-            raise ValueError(f"dt must be finite and >= 0, got {dt!r}")
+        if not (math.isfinite(dt) and 0 <= dt <= MAX_DT):
+            raise ValueError(f"dt must be in [0, {MAX_DT:g}] s, got {dt!r}")
         self._predict(u, dt)
         self.counters["predicts"] += 1
 
@@ -158,6 +172,8 @@ class SLAMFilter(ABC):
             raise ValueError(f"z ranges must be >= 0, got {z[:, 0].tolist()}")
         if ids is not None:
             ids_arr = np.asarray(ids)
+            if ids_arr.size and ids_arr.dtype.kind not in "iuf":
+                raise ValueError(f"ids must be integers, got {ids_arr.tolist()!r}")
             if ids_arr.shape != (z.shape[0],):
                 raise ValueError(f"ids must have shape ({z.shape[0]},) to match z, "
                                  f"got {ids_arr.shape}")

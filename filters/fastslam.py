@@ -48,8 +48,11 @@ from uhs_gym.models.sensor import (
     observe_with_jacobians,
 )
 from uhs_gym.models.vehicle import motion, motion_jacobians
+from uhs_gym.validation import check_int, check_positive, check_range
 
 LOG_2PI = math.log(2.0 * math.pi)
+#: most particles a filter takes
+MAX_PARTICLES = 1_000_000
 
 
 # ---------------------------------------------------------------------- batched 2x2 algebra
@@ -114,25 +117,19 @@ class FastSLAM(SLAMFilter):
                  max_range: float | None = None, fov_deg: float = 360.0,
                  belief_map: str = "best", spread_correction: bool = False) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
-        if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) \
-                or n_particles < 1:
-            raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
+        check_int("n_particles", n_particles, minimum=1, maximum=MAX_PARTICLES)
         if resampling not in RESAMPLERS:
             raise ValueError(f"resampling must be one of {list(RESAMPLERS)}, "
                              f"got {resampling!r}")
-        if not 0.0 <= resample_threshold <= 1.0:
-            raise ValueError(f"resample_threshold must be in [0, 1], "
-                             f"got {resample_threshold!r}")
+        check_range("resample_threshold", resample_threshold, 0.0, 1.0)
         if store not in ("dense", "tree"):
             raise ValueError(f"store must be one of ['dense', 'tree'], got {store!r}")
-        if not (math.isfinite(new_landmark_nis) and new_landmark_nis > 0):
-            raise ValueError(f"new_landmark_nis must be > 0, got {new_landmark_nis!r}")
+        check_positive("new_landmark_nis", new_landmark_nis, maximum=1e6)
         self.existence_model = Existence(logodds_hit, logodds_miss, logodds_min, logodds_max,
                                          logodds_confirm, merge_nis)
-        if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
-            raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
-        if not 0.0 < fov_deg <= 360.0:
-            raise ValueError(f"fov_deg must be in (0, 360], got {fov_deg!r}")
+        if max_range is not None:
+            check_positive("max_range", max_range, maximum=1e4)
+        check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
         if belief_map not in ("best", "mean"):
             raise ValueError(f"belief_map must be one of ['best', 'mean'], got {belief_map!r}")
         self.n_particles = int(n_particles)

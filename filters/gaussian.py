@@ -21,6 +21,7 @@ from filters.base import Belief, SLAMFilter
 from filters.tracks import Tracks, TrackSettings
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import observe_with_jacobians
+from uhs_gym.validation import check_int, check_positive, check_range
 
 
 def block_diag_repeat(block: np.ndarray, k: int) -> np.ndarray:
@@ -72,23 +73,18 @@ class GaussianSLAM(SLAMFilter):
                  logodds_miss: float = 0.6, logodds_min: float = -1.5,
                  logodds_max: float = 4.0) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
-        if not (math.isfinite(gate_accept) and gate_accept > 0):
-            raise ValueError(f"gate_accept must be > 0, got {gate_accept!r}")
-        if not (math.isfinite(gate_new) and gate_new >= gate_accept):
-            raise ValueError(f"gate_new must be >= gate_accept={gate_accept}, got {gate_new!r}")
-        if not 0.0 < jcbb_confidence < 1.0:
-            raise ValueError(f"jcbb_confidence must be in (0, 1), got {jcbb_confidence!r}")
-        if int(jcbb_max_nodes) < 1:
-            raise ValueError(f"jcbb_max_nodes must be >= 1, got {jcbb_max_nodes!r}")
-        if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
-            raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
+        check_positive("gate_accept", gate_accept, maximum=1e6)
+        check_range("gate_new", gate_new, gate_accept, 1e6)
+        check_range("jcbb_confidence", jcbb_confidence, 0.0, 1.0, low_open=True, high_open=True)
+        check_int("jcbb_max_nodes", jcbb_max_nodes, minimum=1, maximum=10**7)
+        if max_range is not None:
+            check_positive("max_range", max_range, maximum=1e4)
         self.gate_accept = float(gate_accept)
         self.gate_new = float(gate_new)
         self.jcbb_confidence = float(jcbb_confidence)
         self.jcbb_max_nodes = int(jcbb_max_nodes)
         self.max_range = max_range
-        if not (math.isfinite(fov_deg) and 0.0 < fov_deg <= 360.0):
-            raise ValueError(f"fov_deg must be in (0, 360], got {fov_deg!r}")
+        check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
         self.half_fov = math.radians(fov_deg) / 2.0
         if track_management is not None and not isinstance(track_management, (bool, np.bool_)):
             raise ValueError(f"track_management must be True, False or None, "

@@ -27,8 +27,6 @@ global frame.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from filters.base import Belief, SLAMFilter
@@ -43,6 +41,7 @@ from uhs_gym.geometry import (
     compose_pose,
     compose_pose_jacobians,
 )
+from uhs_gym.validation import check_int, check_positive, check_range
 
 LOCAL_FILTERS = {"fastslam1": FastSLAM1, "fastslam2": FastSLAM2}
 
@@ -93,20 +92,14 @@ class HybridSLAM(SLAMFilter):
         local = local or self.default_local
         if local not in LOCAL_FILTERS:
             raise ValueError(f"local must be one of {sorted(LOCAL_FILTERS)}, got {local!r}")
-        if isinstance(submap_steps, bool) or not isinstance(submap_steps, (int, np.integer)) \
-                or submap_steps < 1:
-            raise ValueError(f"submap_steps must be an integer >= 1, got {submap_steps!r}")
-        if submap_distance is not None and not (math.isfinite(submap_distance)
-                                                and submap_distance > 0):
-            raise ValueError(f"submap_distance must be > 0 or None, got {submap_distance!r}")
-        if not 0.0 <= min_ess <= 1.0:
-            raise ValueError(f"min_ess must be in [0, 1], got {min_ess!r}")
-        if max_spread is not None and not (math.isfinite(max_spread) and max_spread > 0):
-            raise ValueError(f"max_spread must be > 0 or None, got {max_spread!r}")
-        if not (math.isfinite(fusion_gate) and fusion_gate > 0):
-            raise ValueError(f"fusion_gate must be > 0, got {fusion_gate!r}")
-        if not (math.isfinite(loop_closure_time) and loop_closure_time >= 0):
-            raise ValueError(f"loop_closure_time must be >= 0, got {loop_closure_time!r}")
+        check_int("submap_steps", submap_steps, minimum=1, maximum=10**7)
+        if submap_distance is not None:
+            check_positive("submap_distance", submap_distance, maximum=1e6)
+        check_range("min_ess", min_ess, 0.0, 1.0)
+        if max_spread is not None:
+            check_positive("max_spread", max_spread, maximum=1e6)
+        check_positive("fusion_gate", fusion_gate, maximum=1e6)
+        check_positive("loop_closure_time", loop_closure_time, allow_zero=True, maximum=1e7)
         common = dict(vehicle=self.vehicle, motion_noise_cov=self.motion_noise_cov,
                       sensor_noise_cov=self.sensor_noise_cov)
         lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,

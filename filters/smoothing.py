@@ -25,6 +25,7 @@ from filters.base import Belief, SLAMFilter
 from uhs_gym.geometry import compose_pose, compose_pose_jacobians, wrap_angle
 from uhs_gym.models.sensor import inverse_observe
 from uhs_gym.models.vehicle import motion, motion_jacobians
+from uhs_gym.validation import as_float_array, check_int, check_positive
 
 #: smallest usable range [m]: the bearing of a point at the sensor is undefined
 MIN_RANGE = 1e-3
@@ -51,12 +52,13 @@ class ISAM2SLAM(SLAMFilter):
                  association: str = "known", relinearize_threshold: float = 0.01,
                  relinearize_skip: int = 1, prior_sigma=(1e-4, 1e-4, 1e-5)) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
-        if not relinearize_threshold > 0 or int(relinearize_skip) < 1:
-            raise ValueError("relinearize_threshold must be > 0 and relinearize_skip >= 1, "
-                             f"got {relinearize_threshold!r}, {relinearize_skip!r}")
+        check_positive("relinearize_threshold", relinearize_threshold, maximum=1e3)
+        check_int("relinearize_skip", relinearize_skip, minimum=1, maximum=10**6)
         self.relinearize_threshold = float(relinearize_threshold)
         self.relinearize_skip = int(relinearize_skip)
-        self.prior_sigma = np.asarray(prior_sigma, dtype=float)
+        self.prior_sigma = as_float_array("prior_sigma", prior_sigma, (3,))
+        if np.any(self.prior_sigma <= 0) or np.any(self.prior_sigma > 1e3):
+            raise ValueError(f"prior_sigma must be 3 values in (0, 1000], got {prior_sigma!r}")
         self._r_noise = gtsam.noiseModel.Gaussian.Covariance(
             np.diag([self.sensor_noise_cov[1, 1], self.sensor_noise_cov[0, 0]]))
 

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from filters.base import Belief, SLAMFilter
 from filters.registry import available, make
 from uhs_gym.rendering import RenderLayer
+from uhs_gym.validation import check_int, check_positive
 
 BELIEF_KEYS = ("pose_mean", "pose_cov", "landmarks", "landmark_covs", "landmark_mask",
                "n_landmarks", "particle_spread", "ess", "has_particles")
@@ -102,16 +103,13 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         elif filter_options is not None:
             raise ValueError("filter_options applies to a filter given by name; got a "
                              f"{type(filter).__name__} instance and {filter_options!r}")
-        if isinstance(k_nearest, bool) or not isinstance(k_nearest, (int, np.integer)) or \
-                k_nearest < 1:
-            raise ValueError(f"k_nearest must be an integer >= 1, got {k_nearest!r}")
+        check_int("k_nearest", k_nearest, minimum=1, maximum=1000)
         expose = BELIEF_KEYS if expose is None else tuple(expose)
         unknown = [k for k in expose if k not in BELIEF_KEYS]
         if unknown or not expose:
             raise ValueError(f"expose must be a non-empty subset of {list(BELIEF_KEYS)}, "
                              f"got {expose!r}")
-        if not (math.isfinite(cov_bound) and cov_bound > 0):
-            raise ValueError(f"cov_bound must be > 0, got {cov_bound!r}")
+        check_positive("cov_bound", cov_bound, maximum=1e12)
         base = env.unwrapped
         for attr in ("dt", "arena", "true_pose", "set_render_layer"):
             if not hasattr(base, attr):

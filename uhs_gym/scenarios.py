@@ -89,16 +89,16 @@ class Scenario:
         object.__setattr__(self, "landmarks", lm)
         object.__setattr__(self, "waypoints", wp)
         object.__setattr__(self, "start_pose", start)
-        check_int("n_loops", self.n_loops, minimum=1)
-        check_int("max_detections", self.max_detections, minimum=1)
-        check_positive("cruise_speed", self.cruise_speed)
-        check_positive("switch_distance", self.switch_distance)
+        check_int("n_loops", self.n_loops, minimum=1, maximum=10_000)
+        check_int("max_detections", self.max_detections, minimum=1, maximum=10_000)
+        check_positive("cruise_speed", self.cruise_speed, maximum=100.0)
+        check_positive("switch_distance", self.switch_distance, maximum=1000.0)
         if not isinstance(self.sensor, SensorParams):
             raise ValueError(f"sensor must be a SensorParams, got {self.sensor!r}")
         check_noise("motion_noise", self.motion_noise)
         check_noise("sensor_noise", self.sensor_noise)
         if self.time_budget is not None:
-            check_positive("time_budget", self.time_budget)
+            check_positive("time_budget", self.time_budget, maximum=1e7)
         if self.arena is None:
             pts = np.vstack([lm, wp, start[None, :2]])
             lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -260,7 +260,7 @@ def corridor(seed: int = 0, n_landmarks: int = 1800, spacing: float = 5.0,
              wavelength: float = 900.0) -> Scenario:
     """Long winding road, landmarks lined up on both sides ``spacing`` metres apart
     (1800 in the thesis, §5.1.2), 100 m front laser (180 deg)."""
-    check_int("n_landmarks", n_landmarks, minimum=2)
+    check_int("n_landmarks", n_landmarks, minimum=2, maximum=100_000)
     rng = np.random.default_rng(seed)
     length = n_landmarks / 2 * spacing
     # centreline as a dense polyline y = A sin(2 pi x / lambda), then resampled by arc length
@@ -296,8 +296,8 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
     (about 12 per metre where they stand), 200 m laser (§5.1.3). ``noise="zero_motion"``
     (default): motion noise 0, laser 0.1 m / 1 deg; ``noise="zero_sensor"``: the reverse —
     default motion noise and a noise-free laser, the sample-impoverishment setting."""
-    check_int("n_clumps", n_clumps, minimum=1)
-    check_int("per_clump", per_clump, minimum=1)
+    check_int("n_clumps", n_clumps, minimum=1, maximum=10_000)
+    check_int("per_clump", per_clump, minimum=1, maximum=1000)
     if noise not in ("zero_motion", "zero_sensor"):
         raise ValueError(f"noise must be one of ['zero_motion', 'zero_sensor'], got {noise!r}")
     rng = np.random.default_rng(seed)
@@ -345,7 +345,7 @@ def _loop_scenario(name: str, seed: int, width: float, height: float, n_landmark
 @_preset
 def loop(seed: int = 0, n_landmarks: int = 75) -> Scenario:
     """Closed counter-clockwise loop of about 80 x 70 m with 75 landmarks, 2 m/s (§5.2)."""
-    check_int("n_landmarks", n_landmarks, minimum=1)
+    check_int("n_landmarks", n_landmarks, minimum=1, maximum=100_000)
     return _loop_scenario("loop", seed, 80.0, 70.0, n_landmarks,
                           description=f"80 x 70 m loop, {n_landmarks} landmarks, 30 m range")
 
@@ -354,8 +354,8 @@ def loop(seed: int = 0, n_landmarks: int = 75) -> Scenario:
 def loop_size(seed: int = 0, side: float = 100.0, density: float = 0.25) -> Scenario:
     """Square loop of side ``side`` metres; ``density`` landmarks per metre of route in a
     band 3–10 m either side, so larger loops keep the same landmark density (§5.2.2)."""
-    check_positive("side", side)
-    check_positive("density", density)
+    check_positive("side", side, maximum=1e4)
+    check_positive("density", density, maximum=100.0)
     if side < 20.0:
         raise ValueError(f"side must be >= 20 m (the car's turning circle), got {side!r}")
     perimeter = 4 * side
@@ -369,9 +369,9 @@ def clusters(seed: int = 0, n_clusters: int = 6, per_cluster: int = 3,
              cluster_radius: float = 1.5) -> Scenario:
     """A few landmarks in small groups beside a 40 x 30 m loop starting at (0, 0), 10 m
     range (§5.3.2)."""
-    check_int("n_clusters", n_clusters, minimum=1)
-    check_int("per_cluster", per_cluster, minimum=1)
-    check_positive("cluster_radius", cluster_radius)
+    check_int("n_clusters", n_clusters, minimum=1, maximum=10_000)
+    check_int("per_cluster", per_cluster, minimum=1, maximum=1000)
+    check_positive("cluster_radius", cluster_radius, maximum=1000.0)
     rng = np.random.default_rng(seed)
     wps = _rounded_rect(0.0, 15.0, 40.0, 30.0, 6.0, step=5.0)
     length = _polyline_length(wps, True)
@@ -401,7 +401,7 @@ def domestic(seed: int = 0, spacing: float = 1.0) -> Scenario:
     """50 x 50 m room whose walls, and the edges of a central block, are made of landmarks
     about ``spacing`` m apart; start (11, 29), 13 waypoints round the block, 20 m range,
     1.5 m/s (§5.3.3)."""
-    check_positive("spacing", spacing)
+    check_positive("spacing", spacing, maximum=1000.0)
     rng = np.random.default_rng(seed)
     room = [(0, 0), (50, 0), (50, 50), (0, 50)]
     block = [(20, 19), (30, 19), (30, 35), (20, 35)]
@@ -436,8 +436,8 @@ def _grid_route_scenario(name: str, lms: np.ndarray, description: str) -> Scenar
 def uniform(seed: int = 0, n_per_side: int = 8, spacing: float = 10.0) -> Scenario:
     """``n_per_side`` x ``n_per_side`` landmarks (64) on a grid, 40 x 40 m square route
     between the rows (§5.4)."""
-    check_int("n_per_side", n_per_side, minimum=1)
-    check_positive("spacing", spacing)
+    check_int("n_per_side", n_per_side, minimum=1, maximum=300)
+    check_positive("spacing", spacing, maximum=1000.0)
     c = (np.arange(n_per_side) - (n_per_side - 1) / 2) * spacing
     gx, gy = np.meshgrid(c, c)
     lms = np.stack([gx.ravel(), gy.ravel()], axis=1)
@@ -449,8 +449,8 @@ def uniform(seed: int = 0, n_per_side: int = 8, spacing: float = 10.0) -> Scenar
 def random(seed: int = 0, n_landmarks: int = 64, half_size: float = 40.0) -> Scenario:
     """``n_landmarks`` uniformly random in a ``2 half_size`` square on the same route as
     ``uniform``, kept at least 3 m from the route (§5.4)."""
-    check_int("n_landmarks", n_landmarks, minimum=1)
-    check_positive("half_size", half_size)
+    check_int("n_landmarks", n_landmarks, minimum=1, maximum=100_000)
+    check_positive("half_size", half_size, maximum=5000.0)
     rng = np.random.default_rng(seed)
     wps = _rounded_rect(0.0, 0.0, 40.0, 40.0, 5.0, step=5.0)
     out = np.empty((0, 2))
@@ -468,7 +468,7 @@ def random(seed: int = 0, n_landmarks: int = 64, half_size: float = 40.0) -> Sce
 def double_loop(seed: int = 0, n_landmarks: int = 94) -> Scenario:
     """Two counter-clockwise laps of an 80 x 80 m loop inside a 100 x 100 m area, start
     (0, 0), 94 landmarks, 3.5 m/s (§5.4.2.2)."""
-    check_int("n_landmarks", n_landmarks, minimum=1)
+    check_int("n_landmarks", n_landmarks, minimum=1, maximum=100_000)
     return _loop_scenario("double_loop", seed, 80.0, 80.0, n_landmarks, cx=0.0, cy=40.0,
                           n_loops=2, speed=3.5, max_offset=10.0,
                           description=f"two laps of an 80 x 80 m loop, {n_landmarks} landmarks")

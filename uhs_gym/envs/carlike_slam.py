@@ -20,6 +20,11 @@ from uhs_gym.validation import check_choice, check_int, check_positive, check_ra
 ACTION_MODES = ("speed", "accel")
 
 
+#: limits of the env's settings: control period [s], sensor period [s], detection slots
+MIN_DT, MAX_DT = 1e-4, 1.0
+MAX_SENSOR_PERIOD = 60.0
+MAX_DETECTIONS = 10_000
+
 class CarLikeSLAMEnv(gym.Env):
     """A car-like (Ackermann) robot driving among point landmarks, sensing them with a
     range/bearing laser (DESIGN §2–6).
@@ -54,24 +59,35 @@ class CarLikeSLAMEnv(gym.Env):
     ids of this step's detections, -1 for clutter), ``new_landmarks``, ``n_seen``,
     ``time`` [s] and ``event`` (``None``, ``"left_arena"`` or ``"collision"``).
 
-    Args:
+    Args (each checked up front; a value outside its range raises a ``ValueError``
+    naming the parameter and the range):
         scenario: preset name (see :func:`uhs_gym.list_scenarios`) or a
             :class:`~uhs_gym.Scenario`.
-        scenario_seed, scenario_kwargs: seed and parameters of the preset's generator.
+        scenario_seed, scenario_kwargs: seed (integer >= 0) and parameters of the
+            preset's generator.
         randomize_field: draw a new landmark field from ``self.np_random`` at every reset
             (presets only).
-        sensor_range, fov_deg, detection_prob, clutter_rate: override the scenario's laser.
-        motion_noise, sensor_noise: override the world's noise models.
-        dt: control period [s]. sensor_period: laser period [s], a multiple of ``dt``.
-        max_detections: ``K_max``, override the scenario's.
+        sensor_range: (0, 1e4] m; fov_deg: (0, 360]; detection_prob: (0, 1];
+            clutter_rate: [0, 1000] per scan — override the scenario's laser.
+        motion_noise, sensor_noise: override the world's noise models (scales in
+            [0, 1000]).
+        dt: control period [s], in [1e-4, 1]. sensor_period: laser period [s], a
+            multiple of ``dt``, at most 60 s.
+        max_detections: ``K_max`` in [1, 10000], override the scenario's.
         expose_ids: include true landmark ids in the observation.
         action_mode: ``"speed"`` or ``"accel"``.
         arena: ``(xmin, xmax, ymin, ymax)`` [m], override the scenario's.
-        collision_radius: [m], 0 disables collisions.
+        collision_radius: [m] in [0, 100], 0 disables collisions; no landmark may lie
+            within it of the start pose.
         vehicle: :class:`~uhs_gym.VehicleParams`.
-        max_steps: truncate after this many steps; ``None`` = scenario time budget.
-        discovery_reward, crash_penalty, control_cost: reward weights.
+        max_steps: truncate after this many steps (at most 1e9); ``None`` = scenario time
+            budget.
+        discovery_reward, crash_penalty: reward weights in [-1e6, 1e6]; control_cost: in
+            [0, 1e6].
         render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+
+    The raw env refuses ``step`` before ``reset`` and after a termination (leaving the
+    arena, a collision) with a ``RuntimeError``; ``reset`` starts a new episode.
 
     Example:
         >>> import gymnasium as gym, uhs_gym
@@ -113,7 +129,7 @@ class CarLikeSLAMEnv(gym.Env):
         if render_mode is not None:
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
-        check_int("scenario_seed", scenario_seed)
+        check_int("scenario_seed", scenario_seed, minimum=0)
         if scenario_kwargs is not None and not isinstance(scenario_kwargs, dict):
             raise ValueError(f"scenario_kwargs must be a dict or None, got {scenario_kwargs!r}")
         self._scenario_spec = scenario
@@ -137,8 +153,8 @@ class CarLikeSLAMEnv(gym.Env):
         self.sensor = sensor
         self.motion_noise = check_noise("motion_noise", motion_noise or base.motion_noise)
         self.sensor_noise = check_noise("sensor_noise", sensor_noise or base.sensor_noise)
-        self.dt = check_positive("dt", dt)
-        check_positive("sensor_period", sensor_period)
+        self.dt = check_range("dt", dt, MIN_DT, MAX_DT)
+        check_positive("sensor_period", sensor_period, maximum=MAX_SENSOR_PERIOD)
         ratio = sensor_period / dt
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(f"sensor_period must be a positive multiple of dt={dt}, "
@@ -147,11 +163,11 @@ class CarLikeSLAMEnv(gym.Env):
         self.steps_per_scan = int(round(ratio))
         self.max_detections = check_int(
             "max_detections", base.max_detections if max_detections is None else max_detections,
-            minimum=1)
+            minimum=1, maximum=MAX_DETECTIONS)
         self.expose_ids = bool(expose_ids)
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         self.collision_radius = check_positive("collision_radius", collision_radius,
-                                               allow_zero=True)
+                                               allow_zero=True, maximum=100.0)
         if vehicle is None:
             vehicle = VehicleParams()
         elif not isinstance(vehicle, VehicleParams):
@@ -161,11 +177,12 @@ class CarLikeSLAMEnv(gym.Env):
                              f"{vehicle.model!r} (the unicycle model is for replaying data)")
         self.vehicle = vehicle
         if max_steps is not None:
-            check_int("max_steps", max_steps, minimum=1)
+            check_int("max_steps", max_steps, minimum=1, maximum=10**9)
         self._max_steps_arg = max_steps
         self.discovery_reward = check_range("discovery_reward", discovery_reward, -1e6, 1e6)
         self.crash_penalty = check_range("crash_penalty", crash_penalty, -1e6, 1e6)
-        self.control_cost = check_positive("control_cost", control_cost, allow_zero=True)
+        self.control_cost = check_positive("control_cost", control_cost, allow_zero=True,
+                                           maximum=1e6)
         self._arena_arg = arena
         self._set_scenario(base)
 
@@ -269,6 +286,8 @@ class CarLikeSLAMEnv(gym.Env):
             raise RuntimeError(f"the episode has terminated ({self._ended}); call reset() "
                                "before stepping again")
         action = np.asarray(action)
+        if action.dtype.kind not in "iuf":  # strings, booleans, complex: refused
+            raise ValueError(f"action must be 2 real numbers, got {action!r}")
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
         a0, a1 = float(action[0]), float(action[1])

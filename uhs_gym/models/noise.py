@@ -14,14 +14,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uhs_gym.validation import check_positive
+
+#: largest noise scale accepted (standard deviation, exponential scale) [m, rad, m/s]
+MAX_SCALE = 1e3
+
 
 def _as_vector(name: str, value, *, allow_zero: bool = True) -> np.ndarray:
+    if np.asarray(value).dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got {value!r}")
     arr = np.atleast_1d(np.array(value, dtype=float))
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"{name} must be a scalar or 1-D sequence, got {value!r}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or (
+            not allow_zero and np.any(arr == 0)) or np.any(arr > MAX_SCALE):
+        bound = "[0, " if allow_zero else "(0, "
+        raise ValueError(f"{name} must be in {bound}{MAX_SCALE:g}], got {value!r}")
     arr.setflags(write=False)
     return arr
 
@@ -141,8 +149,7 @@ class StudentT(NoiseModel):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sigma", _as_vector("sigma", self.sigma))
-        if not np.isfinite(self.dof) or self.dof <= 0:
-            raise ValueError(f"dof must be finite and > 0, got {self.dof!r}")
+        check_positive("dof", self.dof, maximum=1e6)
         object.__setattr__(self, "dof", float(self.dof))
 
     def sample(self, rng: np.random.Generator, shape=()) -> np.ndarray:

@@ -15,16 +15,20 @@ import numpy as np
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.validation import check_positive, check_range
 
+#: largest laser range [m] and clutter rate [detections per scan] accepted
+MAX_RANGE = 1e4
+MAX_CLUTTER_RATE = 1e3
+
 
 @dataclass(frozen=True)
 class SensorParams:
     """Laser settings.
 
     Attributes:
-        max_range: detection range [m], > 0.
+        max_range: detection range [m], in (0, 1e4].
         fov_deg: field of view centred on the heading [deg], in (0, 360].
         detection_prob: probability that a landmark inside the footprint is detected, (0, 1].
-        clutter_rate: mean number of spurious detections per scan (Poisson), >= 0.
+        clutter_rate: mean number of spurious detections per scan (Poisson), in [0, 1000].
         min_range: landmarks closer than this are not detected [m], >= 0.
     """
 
@@ -35,10 +39,11 @@ class SensorParams:
     min_range: float = 0.0
 
     def __post_init__(self) -> None:
-        check_positive("max_range", self.max_range)
+        check_positive("max_range", self.max_range, maximum=MAX_RANGE)
         check_range("fov_deg", self.fov_deg, 0.0, 360.0, low_open=True)
         check_range("detection_prob", self.detection_prob, 0.0, 1.0, low_open=True)
-        check_positive("clutter_rate", self.clutter_rate, allow_zero=True)
+        check_positive("clutter_rate", self.clutter_rate, allow_zero=True,
+                       maximum=MAX_CLUTTER_RATE)
         check_range("min_range", self.min_range, 0.0, self.max_range, high_open=True)
 
     @property

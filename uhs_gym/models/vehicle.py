@@ -50,14 +50,14 @@ class VehicleParams:
     def __post_init__(self) -> None:
         if self.model not in ("carlike", "unicycle"):
             raise ValueError(f"model must be one of ['carlike', 'unicycle'], got {self.model!r}")
-        check_positive("wheelbase", self.wheelbase)
+        check_positive("wheelbase", self.wheelbase, maximum=100.0)
         check_range("laser_forward", self.laser_forward, -100.0, 100.0)
         check_range("laser_lateral", self.laser_lateral, -100.0, 100.0)
         check_range("encoder_offset", self.encoder_offset, -100.0, 100.0)
         check_range("max_steer", self.max_steer, 0.0, math.pi / 2, low_open=True, high_open=True)
-        check_positive("max_steer_rate", self.max_steer_rate)
-        check_positive("max_speed", self.max_speed)
-        check_positive("max_accel", self.max_accel)
+        check_positive("max_steer_rate", self.max_steer_rate, maximum=100.0)
+        check_positive("max_speed", self.max_speed, maximum=100.0)
+        check_positive("max_accel", self.max_accel, maximum=100.0)
         # The encoder correction divides by 1 - tan(alpha) H / L; it must stay positive
         # over the whole steering range or the model has a pole.
         worst = math.tan(self.max_steer) * abs(self.encoder_offset) / self.wheelbase

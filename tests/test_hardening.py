@@ -1,6 +1,7 @@
 """Hostile input and long runs: bounded maps under clutter, batched UKF initialisation,
 transactional iSAM2, episode boundaries."""
 
+import importlib.util
 import math
 import pickle
 
@@ -162,7 +163,8 @@ def test_batch_moments_equal_one_transform_per_output():
 
 # ------------------------------------------------------------------ 3. iSAM2
 
-gtsam = pytest.importorskip("gtsam", reason="gtsam is not installed (the 'gtsam' extra)")
+needs_gtsam = pytest.mark.skipif(importlib.util.find_spec("gtsam") is None,
+                                 reason="gtsam is not installed (the 'gtsam' extra)")
 
 
 def _isam2_with_scans(n_scans=4):
@@ -178,6 +180,7 @@ def _isam2_with_scans(n_scans=4):
     return f, lms
 
 
+@needs_gtsam
 def test_isam2_refuses_degenerate_observations_and_stays_usable():
     f, lms = _isam2_with_scans()
     before = f.belief()
@@ -189,6 +192,7 @@ def test_isam2_refuses_degenerate_observations_and_stays_usable():
     assert f.belief().counters["pose_nodes"] == before.counters["pose_nodes"] + 1
 
 
+@needs_gtsam
 def test_isam2_update_is_transactional_when_gtsam_fails():
     f, lms = _isam2_with_scans()
     ref, _ = _isam2_with_scans()
@@ -223,6 +227,7 @@ def test_isam2_update_is_transactional_when_gtsam_fails():
     assert before.counters["pose_nodes"] + 1 == f.belief().counters["pose_nodes"]
 
 
+@needs_gtsam
 def test_isam2_pickles_and_continues_like_the_original():
     f, lms = _isam2_with_scans()
     g = pickle.loads(pickle.dumps(f))
@@ -276,3 +281,105 @@ def test_filters_make_passes_the_field_of_view_to_every_filter_that_takes_it():
         half = getattr(f, "half_fov", None) or f.local.half_fov
         assert half == pytest.approx(math.pi / 2), name
     assert uhs_gym is not None
+
+
+# ------------------------------------------------------------------ 5. limits on settings
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(clutter_rate=1e9), r"clutter_rate must be in \[0, 1000\]"),
+    (dict(max_detections=10**9), r"max_detections must be an integer in \[1, 10000\]"),
+    (dict(sensor_range=1e300), r"sensor_range must be in \(0, 10000\]"),
+    (dict(dt=1e-12), r"dt must be in \[0.0001, 1"),
+    (dict(dt="0.025"), r"dt must be a real number"),
+    (dict(sensor_period=1e4), r"sensor_period must be in \(0, 60\]"),
+    (dict(collision_radius=1e9), r"collision_radius must be in \[0, 100\]"),
+    (dict(max_steps=10**12), r"max_steps must be an integer in \[1, 1000000000\]"),
+    (dict(control_cost=1e300), r"control_cost must be in \[0, 1e\+06\]"),
+    (dict(scenario_seed=-1), r"scenario_seed must be an integer in \[0, inf\]"),
+    (dict(scenario="random", scenario_kwargs={"n_landmarks": 10**9}), r"n_landmarks must be"),
+    (dict(vehicle=uhs_gym.VehicleParams(max_speed=50.0), ), None),
+])
+def test_env_settings_have_documented_ranges(kwargs, message):
+    if message is None:  # a valid setting, kept for contrast
+        gym.make("CarLikeSLAM-v0", **{k: v for k, v in kwargs.items() if v is not None})
+        return
+    with pytest.raises(ValueError, match=message):
+        gym.make("CarLikeSLAM-v0", **kwargs)
+
+
+def test_noise_and_vehicle_ranges():
+    with pytest.raises(ValueError, match=r"sigma must be in \[0, 1000\]"):
+        uhs_gym.Gaussian([1e300, 0.1])
+    with pytest.raises(ValueError, match="sigma must be real numbers"):
+        uhs_gym.Gaussian(["a", "b"])
+    with pytest.raises(ValueError, match=r"max_speed must be in \(0, 100\]"):
+        uhs_gym.VehicleParams(max_speed=1e9)
+
+
+@pytest.mark.parametrize("action", [["a", "b"], [1 + 1j, 0.0], [True, False]])
+def test_non_numeric_or_complex_actions_are_refused(action):
+    env = gym.make("CarLikeSLAM-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be 2 real numbers"):
+        env.unwrapped.step(np.array(action))
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs",
+                                  pytest.param("isam2", marks=needs_gtsam)])
+def test_every_filter_refuses_degenerate_noise_and_bad_types(name):
+    for cov, message in ((1e-300 * np.eye(2), "sensor_noise_cov must be positive definite "
+                                              r"with eigenvalues >= 1e-12"),
+                         (1e300 * np.eye(2), r"sensor_noise_cov eigenvalues must be <= 1e\+06")):
+        with pytest.raises(ValueError, match=message):
+            filters.make(name, sensor_noise_cov=cov)
+    f = filters.make(name)
+    f.reset(np.zeros(3), seed=0)
+    before = f.belief()
+    for call, message in ((lambda: f.predict([1.0, 0.0], "0.1"), "dt must be a real number"),
+                          (lambda: f.predict([1.0, 0.0], 1e9), r"dt must be in \[0, 3600\]"),
+                          (lambda: f.update(np.array([[5.0, 0.1]]), ["a"]),
+                           "ids must be integers"),
+                          (lambda: f.update(np.array([["5", "0.1"]]), [1]), "z must be")):
+        with pytest.raises(ValueError, match=message):
+            call()
+        assert f.belief() == before
+
+
+@pytest.mark.parametrize("name, options, message", [
+    ("fastslam2", dict(n_particles=10**9), r"n_particles must be an integer in \[1, 1000000\]"),
+    ("ekf", dict(gate_accept=1e300), r"gate_accept must be in \(0, 1e\+06\]"),
+    ("ukf", dict(max_range=1e300), r"max_range must be in \(0, 10000\]"),
+    ("uhs", dict(submap_steps=10**12), r"submap_steps must be an integer in"),
+    ("hybrid", dict(fusion_gate="13"), "fusion_gate must be a real number"),
+    ("fastslam1", dict(fov_deg=1e9), r"fov_deg must be in \(0.0, 360.0\]"),
+])
+def test_filter_options_have_ranges(name, options, message):
+    with pytest.raises(ValueError, match=message):
+        filters.make(name, **options)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs",
+                                  pytest.param("isam2", marks=needs_gtsam)])
+def test_envs_with_every_filter_pickle_and_copy_mid_run(name):
+    import copy
+
+    env = make_slam_env("clusters", filter=name, **({} if name in ("ekf", "ukf", "isam2")
+                                                     else {"n_particles": 20}))
+    ctrl = WaypointController.from_env(env)
+    obs, _ = env.reset(seed=2)
+    for _ in range(120):
+        obs, *_ = env.step(ctrl.predict(obs)[0])
+    twins = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    actions = [ctrl.predict(obs)[0] for _ in range(60)]
+    for e in [env, *twins]:
+        for a in actions:
+            *_, info = e.step(a)
+        e.final = info["belief"]
+    for twin in twins:
+        if name == "isam2":
+            # the copy's graph is linearised afresh at the estimates; iSAM2's lazy
+            # relinearisation (threshold 0.01) then drifts apart by micrometres
+            np.testing.assert_allclose(twin.final.pose_mean, env.final.pose_mean, atol=1e-4)
+        else:
+            assert twin.final == env.final

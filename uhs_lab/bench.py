@@ -106,6 +106,29 @@ def bench_filters(sizes: list[int], steps: int, repeats: int) -> list[tuple[str,
     return rows
 
 
+def bench_new_landmarks(k: int = 2000, repeats: int = 3) -> dict[str, float]:
+    """One update that maps ``k`` new landmarks at once: EKF vs UKF-SLAM (target: UKF
+    within 3x of EKF; the UKF transforms each new landmark with its own 11 points)."""
+    rng = np.random.default_rng(0)
+    lms = rng.uniform(-80, 80, (k, 2))
+    z = observe(np.zeros(3), lms)
+    out = {}
+    for name, cls, opts in (("EKF-SLAM", EKFSLAM, {}), ("UKF-SLAM (merwe)", UKFSLAM, {}),
+                            ("UKF-SLAM (cdkf)", UKFSLAM, {"sigma_points": "cdkf"})):
+        best = math.inf
+        for _ in range(repeats):
+            f = cls(**opts)
+            f.reset(np.zeros(3), np.diag([0.01, 0.01, 1e-3]), seed=0)
+            t0 = time.perf_counter()
+            f.update(z, np.arange(k))
+            best = min(best, time.perf_counter() - t0)
+        out[name] = best
+        ratio = best / out["EKF-SLAM"]
+        print(f"filters  {name:<18} one update adding {k} landmarks {best:7.3f} s "
+              f"({ratio:.2f}x EKF, target <= 3)", flush=True)
+    return out
+
+
 def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                     repeats: int) -> None:
     """FastSLAM rows: time per step with 5 known observations, and the per-particle
@@ -318,6 +341,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
         bench_soak(args.filters, args.steps)
     elif args.what == "filters":
         bench_filters(args.sizes, args.steps, args.repeats)
+        bench_new_landmarks(2000, args.repeats)
         bench_particles(args.particles, 200, max(args.steps // 2, 20), args.repeats)
         bench_hybrid([200, 800], max(args.steps, 160), args.repeats)
     return 0

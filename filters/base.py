@@ -103,8 +103,10 @@ class SLAMFilter(ABC):
 
     Args:
         vehicle: the car model the filter assumes.
-        motion_noise_cov: ``Q_u`` (2, 2) on ``(v_e [m/s], alpha [rad])`` the filter assumes.
-        sensor_noise_cov: ``R`` (2, 2) on ``(range [m], bearing [rad])``, positive definite.
+        motion_noise_cov: ``Q_u`` (2, 2) on ``(v_e [m/s], alpha [rad])`` the filter
+            assumes: symmetric, eigenvalues in [0, 1e6].
+        sensor_noise_cov: ``R`` (2, 2) on ``(range [m], bearing [rad])``: symmetric,
+            eigenvalues in [1e-12, 1e6] (every 2x2 inverse and log-determinant finite).
         association: ``"known"`` (ids given to ``update``) or an unknown-association rule
             the filter supports.
     """

@@ -67,14 +67,15 @@ def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
 class FastSLAM(SLAMFilter):
     """Base of :class:`FastSLAM1` and :class:`FastSLAM2` (same options).
 
-    Options:
-        n_particles: N >= 1.
+    Options (ranges are checked; a value outside raises a ``ValueError``):
+        n_particles: N in [1, 1e6].
         association: ``"known"`` or ``"ml"``.
         resampling: ``"systematic"`` (default), ``"stratified"`` or ``"multinomial"``.
         resample_threshold: resample when ESS < this fraction of N (default 0.75).
         store: ``"dense"`` or ``"tree"`` (shared persistent landmark tree, §3.7).
         new_landmark_nis: ``p0`` as the likelihood of an innovation at this squared
-            Mahalanobis distance under ``S = 2 R`` (default 9.21, chi-square 99 %, 2 dof).
+            Mahalanobis distance under ``S = 2 R`` (default 9.21, chi-square 99 %, 2 dof;
+            in (0, 1e6]).
         ml_sample: draw associations in proportion to likelihood.
         existence: use log-odds existence with negative evidence (default: on for
             ``"ml"``, off for ``"known"``).

@@ -42,16 +42,19 @@ def unique_slots(slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class GaussianSLAM(SLAMFilter):
     """Base of :class:`~filters.EKFSLAM` and :class:`~filters.UKFSLAM`.
 
-    Options (keyword arguments):
+    Options (keyword arguments; ranges are checked, a value outside raises a
+    ``ValueError``):
         association: ``"known"``, ``"nn"`` (gated nearest neighbour) or ``"jcbb"``.
         gate_accept: NIS below which an observation may be associated (chi-square, 2 dof;
-            default 4.0 as in the classic simulator).
+            default 4.0 as in the classic simulator; in (0, 1e6], ``gate_new`` in
+            [gate_accept, 1e6]).
         gate_new: NIS above which (to every landmark) an observation starts a new landmark
             (default 25.0); observations between the gates are rejected as ambiguous.
-        jcbb_confidence, jcbb_max_nodes: JCBB's joint chi-square confidence and its search
-            budget per group of ambiguous observations.
-        max_range: landmarks predicted beyond this range [m] are not association
-            candidates (default: no limit); with ``fov_deg`` [deg] (default 360) it is
+        jcbb_confidence, jcbb_max_nodes: JCBB's joint chi-square confidence in (0, 1) and
+            its search budget per group of ambiguous observations (1 to 1e7 nodes).
+        max_range: landmarks predicted beyond this range [m] (in (0, 1e4]) are not
+            association candidates (default: no limit); with ``fov_deg`` [deg] (in
+            (0, 360], default 360) it is
             the footprint inside which an unseen landmark counts as negative evidence.
         track_management: new landmarks start tentative and are confirmed after
             ``confirm_hits`` associations within ``confirm_window`` scans, else deleted;

@@ -52,14 +52,16 @@ class HybridSLAM(SLAMFilter):
     Options:
         n_particles: particles of the local FastSLAM.
         local: ``"fastslam1"`` (default here) or ``"fastslam2"``.
-        submap_steps: end a submap after this many control steps (default 80 = 2 s).
-        submap_distance: ... or after this many metres driven (default: off).
+        submap_steps: end a submap after this many control steps (default 80 = 2 s;
+            1 to 1e7).
+        submap_distance: ... or after this many metres driven (default: off; (0, 1e6]).
         min_ess: ... or when the local ESS at a scan falls below this fraction of N
             (default 0.1: particle diversity degraded).
         max_spread: ... or when the particles' position spread (1 sigma) exceeds this
             [m] (default: off).
         fusion_gate: chi-square gate of each identity constraint (2 dof, default 13.82,
-            99.9 %); pairs that fail are not fused and counted as ``fusion_rejected``.
+            99.9 %; in (0, 1e6]); pairs that fail are not fused and counted as
+            ``fusion_rejected``.
         loop_closure_time: a landmark fused after not being seen for more than this
             many seconds counts as a loop-closure event (default 30 s).
         association: ``"known"`` (local FastSLAM and fusion by id) or ``"nn"`` (local

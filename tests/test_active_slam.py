@@ -77,7 +77,7 @@ def test_information_term_telescopes_and_pays_for_reobservation():
         total_info += t["info"]
         assert r == pytest.approx(sum(t.values()))
         if wrapper.slam.filter.counters["updates"] and info["belief"].n_landmarks == before \
-                and t["discovery"] == 0 and info["detected_ids"].size:
+                and t["discovery"] == 0 and info["n_detected"]:
             reobserved_gains.append(t["info"])
         if term or trunc:
             break

@@ -150,7 +150,9 @@ def test_scan_period_ranges_bearings_and_ids():
     n = int(obs["mask"].sum())
     assert n > 0 and np.all(obs["mask"][:n] == 1) and np.all(obs["mask"][n:] == 0)
     ids = obs["ids"][:n].astype(int)
-    np.testing.assert_array_equal(ids, info["detected_ids"])
+    assert info["scan"] and info["n_detected"] == n
+    np.testing.assert_array_equal(ids, info["detected_ids"][:n])
+    assert np.all(info["detected_ids"][n:] == -2)  # empty slots, not clutter (-1)
     pose, lms = info["true_pose"], info["true_landmarks"][ids]
     d = lms - pose[:2]
     np.testing.assert_allclose(obs["ranges"][:n], np.hypot(*d.T), rtol=1e-6)

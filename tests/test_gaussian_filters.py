@@ -254,8 +254,9 @@ def _wrong_associations(association, steps=800):
         obs, *_, info = w.step(ctrl.predict(obs)[0])
         if f.counters["updates"] == before:
             continue
-        for tid, label in zip(info["detected_ids"].tolist(), f.last_association.tolist(),
-                              strict=True):
+        n = info["n_detected"]
+        for tid, label in zip(info["detected_ids"][:n].tolist(),
+                              f.last_association.tolist(), strict=True):
             if label < 0:
                 continue
             if label not in creator:

@@ -80,8 +80,8 @@ def _json_default(obj):
 
 
 def had_scan(info: dict) -> bool:
-    """Whether this step had a scan (``detected_ids`` is empty otherwise)."""
-    return len(info.get("detected_ids", ())) > 0
+    """Whether this step's scan detected anything (an innovation to score)."""
+    return info.get("n_detected", 0) > 0
 
 
 def _attach(env: gym.Env, filter: SLAMFilter | None) -> tuple[gym.Env, SLAMBelief]:

@@ -24,6 +24,8 @@ ACTION_MODES = ("speed", "accel")
 MIN_DT, MAX_DT = 1e-4, 1.0
 MAX_SENSOR_PERIOD = 60.0
 MAX_DETECTIONS = 10_000
+#: ``info["detected_ids"]`` entry of an empty detection slot (clutter is -1)
+NO_DETECTION = -2
 
 class CarLikeSLAMEnv(gym.Env):
     """A car-like (Ackermann) robot driving among point landmarks, sensing them with a
@@ -55,9 +57,12 @@ class CarLikeSLAMEnv(gym.Env):
     ``max_episode_steps`` works as usual.
 
     **Info** (ground truth, for metrics only — never part of the observation):
-    ``true_pose`` (3,), ``true_landmarks`` (L, 2) (read-only), ``detected_ids`` (true
-    ids of this step's detections, -1 for clutter), ``new_landmarks``, ``n_seen``,
-    ``time`` [s] and ``event`` (``None``, ``"left_arena"`` or ``"collision"``).
+    ``true_pose`` (3,), ``true_landmarks`` (L, 2) (read-only), ``scan`` (whether the
+    laser fired), ``n_detected`` and ``detected_ids`` (K_max,) (the true ids of this
+    step's detections in the observation's slots, -1 for clutter, padded with
+    :data:`NO_DETECTION` = -2 — every info value keeps its shape from step to step, as
+    ``gym.make_vec`` needs), ``new_landmarks``, ``n_seen``, ``time`` [s] and ``event``
+    (``None``, ``"left_arena"`` or ``"collision"``).
 
     Args (each checked up front; a value outside its range raises a ``ValueError``
     naming the parameter and the range):
@@ -271,7 +276,7 @@ class CarLikeSLAMEnv(gym.Env):
         self._last_detections = np.empty((0, 2))
         self._layers.clear()
         obs = self._observation((0.0, 0.0), None)
-        info = self._info(np.empty(0, dtype=np.int64), 0, None)
+        info = self._info(None, 0, None)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -335,7 +340,7 @@ class CarLikeSLAMEnv(gym.Env):
         if self.render_mode is not None:
             self._path.append((x, y))
         obs = self._observation(odo, scan)
-        info = self._info(scan.ids if scan is not None else np.empty(0, dtype=np.int64), new,
+        info = self._info(scan.ids if scan is not None else None, new,
                           event)
         if self.render_mode == "human":
             self.render()
@@ -369,12 +374,18 @@ class CarLikeSLAMEnv(gym.Env):
                     ids[:n] = scan.ids
         return obs
 
-    def _info(self, ids: np.ndarray, new: int, event: str | None) -> dict[str, Any]:
+    def _info(self, ids: np.ndarray | None, new: int, event: str | None) -> dict[str, Any]:
         w = self.world
+        detected = np.full(self.max_detections, NO_DETECTION, dtype=np.int64)
+        n = 0 if ids is None else len(ids)
+        if n:
+            detected[:n] = ids
         return {
             "true_pose": np.array([w.x, w.y, w.phi]),
             "true_landmarks": w.landmarks.copy(),  # a copy: callers may keep infos
-            "detected_ids": ids,
+            "scan": ids is not None,
+            "n_detected": n,
+            "detected_ids": detected,
             "new_landmarks": new,
             "n_seen": self._n_seen,
             "time": self._steps * self.dt,

@@ -126,7 +126,7 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._updates = filt.counters["updates"]
             now = info["time"]
             closed = 0
-            for lid in np.unique(filt.last_association).tolist():
+            for lid in np.unique(self.slam.decision_associations).tolist():
                 if lid < 0:
                     continue
                 last = self._last_obs.get(lid)
@@ -136,7 +136,8 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 self._last_obs[lid] = now
             terms["loop"] = self.w["loop"] * closed
         a = np.asarray(action, dtype=float)
-        terms["control"] = -self.w["control"] * float(a @ a)
+        # the action was held for the decision's control steps
+        terms["control"] = -self.w["control"] * float(a @ a) * info.get("held_steps", 1)
         if info.get("event") == "left_arena":
             terms["exit"] = -self.w["exit"]
         elif info.get("event") == "collision":

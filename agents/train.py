@@ -21,6 +21,7 @@ from pathlib import Path
 import gymnasium as gym
 
 from agents.tasks import register_tasks
+from agents.threads import pin_threads
 
 ALGOS = ("ppo", "sac")
 
@@ -47,6 +48,7 @@ def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = Non
         from stable_baselines3.common.monitor import Monitor
 
         register_tasks()  # a spawned worker imports this module afresh
+        pin_threads(1)  # the env and its filter: small matrices, one BLAS thread
         env = gym.make(task, filter=filter, **kwargs)
         env.reset(seed=seed)
         return Monitor(env)
@@ -66,9 +68,11 @@ def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | 
 def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0", timesteps: int = 100_000,
           filter: str = "ekf", n_envs: int = 1, seed: int = 0, out: str | Path = "runs/train",
           env_kwargs: dict | None = None, eval_freq: int = 10_000, eval_episodes: int = 5,
-          algo_kwargs: dict | None = None, verbose: int = 0):
-    """Train and save; returns the SB3 model."""
+          algo_kwargs: dict | None = None, verbose: int = 0, threads: int | None = 1):
+    """Train and save; returns the SB3 model. ``threads``: torch and BLAS threads of the
+    learner (``None``: the libraries' defaults); env workers always run one."""
     sb3 = _sb3()
+    pin_threads(threads)
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     if timesteps < 1 or n_envs < 1:
@@ -97,7 +101,8 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0", timesteps: in
     model.save(out / "model.zip")
     config = dict(algo=algo, task=task, timesteps=timesteps, filter=filter, n_envs=n_envs,
                   seed=seed, env_kwargs=env_kwargs or {}, algo_kwargs=kwargs,
-                  wall_seconds=wall, command=" ".join(sys.argv), python=platform.python_version(),
+                  threads=threads, wall_seconds=wall, command=" ".join(sys.argv),
+                  python=platform.python_version(),
                   sb3=sb3.__version__)
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     venv.close()
@@ -125,13 +130,16 @@ def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParse
     p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
     p.add_argument("--out", default="runs/train", help="output folder")
     p.add_argument("--env-kwargs", default="{}", help="JSON dict of task keyword arguments")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch/BLAS threads of the learner (0: the libraries' defaults)")
     return p
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m agents.train") -> int:
     args = build_parser(prog).parse_args(argv)
     train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed, args.out,
-          json.loads(args.env_kwargs), args.eval_freq, verbose=1)
+          json.loads(args.env_kwargs), args.eval_freq, verbose=1,
+          threads=args.threads or None)
     print(f"saved {Path(args.out) / 'model.zip'}")
     return 0
 

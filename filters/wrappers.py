@@ -65,6 +65,13 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         info_joint_cov: keep the full joint covariance in ``info["belief"]``; ``False``
             drops it (``joint_cov=None``), which keeps the per-step info small for
             subprocess vector envs that pickle it every step.
+        decision_period: control steps per ``step`` call (highway-env's
+            ``simulation_frequency / policy_frequency``): the action is held, the filter
+            predicts every control step and updates on every scan, the env's rewards are
+            summed, and the belief is encoded once. ``info["held_steps"]`` says how many
+            control steps the decision took; :attr:`decision_associations` holds the
+            landmark ids associated during it. ``env.unwrapped.steps_per_scan`` gives one
+            decision per laser scan.
 
     Example:
         >>> import gymnasium as gym, uhs_gym
@@ -84,14 +91,16 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, filter: str | SLAMFilter = "ekf",
                  filter_options: dict | None = None, k_nearest: int = 8,
                  expose: tuple[str, ...] | None = None, flatten: bool = False,
-                 cov_bound: float = 1e4, info_joint_cov: bool = True) -> None:
+                 cov_bound: float = 1e4, info_joint_cov: bool = True,
+                 decision_period: int = 1) -> None:
         # a copy: the spec must not follow later changes of the caller's dict
         recorded = dict(filter_options) if isinstance(filter_options, dict) else filter_options
         gym.utils.RecordConstructorArgs.__init__(self, filter=filter,
                                                  filter_options=recorded,
                                                  k_nearest=k_nearest, expose=expose,
                                                  flatten=flatten, cov_bound=cov_bound,
-                                                 info_joint_cov=info_joint_cov)
+                                                 info_joint_cov=info_joint_cov,
+                                                 decision_period=decision_period)
         gym.ObservationWrapper.__init__(self, env)
         if isinstance(filter, str):
             if filter_options is not None and not isinstance(filter_options, dict):
@@ -104,6 +113,8 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             raise ValueError("filter_options applies to a filter given by name; got a "
                              f"{type(filter).__name__} instance and {filter_options!r}")
         check_int("k_nearest", k_nearest, minimum=1, maximum=1000)
+        self.decision_period = check_int("decision_period", decision_period, minimum=1,
+                                         maximum=10_000)
         expose = BELIEF_KEYS if expose is None else tuple(expose)
         unknown = [k for k in expose if k not in BELIEF_KEYS]
         if unknown or not expose:
@@ -164,13 +175,26 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._path = []
         self._fusion_index = 0
         self._feed(obs)
+        self.decision_associations = np.empty(0, dtype=np.int64)
         return self._finish(obs, info)
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self._feed(obs)
+        """One decision: ``action`` held for ``decision_period`` control steps (fewer if
+        the episode ends), the filter fed at every one, the rewards summed and the
+        belief encoded once. ``info`` is the last control step's, with ``held_steps``."""
+        total, assoc, held = 0.0, [], 0
+        terminated = truncated = False
+        while held < self.decision_period and not (terminated or truncated):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            held += 1
+            if self._feed(obs):
+                assoc.append(self.filter.last_association)
+            total += float(reward)
+        self.decision_associations = (np.concatenate(assoc) if assoc
+                                      else np.empty(0, dtype=np.int64))
         out, info = self._finish(obs, info)
-        return out, reward, terminated, truncated, info
+        info["held_steps"] = held
+        return out, total, terminated, truncated, info
 
     def observation(self, observation):
         """Gymnasium's hook: the belief observation of the current filter state."""
@@ -178,7 +202,8 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     # ------------------------------------------------------------------ internals
 
-    def _feed(self, obs) -> None:
+    def _feed(self, obs) -> bool:
+        """Predict with the step's odometry and update on a scan; whether it updated."""
         odo = obs["odometry"]
         if self._path:  # reset's observation carries no motion
             self.filter.predict(odo.astype(np.float64), self.env.unwrapped.dt)
@@ -187,6 +212,8 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             z = np.stack([obs["ranges"][m], obs["bearings"][m]], axis=1).astype(np.float64)
             ids = obs["ids"][m].astype(np.int64) if self._use_ids else None
             self.filter.update(z, ids)
+            return True
+        return False
 
     def _finish(self, obs, info):
         belief = self.filter.belief(joint=self.info_joint_cov)

@@ -58,3 +58,60 @@ def test_sb3_vec_envs_still_work():
         for _ in range(150):
             venv.step(np.stack([venv.action_space.sample() for _ in range(n)]))
         venv.close()
+
+
+# ------------------------------------------------------------------ decision rate
+
+
+def test_decision_period_holds_the_action_and_equals_the_control_rate_run():
+    def make(period):
+        return SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop"), "ekf",
+                          decision_period=period)
+
+    fast, slow = make(1), make(8)
+    fast.reset(seed=3)
+    slow.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        total = 0.0
+        for _ in range(8):
+            obs_f, r, *_ , info_f = fast.step(a)
+            total += r
+        obs_s, r_s, *_, info_s = slow.step(a)
+        assert info_s["held_steps"] == 8 and r_s == pytest.approx(total)
+        assert info_s["belief"] == info_f["belief"]  # the filter saw every control step
+        for k in obs_s:
+            np.testing.assert_array_equal(obs_s[k], obs_f[k])
+    with pytest.raises(ValueError, match="decision_period"):
+        make(0)
+
+
+def test_task_decision_period_sums_control_cost_and_keeps_loop_closures():
+    env = gym.make("CarLikeSLAM-Explore-v0", decision_period=8, max_steps=400)
+    env.reset(seed=0)
+    a = np.array([-0.2, 0.3], np.float32)
+    *_, info = env.step(a)
+    w = env.unwrapped  # noqa: F841 - the raw env is behind the wrappers
+    assert info["held_steps"] == 8
+    assert info["reward_terms"]["control"] == pytest.approx(-0.01 * float(a @ a) * 8)
+    steps = 1
+    while True:
+        *_, term, trunc, info = env.step(a)
+        steps += 1
+        if term or trunc:
+            break
+    assert steps <= 400 // 8 + 1 and info["time"] <= 400 * 0.025 + 1e-9
+
+
+def test_pin_threads_sets_torch_and_blas_to_one():
+    torch = pytest.importorskip("torch", reason="torch is not installed (the 'rl' extra)")
+    from threadpoolctl import threadpool_info
+
+    from agents.threads import pin_threads
+
+    pin_threads(1)
+    assert torch.get_num_threads() == 1
+    assert all(p["num_threads"] == 1 for p in threadpool_info())
+    with pytest.raises(ValueError, match="threads"):
+        pin_threads(0)

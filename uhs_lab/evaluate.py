@@ -17,6 +17,7 @@ import numpy as np
 
 import agents  # noqa: F401  (registers the active-SLAM tasks)
 from agents.baselines import make_baselines
+from agents.threads import pin_threads
 from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.episode import run_episode
 
@@ -78,6 +79,7 @@ def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentP
 
 def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab evaluate") -> int:
     args = build_parser(prog).parse_args(argv)
+    pin_threads(1)
     env = gym.make(args.task, filter=args.filter)
     results = {}
     if args.model:

@@ -155,7 +155,10 @@ class SLAMFilter(ABC):
     def predict(self, u, dt: float) -> None:
         """Propagate with the measured control ``u = (v_e, alpha)`` over ``dt`` seconds."""
         self._require_reset()
-        u = as_float_array("u", u, (2,))
+        # the per-step hot path: a float64 (2,) array is checked, not converted
+        if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (2,)
+                and math.isfinite(u[0]) and math.isfinite(u[1])):
+            u = as_float_array("u", u, (2,))
         if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, (int, float, np.integer,
                                                                     np.floating)):
             raise ValueError(f"dt must be a real number of seconds, got {dt!r}")

@@ -11,7 +11,7 @@ from uhs_gym.models.sensor import (
     inverse_observe_jacobians,
     observe_with_jacobians,
 )
-from uhs_gym.models.vehicle import motion, motion_jacobians
+from uhs_gym.models.vehicle import motion_with_jacobians_scalar
 
 
 def _stack_h(hv: np.ndarray, hm: np.ndarray, inv: np.ndarray, n_unique: int) -> np.ndarray:
@@ -47,8 +47,9 @@ class EKFSLAM(GaussianSLAM):
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
         n = self.n
-        xv = self._x[:3].copy()
-        fx, fu = motion_jacobians(xv, u, dt, self.vehicle)
+        x = self._x
+        new, fx, fu = motion_with_jacobians_scalar(x[0], x[1], x[2], u[0], u[1], dt,
+                                                   self.vehicle)
         P = self._P
         pvv = fx @ P[:3, :3] @ fx.T + fu @ self.motion_noise_cov @ fu.T
         if n > 3:
@@ -56,7 +57,7 @@ class EKFSLAM(GaussianSLAM):
             P[:3, 3:n] = pvm
             P[3:n, :3] = pvm.T
         P[:3, :3] = 0.5 * (pvv + pvv.T)
-        self._x[:3] = motion(xv, u, dt, self.vehicle)
+        x[0], x[1], x[2] = new
 
     def _correct(self, z: np.ndarray, slots: np.ndarray) -> None:
         uniq, inv = unique_slots(slots)

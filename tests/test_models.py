@@ -202,3 +202,18 @@ def test_unicycle_model_and_jacobians(x, y, phi, v, w, dt):
     np.testing.assert_allclose(fu, num_jac(lambda q: motion(pose, q, dt, veh), u,
                                            angle_rows=(2,)), atol=1e-6)
     np.testing.assert_allclose(motion_scalar(x, y, phi, v, w, dt, veh), out, atol=1e-9)
+
+
+def test_scalar_motion_with_jacobians_equals_the_vectorised_model():
+    from uhs_gym.models.vehicle import motion_with_jacobians_scalar
+
+    rng = np.random.default_rng(5)
+    for veh in (VehicleParams(), VehicleParams.acfr(), VehicleParams.unicycle()):
+        for _ in range(50):
+            pose = rng.normal(0, 3, 3)
+            u = np.array([rng.uniform(0, 5), rng.uniform(-0.5, 0.5)])
+            new, fx, fu = motion_with_jacobians_scalar(*pose, *u, 0.025, veh)
+            fx2, fu2 = motion_jacobians(pose, u, 0.025, veh)
+            np.testing.assert_allclose(new, motion(pose, u, 0.025, veh), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(fx, fx2, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(fu, fu2, rtol=0, atol=1e-14)

@@ -178,24 +178,42 @@ def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
           f"(position RMSE {rec.summary['position_rmse']:.3f} m)", flush=True)
 
 
+def _decisions_per_second(env, actions: np.ndarray, repeats: int) -> tuple[float, float]:
+    """Best of ``repeats``: ``(decisions/s, control steps/s)`` over ``actions``."""
+    best = (0.0, 0.0)
+    for rep in range(repeats):
+        env.reset(seed=rep)
+        held = 0
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, info = env.step(a)
+            held += info.get("held_steps", 1)
+            if term or trunc:
+                env.reset()
+        wall = time.perf_counter() - t0
+        if len(actions) / wall > best[0]:
+            best = (len(actions) / wall, held / wall)
+    return best
+
+
 def bench_rl(steps: int, repeats: int) -> None:
-    """Full-stack steps/s (env + EKF belief + reward) on Explore-v0 (random field, 100
-    landmarks): single process, and SB3's SubprocVecEnv with 2 workers."""
-    env = gym.make("CarLikeSLAM-Explore-v0", filter="ekf", max_steps=10**7)
+    """Full stack (env + EKF belief + reward) on Explore-v0 (random field, 100 landmarks):
+    decisions/s and simulated seconds per wall second at the control rate and at one
+    decision per scan; SB3's SubprocVecEnv with 2 workers; raw CarLikeSLAM-v0 against
+    Pendulum-v1 in the same process."""
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps, 2)).astype(np.float32)
     actions[:, 0] = -0.2  # keep inside the arena: slow, random steering
-    best = 0.0
-    for rep in range(repeats):
-        env.reset(seed=rep)
-        t0 = time.perf_counter()
-        for k in range(steps):
-            _, _, term, trunc, _ = env.step(actions[k])
-            if term or trunc:
-                env.reset()
-        best = max(best, steps / (time.perf_counter() - t0))
-    print(f"rl  Explore-v0 + EKF belief + reward, 1 process      {best:>9,.0f} steps/s",
-          flush=True)
+    for period in (1, 8):
+        env = gym.make("CarLikeSLAM-Explore-v0", filter="ekf", max_steps=10**7,
+                       decision_period=period)
+        dps, cps = _decisions_per_second(env, actions[: max(steps // period, 1)], repeats)
+        sim = cps * env.unwrapped.dt
+        target = "  (target at one per scan: >= 1000 decisions/s, >= 200 sim s/s)" \
+            if period == 8 else ""
+        print(f"rl  Explore-v0 + EKF belief + reward, decision every {period} step(s): "
+              f"{dps:>7,.0f} decisions/s, {sim:6.0f} simulated s per wall s{target}",
+              flush=True)
     venv = make_vec("CarLikeSLAM-Explore-v0", "ekf", 2, seed=0,
                     env_kwargs={"max_steps": 10**7})
     venv.reset()
@@ -207,6 +225,12 @@ def bench_rl(steps: int, repeats: int) -> None:
     venv.close()
     print(f"rl  Explore-v0 + EKF belief + reward, 2 subprocesses {rate:>9,.0f} steps/s "
           "(total over both workers)", flush=True)
+    raw = _decisions_per_second(gym.make("CarLikeSLAM-v0", scenario="random"), actions,
+                                repeats)[0]
+    pend = gym.make("Pendulum-v1")
+    pend_rate = _decisions_per_second(pend, actions[:, :1] * 2.0, repeats)[0]
+    print(f"rl  raw CarLikeSLAM-v0 {raw:>9,.0f} steps/s, Pendulum-v1 {pend_rate:>9,.0f} "
+          f"steps/s: ratio {raw / pend_rate:.2f} (target >= 0.7)", flush=True)
 
 
 def _rss_mb() -> float:

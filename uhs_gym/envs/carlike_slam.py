@@ -348,9 +348,10 @@ class CarLikeSLAMEnv(gym.Env):
 
     def _observation(self, odo, scan) -> dict[str, np.ndarray]:
         k = self.max_detections
-        ranges = np.zeros(k, np.float32)
-        bearings = np.zeros(k, np.float32)
-        mask = np.zeros(k, np.float32)
+        # one allocation for the per-slot arrays (rows of a fresh buffer, so an
+        # observation a caller keeps is never overwritten)
+        buf = np.zeros((4 if self.expose_ids else 3, k), np.float32)
+        ranges, bearings, mask = buf[0], buf[1], buf[2]
         ob = self._odo_bound
         odo = (min(max(odo[0], -ob), ob), min(max(odo[1], -math.pi), math.pi))
         obs = {
@@ -361,7 +362,8 @@ class CarLikeSLAMEnv(gym.Env):
             "mask": mask,
         }
         if self.expose_ids:
-            ids = np.full(k, -1.0, np.float32)
+            ids = buf[3]
+            ids.fill(-1.0)
             obs["ids"] = ids
         if scan is not None:
             n = scan.z.shape[0]
@@ -376,13 +378,14 @@ class CarLikeSLAMEnv(gym.Env):
 
     def _info(self, ids: np.ndarray | None, new: int, event: str | None) -> dict[str, Any]:
         w = self.world
-        detected = np.full(self.max_detections, NO_DETECTION, dtype=np.int64)
         n = 0 if ids is None else len(ids)
+        # fresh arrays every step: callers keep infos (Gymnasium's checker insists)
+        detected = np.full(self.max_detections, NO_DETECTION, dtype=np.int64)
         if n:
             detected[:n] = ids
         return {
             "true_pose": np.array([w.x, w.y, w.phi]),
-            "true_landmarks": w.landmarks.copy(),  # a copy: callers may keep infos
+            "true_landmarks": w.landmarks.copy(),
             "scan": ids is not None,
             "n_detected": n,
             "detected_ids": detected,

@@ -166,6 +166,37 @@ def motion_scalar(
     )
 
 
+def motion_with_jacobians_scalar(
+    x: float, y: float, phi: float, v_e: float, alpha: float, dt: float,
+    vehicle: VehicleParams
+) -> tuple[tuple[float, float, float], np.ndarray, np.ndarray]:
+    """:func:`motion` and :func:`motion_jacobians` for one car-like pose with plain
+    ``math`` (a filter's per-step prediction): ``((x', y', phi'), F_x (3, 3), F_u (3, 2))``."""
+    if vehicle.model != "carlike":
+        pose, u = np.array([x, y, phi]), np.array([v_e, alpha])
+        fx, fu = motion_jacobians(pose, u, dt, vehicle)
+        return tuple(motion(pose, u, dt, vehicle).tolist()), fx, fu
+    L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
+    h_over_l = vehicle.encoder_offset / L
+    tan_a = math.tan(alpha)
+    sec2 = 1.0 + tan_a * tan_a
+    d = 1.0 - tan_a * h_over_l
+    v = v_e / d
+    w = v * tan_a / L
+    c, s = math.cos(phi), math.sin(phi)
+    ps, pc = a * s + b * c, a * c - b * s  # the laser offset rotated
+    new = (x + dt * (v * c - w * ps), y + dt * (v * s + w * pc), wrap_angle(phi + dt * w))
+    fx = np.array([[1.0, 0.0, dt * (-v * s - w * pc)],
+                   [0.0, 1.0, dt * (v * c - w * ps)],
+                   [0.0, 0.0, 1.0]])
+    dv = (1.0 / d, v_e * sec2 * h_over_l / (d * d))
+    dw = (tan_a / (L * d), v_e * sec2 / (L * d * d))
+    fu = np.array([[dt * (dv[j] * c - dw[j] * ps) for j in (0, 1)],
+                   [dt * (dv[j] * s + dw[j] * pc) for j in (0, 1)],
+                   [dt * dw[0], dt * dw[1]]])
+    return new, fx, fu
+
+
 def _unicycle(pose: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     phi = pose[..., 2]
     out = np.empty(np.broadcast_shapes(pose.shape, u.shape[:-1] + (3,)))

@@ -1,29 +1,44 @@
-"""Train an active-SLAM policy with Stable-Baselines3.
+"""Train an active-SLAM policy with Stable-Baselines3, the way RL Baselines3 Zoo does.
 
-    python -m agents.train --algo ppo --task CarLikeSLAM-Explore-v0 --timesteps 200000 \\
-        --filter ekf --n-envs 2 --out runs/ppo_explore
+    python -m agents.train --algo ppo --task CarLikeSLAM-Explore-v0 --out runs/ppo_explore
+    python -m agents.train --algo ppo --task CarLikeSLAM-Explore-v0 --out runs/ppo2 \\
+        --hyperparams learning_rate=1e-4 n_steps=2048 --timesteps 500000
+    python -m agents.train --resume runs/ppo_explore/model.zip --timesteps 100000 --out runs/more
 
-Writes ``OUT/model.zip``, ``OUT/config.json`` (the command, seeds, versions),
-``OUT/checkpoints/``, ``OUT/eval/`` (evaluation callback logs) and TensorBoard logs in
-``OUT/tb/`` when ``tensorboard`` is installed.
+Hyperparameters come from ``agents/hyperparams.yml`` (per algorithm and task), then
+``--hyperparams key=value`` overrides. Writes ``OUT/model.zip``, ``OUT/vecnormalize.pkl``
+(with ``normalize``), ``OUT/config.json`` (everything needed to rerun: the command as
+written, the resolved hyperparameters, seeds, versions and the git commit),
+``OUT/checkpoints/``, ``OUT/eval/`` (evaluation callback) and TensorBoard logs in
+``OUT/tb/`` with the SLAM metrics of every finished episode under ``slam/``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
+import importlib.resources
 import importlib.util
 import json
+import math
 import platform
+import shlex
+import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
-from agents.tasks import register_tasks
+from agents.tasks import TASKS, register_tasks
 from agents.threads import pin_threads
+from uhs_gym.metrics import pose_nees, position_error
 
 ALGOS = ("ppo", "sac")
+#: hyperparameter entries that are not arguments of the SB3 algorithm
+SPECIAL = ("n_timesteps", "n_envs", "normalize", "env_kwargs")
 
 
 def _sb3():
@@ -38,6 +53,39 @@ def _sb3():
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter,
                     argparse.RawDescriptionHelpFormatter):
     """``--help`` with the module docstring as written and every default shown."""
+
+
+# ---------------------------------------------------------------------- hyperparameters
+
+
+def default_hyperparams(algo: str, task: str) -> dict[str, Any]:
+    """The shipped hyperparameters of ``algo`` on ``task`` (``agents/hyperparams.yml``)."""
+    import yaml
+
+    text = importlib.resources.files("agents").joinpath("hyperparams.yml").read_text()
+    table = yaml.safe_load(text)
+    if algo not in table:
+        raise ValueError(f"algo must be one of {sorted(table)}, got {algo!r}")
+    return dict(table[algo].get(task, {}))
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``["lr=1e-4", "policy_kwargs={net_arch: [64, 64]}"]`` -> a dict (values as YAML)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--hyperparams entries must be key=value, got {item!r}")
+        try:
+            out[key] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"--hyperparams {key}: cannot read {value!r} ({exc})") from None
+    return out
+
+
+# ---------------------------------------------------------------------- environments
 
 
 def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = None):
@@ -65,81 +113,264 @@ def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | 
     return DummyVecEnv(fns)
 
 
-def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0", timesteps: int = 100_000,
-          filter: str = "ekf", n_envs: int = 1, seed: int = 0, out: str | Path = "runs/train",
-          env_kwargs: dict | None = None, eval_freq: int = 10_000, eval_episodes: int = 5,
-          algo_kwargs: dict | None = None, verbose: int = 0, threads: int | None = 1):
-    """Train and save; returns the SB3 model. ``threads``: torch and BLAS threads of the
-    learner (``None``: the libraries' defaults); env workers always run one."""
+def _slam_callback():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SLAMMetrics(BaseCallback):
+        """Logs every finished episode's SLAM figures under ``slam/``: mapped landmarks,
+        final position error [m] and pose NEES, path length [m] and each reward term."""
+
+        def _on_training_start(self) -> None:
+            n = self.training_env.num_envs
+            self._terms = [dict() for _ in range(n)]
+            self._path = np.zeros(n)
+            self._prev = [None] * n
+
+        def _on_step(self) -> bool:
+            for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"],
+                                                 strict=True)):
+                for k, v in info.get("reward_terms", {}).items():
+                    self._terms[i][k] = self._terms[i].get(k, 0.0) + float(v)
+                xy = np.asarray(info["true_pose"][:2])
+                if self._prev[i] is not None:
+                    self._path[i] += float(np.hypot(*(xy - self._prev[i])))
+                self._prev[i] = xy
+                if done:
+                    b = info["belief"]
+                    rec = self.logger.record_mean
+                    rec("slam/mapped", b.n_landmarks)
+                    rec("slam/final_position_error",
+                        float(position_error(b.pose_mean, info["true_pose"])))
+                    nees = pose_nees(b.pose_mean, b.pose_cov, info["true_pose"])
+                    if math.isfinite(nees):
+                        rec("slam/final_nees", nees)
+                    rec("slam/path_length", self._path[i])
+                    for k, v in self._terms[i].items():
+                        rec(f"slam/term_{k}", v)
+                    self._terms[i], self._path[i], self._prev[i] = {}, 0.0, None
+            return True
+
+    return SLAMMetrics()
+
+
+# ---------------------------------------------------------------------- provenance
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for dist in ("uhs-gym", "numpy", "scipy", "gymnasium", "stable-baselines3", "torch"):
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def git_commit() -> str | None:
+    """The commit of the source tree (``None`` outside a git checkout); ``+dirty`` marks
+    uncommitted changes."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=10,
+                               check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return sha + ("+dirty" if dirty else "")
+
+
+# ---------------------------------------------------------------------- training
+
+
+def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
+          timesteps: int | None = None, filter: str = "ekf", n_envs: int | None = None,
+          seed: int = 0, out: str | Path = "runs/train", env_kwargs: dict | None = None,
+          eval_freq: int = 10_000, eval_episodes: int = 5, algo_kwargs: dict | None = None,
+          verbose: int = 0, threads: int | None = 1, normalize: bool | None = None,
+          resume: str | Path | None = None, progress_bar: bool = False,
+          use_defaults: bool = False):
+    """Train and save; returns the SB3 model.
+
+    ``algo_kwargs`` go to the SB3 algorithm, on top of the shipped hyperparameters of
+    ``algo`` on ``task`` with ``use_defaults`` (the CLI's default); ``timesteps``, ``n_envs``,
+    ``normalize`` and ``env_kwargs`` override theirs. ``resume``: continue from a saved
+    model (and its ``vecnormalize.pkl``). ``threads``: torch and BLAS threads of the
+    learner (``None``: the libraries' defaults); env workers always run one. Everything
+    is validated before ``out`` is created.
+    """
     sb3 = _sb3()
-    pin_threads(threads)
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {sorted(TASKS)}, got {task!r}")
+    import filters
+
+    if filter not in filters.available():
+        raise ValueError(f"filter must be one of {filters.available()}, got {filter!r}")
+    hp = default_hyperparams(algo, task) if use_defaults else {}
+    hp.update(algo_kwargs or {})
+    timesteps = int(timesteps if timesteps is not None else hp.get("n_timesteps", 100_000))
+    n_envs = int(n_envs if n_envs is not None else hp.get("n_envs", 1))
+    normalize = bool(normalize if normalize is not None else hp.get("normalize", False))
+    env_kwargs = {**hp.get("env_kwargs", {}), **(env_kwargs or {})}
+    kwargs = {k: v for k, v in hp.items() if k not in SPECIAL}
     if timesteps < 1 or n_envs < 1:
         raise ValueError(f"timesteps and n_envs must be >= 1, got {timesteps}, {n_envs}")
+    pin_threads(threads)
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     venv = make_vec(task, filter, n_envs, seed, env_kwargs)
     eval_env = make_vec(task, filter, 1, seed + 10_000, env_kwargs)
-    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
     cls = sb3.PPO if algo == "ppo" else sb3.SAC
-    kwargs = dict(algo_kwargs or {})
-    model = cls("MultiInputPolicy", venv, seed=seed, verbose=verbose, tensorboard_log=tb,
-                device="cpu", **kwargs)
+    try:
+        if normalize:
+            if resume is not None and (Path(resume).parent / "vecnormalize.pkl").exists():
+                venv = VecNormalize.load(str(Path(resume).parent / "vecnormalize.pkl"), venv)
+            else:
+                venv = VecNormalize(venv, norm_obs=True, norm_reward=True)
+            eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+        tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
+        if resume is not None:
+            model = cls.load(resume, env=venv, device="cpu", tensorboard_log=tb)
+        else:
+            model = cls("MultiInputPolicy", venv, seed=seed, verbose=verbose,
+                        tensorboard_log=tb, device="cpu", **kwargs)
+    except (TypeError, ValueError) as exc:  # a bad hyperparameter: no output folder
+        venv.close()
+        eval_env.close()
+        raise ValueError(f"cannot build {algo} with {kwargs}: {exc}") from None
+    out.mkdir(parents=True, exist_ok=True)
+    if normalize:
+        eval_env.obs_rms = venv.obs_rms  # evaluate with the learner's statistics
     callbacks = [
         EvalCallback(eval_env, n_eval_episodes=eval_episodes,
                      eval_freq=max(eval_freq // n_envs, 1), log_path=str(out / "eval"),
                      best_model_save_path=str(out / "best"), deterministic=True),
         CheckpointCallback(save_freq=max(5 * eval_freq // n_envs, 1),
                            save_path=str(out / "checkpoints"), name_prefix="model"),
+        _slam_callback(),
     ]
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=False)
+    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar,
+                reset_num_timesteps=resume is None)
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
+    if normalize:
+        venv.save(str(out / "vecnormalize.pkl"))
     config = dict(algo=algo, task=task, timesteps=timesteps, filter=filter, n_envs=n_envs,
-                  seed=seed, env_kwargs=env_kwargs or {}, algo_kwargs=kwargs,
-                  threads=threads, wall_seconds=wall, command=" ".join(sys.argv),
-                  python=platform.python_version(),
-                  sb3=sb3.__version__)
+                  seed=seed, env_kwargs=env_kwargs, algo_kwargs=kwargs, normalize=normalize,
+                  resume=None if resume is None else str(resume), threads=threads,
+                  wall_seconds=wall, fps=timesteps / wall, versions=versions(),
+                  git_commit=git_commit(),
+                  command=_command(algo, task, timesteps, filter, n_envs, seed, out,
+                                   env_kwargs, kwargs, normalize, resume))
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     venv.close()
     eval_env.close()
     return model
 
 
-def load_model(path: str | Path):
-    """Load a saved model; the algorithm comes from ``config.json`` beside it."""
+def _command(algo, task, timesteps, filter, n_envs, seed, out, env_kwargs, kwargs,
+             normalize, resume) -> str:
+    """A command that reruns this training as written (resolved values, no defaults)."""
+    args = ["python", "-m", "agents.train", "--algo", algo, "--task", task, "--timesteps",
+            str(timesteps), "--filter", filter, "--n-envs", str(n_envs), "--seed", str(seed),
+            "--out", str(out), "--env-kwargs", json.dumps(env_kwargs), "--no-defaults"]
+    if kwargs:
+        args += ["--hyperparams", *(f"{k}={json.dumps(v)}" for k, v in kwargs.items())]
+    args += ["--normalize"] if normalize else []
+    args += ["--resume", str(resume)] if resume is not None else []
+    return shlex.join(args)
+
+
+class NormalizedPolicy:
+    """A saved model behind SB3's ``predict``, normalising observations with the
+    ``VecNormalize`` statistics it was trained with."""
+
+    def __init__(self, model, vecnormalize) -> None:
+        self.model, self.norm = model, vecnormalize
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self.model.predict(self.norm.normalize_obs(obs), state, episode_start,
+                                  deterministic)
+
+
+def load_config(path: str | Path) -> dict:
+    """``config.json`` saved beside a model (empty when there is none)."""
+    cfg = Path(path).parent / "config.json"
+    return json.loads(cfg.read_text()) if cfg.exists() else {}
+
+
+def load_model(path: str | Path, env: gym.Env | None = None):
+    """Load a saved model (the algorithm from ``config.json`` beside it). A model trained
+    with ``normalize`` comes back as a policy that normalises its input with the saved
+    ``vecnormalize.pkl``; that needs the ``env`` it will act in."""
     sb3 = _sb3()
     path = Path(path)
-    cfg = path.parent / "config.json"
-    algo = json.loads(cfg.read_text())["algo"] if cfg.exists() else "ppo"
-    return (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
+    if not path.exists():
+        raise ValueError(f"model {path} does not exist")
+    algo = load_config(path).get("algo", "ppo")
+    model = (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
+    stats = path.parent / "vecnormalize.pkl"
+    if not stats.exists():
+        return model
+    if env is None:
+        raise ValueError(f"{path} was trained with VecNormalize: pass the env to load_model")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: env]))
+    norm.training, norm.norm_reward = False, False
+    return NormalizedPolicy(model, norm)
 
 
 def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
-    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", help="task id")
-    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps")
+    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", choices=sorted(TASKS),
+                   help="task id")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="agent decisions to train (default: the hyperparameter file's)")
     p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
-    p.add_argument("--n-envs", type=int, default=1, help="parallel envs (SubprocVecEnv if > 1)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="parallel envs, SubprocVecEnv if > 1 (default: the file's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the model and the envs")
     p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
     p.add_argument("--out", default="runs/train", help="output folder")
     p.add_argument("--env-kwargs", default="{}", help="JSON dict of task keyword arguments")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="override hyperparameters (values read as YAML)")
+    p.add_argument("--no-defaults", action="store_true",
+                   help="ignore agents/hyperparams.yml (SB3's defaults plus --hyperparams)")
+    p.add_argument("--normalize", action="store_true", default=None,
+                   help="VecNormalize observations and rewards (default: the file's)")
+    p.add_argument("--resume", default=None, help="continue training this saved model")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--threads", type=int, default=1,
                    help="torch/BLAS threads of the learner (0: the libraries' defaults)")
     return p
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m agents.train") -> int:
-    args = build_parser(prog).parse_args(argv)
-    train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed, args.out,
-          json.loads(args.env_kwargs), args.eval_freq, verbose=1,
-          threads=args.threads or None)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+        if not isinstance(env_kwargs, dict):
+            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+        hp = parse_overrides(args.hyperparams)
+        train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed,
+              args.out, env_kwargs, args.eval_freq, verbose=1, threads=args.threads or None,
+              algo_kwargs=hp, normalize=args.normalize, resume=args.resume,
+              progress_bar=args.progress, use_defaults=not args.no_defaults)
+    except json.JSONDecodeError as exc:
+        parser.exit(2, f"{prog}: error: --env-kwargs is not JSON: {exc}\n")
+    except (ValueError, ImportError) as exc:
+        parser.exit(2, f"{prog}: error: {exc}\n")
     print(f"saved {Path(args.out) / 'model.zip'}")
     return 0
 

@@ -52,13 +52,16 @@ def evaluate(policy, env: gym.Env, episodes: int = 10, seed: int = 1000,
 
 
 def format_table(results: dict[str, dict]) -> str:
-    """A Markdown table of :func:`evaluate` results, one row per policy."""
-    cols = TABLE_COLUMNS
-    lines = ["| policy | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    """A Markdown table of :func:`evaluate` results, one row per policy: the metrics and
+    every reward term (episode sums), mean ± 95 % half-width."""
+    terms = sorted({k for s in results.values() for k in s if k.startswith("term_")})
+    cols = [*TABLE_COLUMNS, *terms]
+    lines = ["| policy | " + " | ".join(c.removeprefix("term_") for c in cols) + " |",
+             "|---" * (len(cols) + 1) + "|"]
     for name, s in results.items():
         cells = []
         for c in cols:
-            mean, half = s[c]
+            mean, half = s.get(c, (math.nan, math.nan))
             cells.append(f"{mean:.2f} ± {half:.2f}" if math.isfinite(half) else f"{mean:.2f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -68,8 +71,11 @@ def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentP
     p = argparse.ArgumentParser(prog=prog, description=__doc__,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("model", nargs="?", help="SB3 model .zip (omit with --baselines)")
-    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", help="task id")
-    p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
+    p.add_argument("--task", default=None,
+                   help="task id (default: the model's, else CarLikeSLAM-Explore-v0)")
+    p.add_argument("--filter", default=None, help="filter name (default: the model's, else ekf)")
+    p.add_argument("--env-kwargs", default=None,
+                   help="JSON task keyword arguments (default: the model's)")
     p.add_argument("--episodes", type=int, default=10, help="seeded episodes per policy")
     p.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
     p.add_argument("--baselines", action="store_true", help="also evaluate the baselines")
@@ -78,17 +84,33 @@ def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentP
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab evaluate") -> int:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
     pin_threads(1)
-    env = gym.make(args.task, filter=args.filter)
-    results = {}
-    if args.model:
-        from agents.train import load_model
+    try:
+        from agents.train import load_config, load_model
 
-        results["trained"] = evaluate(load_model(args.model), env, args.episodes, args.seed)
-    if args.baselines or not args.model:
-        for name, pol in make_baselines(env).items():
-            results[name] = evaluate(pol, env, args.episodes, args.seed)
+        cfg = load_config(args.model) if args.model else {}
+        task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
+        filt = args.filter or cfg.get("filter", "ekf")
+        env_kwargs = (json.loads(args.env_kwargs) if args.env_kwargs is not None
+                      else cfg.get("env_kwargs", {}))
+        if not isinstance(env_kwargs, dict):
+            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+        env = gym.make(task, filter=filt, **env_kwargs)
+        results = {}
+        if args.model:
+            policy = load_model(args.model, env)
+            results["trained"] = evaluate(policy, env, args.episodes, args.seed)
+        if args.baselines or not args.model:
+            for name, pol in make_baselines(env).items():
+                results[name] = evaluate(pol, env, args.episodes, args.seed)
+    except json.JSONDecodeError as exc:
+        parser.exit(2, f"{prog}: error: --env-kwargs is not JSON: {exc}\n")
+    except (ValueError, ImportError, gym.error.Error) as exc:
+        parser.exit(2, f"{prog}: error: {exc}\n")
+    print(f"{task}, filter {filt}, env_kwargs {env_kwargs}; {args.episodes} episodes from "
+          f"seed {args.seed}")
     print(format_table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, default=float))

@@ -1,0 +1,80 @@
+"""The training, evaluation and recording CLIs as RL Zoo users expect them (short runs)."""
+
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "uhs_lab", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=timeout, check=False)
+
+
+def test_hyperparameters_come_from_the_file_and_overrides():
+    from agents.train import default_hyperparams, parse_overrides
+
+    hp = default_hyperparams("ppo", "CarLikeSLAM-Explore-v0")
+    assert hp["normalize"] is True and hp["env_kwargs"]["decision_period"] == 8
+    assert parse_overrides(["learning_rate=1e-4", "policy_kwargs={net_arch: [64, 64]}"]) == {
+        "learning_rate": 1e-4, "policy_kwargs": {"net_arch": [64, 64]}}
+    with pytest.raises(ValueError, match="key=value"):
+        parse_overrides(["learning_rate"])
+
+
+def test_train_saves_a_rerunnable_config_and_evaluate_reads_it(tmp_path):
+    out = tmp_path / "run"
+    r = cli("train", "--timesteps", "256", "--n-envs", "1", "--eval-freq", "10000", "--out",
+            str(out), "--hyperparams", "n_steps=128", "batch_size=64", "n_epochs=1")
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["normalize"] and (out / "vecnormalize.pkl").exists()
+    assert cfg["algo_kwargs"]["n_steps"] == 128 and cfg["env_kwargs"]["decision_period"] == 8
+    assert {"numpy", "gymnasium", "torch", "stable-baselines3", "uhs-gym"} <= set(
+        cfg["versions"]) and "git_commit" in cfg
+    # the recorded command reruns as written
+    rerun = shlex.split(cfg["command"].replace(str(out), str(tmp_path / "again")))
+    assert rerun[:3] == ["python", "-m", "agents.train"]
+    r2 = subprocess.run([sys.executable, *rerun[1:]], capture_output=True, text=True,
+                        cwd=ROOT, timeout=600, check=False)
+    assert r2.returncode == 0, r2.stderr
+    again = json.loads((tmp_path / "again" / "config.json").read_text())
+    assert again["algo_kwargs"] == cfg["algo_kwargs"] and again["env_kwargs"] == cfg[
+        "env_kwargs"]
+    ev = cli("evaluate", str(out / "model.zip"), "--episodes", "2")
+    assert ev.returncode == 0, ev.stderr
+    assert "decision_period': 8" in ev.stdout and "| trained |" in ev.stdout
+    assert "info" in ev.stdout.splitlines()[1]  # reward terms are columns
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--env-kwargs", "{bad"], "--env-kwargs is not JSON"),
+    (["--filter", "magic"], "filter must be one of"),
+    (["--hyperparams", "bogus=1"], "unexpected keyword argument 'bogus'"),
+    (["--hyperparams", "novalue"], "key=value"),
+])
+def test_bad_training_arguments_are_one_line_errors_without_output(tmp_path, args, message):
+    out = tmp_path / "never"
+    r = cli("train", "--timesteps", "64", "--out", str(out), *args)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_record_writes_a_gif_of_the_belief(tmp_path):
+    pytest.importorskip("imageio", reason="imageio is not installed (the 'video' extra)")
+    import imageio.v2 as imageio
+
+    out = tmp_path / "ep.gif"
+    r = cli("record", "--baseline", "random", "--max-frames", "12", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    frames = imageio.mimread(out)
+    assert len(frames) >= 2 and frames[0].shape[:2] == (320, 320)
+    assert np.any(frames[0] != frames[-1])  # the car moved

@@ -261,6 +261,7 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
                            save_path=str(out / "checkpoints"), name_prefix="model"),
         _slam_callback(),
     ]
+    commit = git_commit()  # the code that trains, not the tree at the end
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar,
                 reset_num_timesteps=resume is None)
@@ -272,7 +273,7 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
                   seed=seed, env_kwargs=env_kwargs, algo_kwargs=kwargs, normalize=normalize,
                   resume=None if resume is None else str(resume), threads=threads,
                   wall_seconds=wall, fps=timesteps / wall, versions=versions(),
-                  git_commit=git_commit(),
+                  git_commit=commit,
                   command=_command(algo, task, timesteps, filter, n_envs, seed, out,
                                    env_kwargs, kwargs, normalize, resume))
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))

@@ -348,24 +348,23 @@ class CarLikeSLAMEnv(gym.Env):
 
     def _observation(self, odo, scan) -> dict[str, np.ndarray]:
         k = self.max_detections
-        # one allocation for the per-slot arrays (rows of a fresh buffer, so an
-        # observation a caller keeps is never overwritten)
-        buf = np.zeros((4 if self.expose_ids else 3, k), np.float32)
-        ranges, bearings, mask = buf[0], buf[1], buf[2]
+        # one fresh buffer holds every array of the observation (views into it), so an
+        # observation a caller keeps is never overwritten
+        rows = 4 if self.expose_ids else 3
+        buf = np.zeros(3 + rows * k, np.float32)
         ob = self._odo_bound
-        odo = (min(max(odo[0], -ob), ob), min(max(odo[1], -math.pi), math.pi))
-        obs = {
-            "odometry": np.array(odo, dtype=np.float32),
-            "scan": np.array([0.0 if scan is None else 1.0], dtype=np.float32),
-            "ranges": ranges,
-            "bearings": bearings,
-            "mask": mask,
-        }
+        buf[0] = min(max(odo[0], -ob), ob)
+        buf[1] = min(max(odo[1], -math.pi), math.pi)
+        slots = buf[3:].reshape(rows, k)
+        ranges, bearings, mask = slots[0], slots[1], slots[2]
+        obs = {"odometry": buf[0:2], "scan": buf[2:3], "ranges": ranges,
+               "bearings": bearings, "mask": mask}
         if self.expose_ids:
-            ids = buf[3]
+            ids = slots[3]
             ids.fill(-1.0)
             obs["ids"] = ids
         if scan is not None:
+            buf[2] = 1.0
             n = scan.z.shape[0]
             if n:
                 np.clip(scan.z[:, 0], 0.0, self._range_bound, out=ranges[:n], casting="unsafe")

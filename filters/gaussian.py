@@ -167,8 +167,7 @@ class GaussianSLAM(SLAMFilter):
         """Remove the landmarks where ``remove (M,)`` is true: their rows and columns of
         ``x`` and ``P`` (one O(n^2) copy), ids and track state."""
         keep = ~remove
-        cols = np.concatenate([np.arange(3), (3 + 2 * np.flatnonzero(keep))[:, None]
-                               + np.arange(2)], axis=None)
+        cols = self._cols(np.flatnonzero(keep))
         self._x = self._x[cols]
         self._P = np.ascontiguousarray(self._P[np.ix_(cols, cols)])
         self._ids = self._ids[keep]
@@ -412,8 +411,7 @@ class GaussianSLAM(SLAMFilter):
             counters["tentative"] = int(np.sum(~ok))
             if not ok.all():  # tentative landmarks are not part of the estimate
                 means, covs, ids = means[ok], covs[ok], ids[ok]
-                cols = np.concatenate([np.arange(3), (3 + 2 * np.flatnonzero(ok))[:, None]
-                                       + np.arange(2)], axis=None)
+                cols = self._cols(np.flatnonzero(ok))
                 joint_cov = self.P[np.ix_(cols, cols)] if joint else None
         return Belief(pose_mean=self.x[:3].copy(), pose_cov=self.P[:3, :3].copy(),
                       landmark_ids=ids, landmark_means=means, landmark_covs=covs,

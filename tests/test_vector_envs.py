@@ -92,7 +92,6 @@ def test_task_decision_period_sums_control_cost_and_keeps_loop_closures():
     env.reset(seed=0)
     a = np.array([-0.2, 0.3], np.float32)
     *_, info = env.step(a)
-    w = env.unwrapped  # noqa: F841 - the raw env is behind the wrappers
     assert info["held_steps"] == 8
     assert info["reward_terms"]["control"] == pytest.approx(-0.01 * float(a @ a) * 8)
     steps = 1

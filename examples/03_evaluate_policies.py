@@ -27,9 +27,11 @@ from agents.train import load_config, load_model
 from uhs_lab.evaluate import run_policy
 from uhs_lab.experiments.definitions import paired_difference
 
-#: the primary metric per task and whether larger is better
+#: the primary metric per task and whether larger is better: landmarks mapped; for
+#: LoopClose the end-of-episode return term, minus the distance from the start [m] (the
+#: task's "come back"; mapped landmarks in the table show it did not stay at home)
 PRIMARY = {"CarLikeSLAM-Explore-v0": ("mapped", True),
-           "CarLikeSLAM-LoopClose-v0": ("final_position_error", False)}
+           "CarLikeSLAM-LoopClose-v0": ("term_return", True)}
 COLUMNS = ("return", "mapped", "final_position_error", "final_nees", "path_length")
 
 
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> dict:
             r = run_policy(pol, env, args.seed + k)
             rows.append({"label": name, "seed": k, "status": "ok", **r})
     key, larger = PRIMARY[task]
+    columns = COLUMNS + ((key,) if key not in COLUMNS else ())
     base_means = {n: np.mean([r[key] for r in rows if r["label"] == n])
                   for n in policies if n != "trained"}
     best = (max if larger else min)(base_means, key=base_means.get)
@@ -70,9 +73,10 @@ def main(argv: list[str] | None = None) -> dict:
     lines = [f"# {task}: trained {cfg['algo'].upper()} vs the baselines", "",
              f"{args.episodes} paired episodes (seeds {args.seed}..{args.seed + args.episodes - 1},"
              f" the same for every policy), env_kwargs {env_kwargs}; mean ± 95 % interval.",
-             "", "| policy | " + " | ".join(COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
+             "", "| policy | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for name in policies:
-        vals = [np.array([r[c] for r in rows if r["label"] == name], float) for c in COLUMNS]
+        vals = [np.array([r.get(c, math.nan) for r in rows if r["label"] == name], float)
+                for c in columns]
         lines.append(f"| {name} | " + " | ".join(_mean_ci(v) for v in vals) + " |")
     lines += ["", f"Primary metric: `{key}` ({'higher' if larger else 'lower'} is better). "
               f"Best baseline: **{best}**. Paired difference trained − {best}: "

@@ -21,12 +21,13 @@ from filters import SLAMBelief
 def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1600,
                  k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
                  reward_kwargs: dict | None = None, filter_options: dict | None = None,
-                 decision_period: int = 1, **env_kwargs):
+                 decision_period: int | None = None, **env_kwargs):
     """Explore: map as much of a random field as possible in ``max_steps`` steps while
     keeping the pose uncertainty bounded (the potential-based information term pays for
     both). ``filter`` is a name of :func:`filters.available`, built for the env with
     ``filter_options`` (and ``n_particles``); ``decision_period`` control steps per
-    decision (8 = one per laser scan; the committed policies were trained with 1);
+    decision (default: one decision per laser scan, ``steps_per_scan`` = 8; 1 is the
+    control rate, at which ``examples/results/ppo_explore`` was trained);
     ``env_kwargs`` go to ``CarLikeSLAM-v0`` (``max_steps`` counts control steps)."""
     env_kwargs.setdefault("randomize_field", True)
     # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
@@ -36,6 +37,8 @@ def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1
         options["n_particles"] = n_particles
     env = gym.make("CarLikeSLAM-v0", scenario="random", max_steps=max_steps,
                    scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
+    if decision_period is None:
+        decision_period = env.unwrapped.steps_per_scan
     # info_joint_cov=False: SubprocVecEnv pickles info every step
     env = SLAMBelief(env, filter, filter_options=options, k_nearest=k_nearest,
                      flatten=flatten, info_joint_cov=False, decision_period=decision_period)
@@ -78,7 +81,7 @@ def make_loop_close(filter: str = "ekf", n_landmarks: int = 100, max_steps: int 
                     k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
                     reward_kwargs: dict | None = None, w_return: float = 1.0,
                     w_final: float = 1.0, filter_options: dict | None = None,
-                    decision_period: int = 1, **env_kwargs):
+                    decision_period: int | None = None, **env_kwargs):
     """LoopClose: explore, then come back to the start and reduce the final pose
     uncertainty (an end-of-episode bonus on top of the Explore reward)."""
     env = make_explore(filter=filter, n_landmarks=n_landmarks, max_steps=max_steps,

@@ -1,5 +1,6 @@
 """Active SLAM: task envs, rewards, baselines, SB3 training and evaluation."""
 
+import math
 import warnings
 
 import gymnasium as gym
@@ -120,7 +121,8 @@ def test_frontier_and_lawnmower_baselines_drive_and_map():
     env = gym.make("CarLikeSLAM-Explore-v0", max_steps=300)
     for policy in (FrontierExplorer(env), lawnmower_controller(env)):
         res = evaluate(policy, env, episodes=2)
-        assert res["episodes"] == 2 and res["steps"][0] == 300
+        # 300 control steps at one decision per scan (8 steps)
+        assert res["episodes"] == 2 and res["steps"][0] == math.ceil(300 / 8)
         # 300 steps at cruise speed is ~17 m, with ~20 landmarks in the 20 m laser range; a
         # policy that stood still, or a belief that mapped nothing, would fail
         assert res["path_length"][0] > 10.0, type(policy).__name__
@@ -160,15 +162,16 @@ def test_short_ppo_run_beats_random():
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
     from agents.train import load_model, train
 
-    kw = dict(n_landmarks=80, max_steps=300, sensor_range=8.0)
+    # one decision per scan (the tasks' default): 300 decisions per episode
+    kw = dict(n_landmarks=80, max_steps=2400, sensor_range=8.0)
     import tempfile
 
     with tempfile.TemporaryDirectory() as out:
         train("ppo", "CarLikeSLAM-Explore-v0", 15_000, "ekf", 1, 0, out, kw,
               eval_freq=10**9, algo_kwargs=dict(n_steps=600, batch_size=200,
                                                 learning_rate=1e-3, n_epochs=5))
-        model = load_model(f"{out}/model.zip")
-    env = gym.make("CarLikeSLAM-Explore-v0", **kw)
+        env = gym.make("CarLikeSLAM-Explore-v0", **kw)
+        model = load_model(f"{out}/model.zip", env)
     ppo = evaluate(model, env, episodes=10, seed=500)["return"][0]
     rnd = evaluate(RandomPolicy(env.action_space, 0), env, episodes=10, seed=500)["return"][0]
     assert ppo > 1.3 * rnd and ppo > rnd + 8

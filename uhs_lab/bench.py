@@ -13,6 +13,7 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -231,6 +232,31 @@ def bench_rl(steps: int, repeats: int) -> None:
     pend_rate = _decisions_per_second(pend, actions[:, :1] * 2.0, repeats)[0]
     print(f"rl  raw CarLikeSLAM-v0 {raw:>9,.0f} steps/s, Pendulum-v1 {pend_rate:>9,.0f} "
           f"steps/s: ratio {raw / pend_rate:.2f} (target >= 0.7)", flush=True)
+    bench_training_threads(2048)
+
+
+def bench_training_threads(timesteps: int) -> None:
+    """PPO training fps (the shipped Explore hyperparameters, one decision per scan) with
+    one torch/BLAS thread against the libraries' defaults (``--threads 0``), with 1 env and
+    with 2 SubprocVecEnv workers beside the learner; each run in a fresh process (thread
+    settings are per process), the learning time from its ``config.json``."""
+    import json
+    import subprocess
+    import tempfile
+
+    for n_envs in (1, 2):
+        fps = {}
+        for threads in ("1", "0"):
+            with tempfile.TemporaryDirectory() as out:
+                env = {k: v for k, v in os.environ.items() if k not in _THREAD_VARS}
+                subprocess.run([sys.executable, "-m", "agents.train", "--timesteps",
+                                str(timesteps), "--n-envs", str(n_envs), "--threads", threads,
+                                "--eval-freq", str(10**9), "--out", out], env=env, check=True,
+                               capture_output=True, timeout=1800)
+                fps[threads] = json.loads((Path(out) / "config.json").read_text())["fps"]
+        print(f"rl  PPO training, {n_envs} env(s): {fps['1']:6.0f} fps with 1 thread, "
+              f"{fps['0']:6.0f} fps with the default threads (target: 1 thread no slower)",
+              flush=True)
 
 
 def _rss_mb() -> float:

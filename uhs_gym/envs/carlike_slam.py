@@ -216,6 +216,10 @@ class CarLikeSLAMEnv(gym.Env):
         self._path: list[tuple[float, float]] = []
         self._last_detections = np.empty((0, 2))
         self._steps = 0
+        # the observation's arrays, laid out in one buffer copied afresh every step
+        self._obs_template = np.zeros(3 + (4 if self.expose_ids else 3) * k, np.float32)
+        if self.expose_ids:
+            self._obs_template[3 + 3 * k:] = -1.0
 
     # ------------------------------------------------------------------ configuration
 
@@ -298,8 +302,8 @@ class CarLikeSLAMEnv(gym.Env):
         a0, a1 = float(action[0]), float(action[1])
         if not (math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"action must be finite, got {action!r}")
-        a0 = min(max(a0, -1.0), 1.0)
-        a1 = min(max(a1, -1.0), 1.0)
+        a0 = 1.0 if a0 > 1.0 else (-1.0 if a0 < -1.0 else a0)
+        a1 = 1.0 if a1 > 1.0 else (-1.0 if a1 < -1.0 else a1)
         world, veh, dt = self.world, self.vehicle, self.dt
         if self.action_mode == "speed":
             speed_cmd = 0.5 * (a0 + 1.0) * veh.max_speed
@@ -350,18 +354,16 @@ class CarLikeSLAMEnv(gym.Env):
         k = self.max_detections
         # one fresh buffer holds every array of the observation (views into it), so an
         # observation a caller keeps is never overwritten
-        rows = 4 if self.expose_ids else 3
-        buf = np.zeros(3 + rows * k, np.float32)
+        buf = self._obs_template.copy()  # zeros, and ids -1 (the empty slots)
         ob = self._odo_bound
-        buf[0] = min(max(odo[0], -ob), ob)
-        buf[1] = min(max(odo[1], -math.pi), math.pi)
-        slots = buf[3:].reshape(rows, k)
-        ranges, bearings, mask = slots[0], slots[1], slots[2]
+        v, a = odo
+        buf[0] = ob if v > ob else (-ob if v < -ob else v)
+        buf[1] = math.pi if a > math.pi else (-math.pi if a < -math.pi else a)
+        ranges, bearings, mask = buf[3: 3 + k], buf[3 + k: 3 + 2 * k], buf[3 + 2 * k: 3 + 3 * k]
         obs = {"odometry": buf[0:2], "scan": buf[2:3], "ranges": ranges,
                "bearings": bearings, "mask": mask}
         if self.expose_ids:
-            ids = slots[3]
-            ids.fill(-1.0)
+            ids = buf[3 + 3 * k:]
             obs["ids"] = ids
         if scan is not None:
             buf[2] = 1.0

@@ -78,3 +78,17 @@ def test_record_writes_a_gif_of_the_belief(tmp_path):
     frames = imageio.mimread(out)
     assert len(frames) >= 2 and frames[0].shape[:2] == (320, 320)
     assert np.any(frames[0] != frames[-1])  # the car moved
+
+
+@pytest.mark.filterwarnings("ignore:rich is experimental")  # SB3's own progress bar
+def test_progress_bar_and_resume(tmp_path):
+    pytest.importorskip("rich", reason="rich is not installed (the 'rl' extra)")
+    from agents.train import load_config, train
+
+    small = dict(n_steps=64, batch_size=32, n_epochs=1)
+    train("ppo", "CarLikeSLAM-Explore-v0", 64, out=tmp_path / "a", eval_freq=10**9,
+          algo_kwargs=small, progress_bar=True, env_kwargs={"max_steps": 200})
+    train("ppo", "CarLikeSLAM-Explore-v0", 64, out=tmp_path / "b", eval_freq=10**9,
+          resume=tmp_path / "a" / "model.zip", env_kwargs={"max_steps": 200})
+    cfg = load_config(tmp_path / "b" / "model.zip")
+    assert cfg["resume"].endswith("model.zip") and "--resume" in cfg["command"]

@@ -12,7 +12,9 @@
 # (examples/results/ppo_explore: n_steps 1024, batch 256, lr 3e-4, 5 epochs), moved to
 # one decision per laser scan (decision_period 8), which makes an update cover 8x the
 # driving; gamma 0.99 at 5 decisions/s is a 4-s horizon for the shaping terms, whose
-# potential-based information term telescopes. No search on the evaluation metric.
+# potential-based information term telescopes. The SAC values are SB3's usual ones with a
+# 128-unit net; one run each was made (seed 0), no search on the evaluation metric:
+# Explore PPO 71.1 and SAC 56.7 landmarks vs the best baseline's 42.1 (examples/results).
 ppo:
   CarLikeSLAM-Explore-v0:
     n_timesteps: 200000

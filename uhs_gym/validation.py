@@ -67,7 +67,7 @@ def check_choice(name: str, value, choices: Sequence) -> object:
 def as_float_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
     """Convert to a finite float64 array of the given shape (``None`` = any length);
     strings, booleans and complex numbers are refused, not converted."""
-    kind = np.asarray(value).dtype.kind if not isinstance(value, np.ndarray) else value.dtype.kind
+    kind = np.asarray(value).dtype.kind  # an ndarray comes back as is
     if kind not in "iuf" and not (kind == "O" and np.size(value) == 0):
         raise ValueError(f"{name} must be a real numeric array of shape {shape}, got {value!r}")
     try:

@@ -6,7 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uhs_lab.experiments import EXPERIMENTS, RunSpec, read_table, run_experiment, run_specs
+from uhs_lab.experiments import (
+    EXPERIMENTS,
+    ResultsStore,
+    RunSpec,
+    read_table,
+    run_experiment,
+    run_specs,
+)
 from uhs_lab.experiments.report import write_report
 
 
@@ -47,7 +54,7 @@ def test_failed_run_is_recorded(tmp_path):
     assert rows[1]["status"] == "ok"
     table = read_table(tmp_path)
     assert {r["status"] for r in table} == {"error", "ok"}
-    cached = json.loads((tmp_path / "runs" / f"{bad.key()}.json").read_text())
+    cached = json.loads(ResultsStore(tmp_path).entry(bad.key()).read_text())
     assert cached["status"] == "error"
 
 
@@ -87,7 +94,7 @@ def test_one_experiment_runs_small_and_reports(tmp_path):
 
 @pytest.mark.integration
 def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
-    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # data_dir ../shared/data
+    monkeypatch.chdir(tmp_path)  # datasets are found from the project, not the cwd
     names = [n for n in EXPERIMENTS if not n.startswith("real_") or DATA.is_dir()]
     for name in names:
         rows = run_experiment(name, runs=1, out=str(tmp_path), scale="small", progress=False)
@@ -106,7 +113,7 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
     for name in (n for n in names if n.startswith("real_")):
         assert (tmp_path / f"{name}_paths.png").exists()
         for r in (r for r in table if r["experiment"] == name):
-            with np.load(tmp_path / "runs" / f"{r['key']}.npz") as d:
+            with np.load(tmp_path / "runs" / f"{r['entry']}.npz") as d:
                 # the reduced run covers its first tens of seconds of data at 5 Hz GPS
                 assert len(d["time"]) > 50 and np.all(np.isfinite(d["position_error"]))
             assert r["dead_reckoning_rmse"] > 0 and r["steps"] > 1000

@@ -1,13 +1,16 @@
 """Real recorded datasets: loaders that validate the documented text formats, and a
 replay driver that feeds a filter the recorded odometry and detections in time order.
 
-The project does not ship the data; pass the directory (e.g. ``../shared/data/
-acfr_car_park``). Malformed input raises ``ValueError`` naming the file and the line.
+The project does not ship the data: :func:`data_root` finds a dataset's folder (an
+explicit directory, else ``$UHS_GYM_DATA``, else ``shared/data`` beside the project
+checkout — never relative to the current directory). Malformed input raises
+``ValueError`` naming the file and the line.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +18,44 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from uhs_gym.models.vehicle import VehicleParams, motion
+
+#: environment variable naming the folder that holds the dataset folders
+DATA_ENV = "UHS_GYM_DATA"
+#: the files each loader reads
+DATASET_FILES = {
+    "acfr_car_park": ("odometry.txt", "laser_scans.txt", "beacon_detections.txt", "gps.txt",
+                      "beacons_groundtruth.txt", "groundtruth_pose_derived.txt"),
+    "victoria_park": ("odometry.txt", "laser_scans.txt", "tree_detections.txt", "gps.txt"),
+}
+
+
+def default_data_dir() -> Path:
+    """``$UHS_GYM_DATA`` if set, else ``<checkout>/../shared/data`` (resolved from this
+    file, so the current directory does not matter)."""
+    env = os.environ.get(DATA_ENV)
+    if env:
+        return Path(env).expanduser().resolve()
+    return Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def data_root(name: str, data_dir: str | Path | None = None) -> Path:
+    """Folder of dataset ``name`` under ``data_dir`` (default :func:`default_data_dir`).
+    Raises ``FileNotFoundError`` naming the missing files, where it looked and how to get
+    them."""
+    if name not in DATASET_FILES:
+        raise ValueError(f"dataset must be one of {sorted(DATASET_FILES)}, got {name!r}")
+    base = Path(data_dir).expanduser().resolve() if data_dir is not None else \
+        default_data_dir()
+    folder = base / name
+    missing = [f for f in DATASET_FILES[name] if not (folder / f).is_file()]
+    if missing:
+        how = ("pass --data-dir DIR (or data_dir=) or set $UHS_GYM_DATA to the folder "
+               f"holding {name}/; the README's 'Datasets' section says where the "
+               "originals are published and how the derived files are made")
+        raise FileNotFoundError(f"dataset {name!r}: missing {', '.join(missing)} in "
+                                f"{folder} ({'given' if data_dir is not None else 'default'} "
+                                f"data dir {base}); {how}")
+    return folder
 
 
 def load_table(path: str | Path, n_cols: int, *, min_rows: int = 1,

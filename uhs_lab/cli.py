@@ -82,12 +82,22 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         print(f"error: experiment names must be among {sorted(EXPERIMENTS)} or 'all', "
               f"got {unknown}", file=sys.stderr)
         return 2
+    status = 0
     for name in names:
         rows = run_experiment(name, runs=args.runs, jobs=args.jobs, out=args.out,
-                              scale=args.scale, progress=not args.quiet)
-        failed = sum(r.get("status") == "error" for r in rows)
-        print(f"{name}: {len(rows)} runs ({failed} failed), table in {args.out}/results.csv")
-    return 0
+                              scale=args.scale, progress=not args.quiet,
+                              backend=args.backend, address=args.address,
+                              retry=not args.no_retry, reuse_stale=args.reuse_stale,
+                              data_dir=args.data_dir)
+        failed = [r for r in rows if r.get("status") == "error"]
+        print(f"{name}: {len(rows)} runs ({len(failed)} failed), table in "
+              f"{args.out}/results.csv")
+        if failed:
+            r = failed[0]
+            print(f"error: {len(failed)} of {len(rows)} runs of {name} failed; first: "
+                  f"{r.get('label')} seed {r.get('seed')}: {r.get('error')}", file=sys.stderr)
+            status = 1
+    return status
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -150,6 +160,20 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--out", default="results", help="results folder (cache and table)")
     p.add_argument("--scale", choices=("small", "full"), default="full", help="study size")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: this process or a pool of --jobs processes; ray: one Ray "
+                   "task per run (extra '.[ray]')")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join: 'auto' or ray://host:port (default: start a "
+                   "local Ray instance with --jobs CPUs)")
+    p.add_argument("--no-retry", action="store_true",
+                   help="keep stored failed runs instead of recomputing them")
+    p.add_argument("--reuse-stale", action="store_true",
+                   help="use stored runs made by another code version when this version "
+                   "has none")
+    p.add_argument("--data-dir", default=None,
+                   help="folder holding the dataset folders (default: $UHS_GYM_DATA, else "
+                   "shared/data beside the checkout)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_experiment)
     p = sub.add_parser("report", help="figures and REPORT.md from a results folder",

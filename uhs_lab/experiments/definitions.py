@@ -350,7 +350,7 @@ LASER_FOV = 180.0
 PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 
-def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
+def _real_acfr_specs(runs, scale):
     entries = []
     for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
         for assoc in ("known", "unknown"):
@@ -365,7 +365,7 @@ def _real_acfr_specs(runs, scale, data_dir="../shared/data"):
             entries.append((f"{f}/{assoc}", dict(
                 scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
                 n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
-                params={"association": assoc, "data_dir": data_dir,
+                params={"association": assoc,
                         "duration": 40.0 if scale == "small" else None})))
     return _specs("real_acfr", 1, entries)
 
@@ -383,7 +383,7 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
     return judge
 
 
-def _real_vp_specs(runs, scale, data_dir="../shared/data"):
+def _real_vp_specs(runs, scale):
     entries = []
     common = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R, "max_range": VP_MAX_RANGE}
     configs = [(f"{f}/{a}", f, dict(association=a, **CLASSIC, **(
@@ -402,7 +402,7 @@ def _real_vp_specs(runs, scale, data_dir="../shared/data"):
         entries.append((label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
             n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
-            params={"association": "unknown", "data_dir": data_dir,
+            params={"association": "unknown",
                     "max_range": VP_MAX_RANGE,
                     "duration": 60.0 if scale == "small" else None})))
     return _specs("real_victoria_park", 1, entries)

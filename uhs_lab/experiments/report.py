@@ -13,7 +13,12 @@ import numpy as np
 
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
 from uhs_lab.experiments.definitions import EXPERIMENTS
-from uhs_lab.experiments.runner import read_table
+from uhs_lab.experiments.sweep import read_table
+
+
+def _trace_file(out: Path, row: dict) -> Path:
+    """The ``.npz`` of a row (named by its store entry; older folders: by its key)."""
+    return out / "runs" / f"{row.get('entry') or row['key']}.npz"
 
 
 def _natural(label: str):
@@ -34,7 +39,7 @@ def _fmt(mean: float, half: float, digits: int = 3) -> str:
 def _traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
     by_label: dict[str, list[np.ndarray]] = defaultdict(list)
     for r in rows:
-        f = out / "runs" / f"{r['key']}.npz"
+        f = _trace_file(out, r)
         if r.get("status") == "ok" and f.exists():
             with np.load(f) as d:
                 if key in d.files:
@@ -74,7 +79,7 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     fig.savefig(out / figs[-1], dpi=100)
     plt.close(fig)
     # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
-    if not any((out / "runs" / f"{r['key']}.npz").exists() for r in rows):
+    if not any((_trace_file(out, r)).exists() for r in rows):
         return figs
     fname = _time_figure(out, name, rows, plt)
     if fname is not None:
@@ -217,7 +222,7 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
         ok = sorted((r for r in rows if r["label"] == lab and r.get("status") == "ok"),
                     key=lambda r: r["seed"])
         for r in ok:  # the first seed whose trace has the map (older caches lack it)
-            f = out / "runs" / f"{r['key']}.npz"
+            f = _trace_file(out, r)
             if not f.exists():
                 continue
             with np.load(f) as d:

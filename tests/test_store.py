@@ -1,0 +1,215 @@
+"""The results store and the sweep backends, with real processes: a runner killed by PID,
+two concurrent runners on one folder, truncated entries, failed-run retry, stale code
+versions, the CLI's exit status, and local vs Ray bit-identity."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uhs_gym import datasets
+from uhs_lab import cli
+from uhs_lab.experiments import ResultsStore, RunSpec, code_version, read_table, run_specs
+from uhs_lab.experiments import store as store_mod
+from uhs_lab.experiments import sweep
+from uhs_lab.experiments.store import TIMING_FIELDS
+
+SPECS_SRC = """
+from uhs_lab.experiments import RunSpec
+def specs(n, steps):
+    return [RunSpec(experiment="t", label="ekf", scenario="clusters", filter="ekf", seed=s,
+                    max_steps=steps) for s in range(n)]
+"""
+
+
+def _specs(n=3, steps=150):
+    ns: dict = {}
+    exec(SPECS_SRC, ns)
+    return ns["specs"](n, steps)
+
+
+def _runner(tmp_path: Path, out: Path, n: int, steps: int, barrier: int = 1) -> list[str]:
+    """A runner script; it starts its sweep once ``barrier`` runners have imported."""
+    script = tmp_path / "runner.py"
+    script.write_text(SPECS_SRC + textwrap.dedent(f"""
+        import json, os, pathlib, sys, time
+        from uhs_lab.experiments import run_specs
+        ready = pathlib.Path({str(tmp_path)!r}) / f"ready.{{os.getpid()}}"
+        ready.touch()
+        while len(list(ready.parent.glob("ready.*"))) < {barrier}:
+            time.sleep(0.01)
+        rows = run_specs(specs({n}, {steps}), {str(out)!r}, progress=False)
+        print(json.dumps([r["position_rmse"] for r in rows]))
+    """))
+    return [sys.executable, str(script)]
+
+
+def _popen(cmd: list[str], **kwargs) -> subprocess.Popen:
+    """A runner process that imports this checkout (installed or not)."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            **kwargs)
+
+
+def _comparable(row) -> str:
+    """The row without its timings, as JSON (so NaN equals NaN)."""
+    return json.dumps({k: v for k, v in row.items() if k not in TIMING_FIELDS},
+                      sort_keys=True)
+
+
+def test_entries_are_keyed_by_code_version_and_atomic(tmp_path):
+    rows = run_specs(_specs(2), tmp_path, progress=False)
+    store = ResultsStore(tmp_path)
+    for spec, row in zip(_specs(2), rows, strict=True):
+        path = store.entry(spec.key())
+        assert path.name == f"{spec.key()}-{code_version()}.json" and path.exists()
+        assert path.with_suffix(".npz").exists()
+        assert row["code_version"] == code_version() and row["package_version"]
+    assert not list((tmp_path / "runs").glob(".*.tmp"))  # no temporary file left behind
+    assert len(store.journal_entries()) == 2
+
+
+def test_truncated_entry_is_reported_with_its_path_and_recomputed(tmp_path):
+    first = run_specs(_specs(2), tmp_path, progress=False)
+    path = ResultsStore(tmp_path).entry(_specs(2)[1].key())
+    path.write_text(path.read_text()[:40])  # a write cut short
+    with pytest.warns(UserWarning, match=str(path)):
+        second = run_specs(_specs(2), tmp_path, progress=False)
+    assert [_comparable(r) for r in second] == [_comparable(r) for r in first]
+    assert path.with_name(path.name + ".corrupt").exists()
+    assert len(ResultsStore(tmp_path).journal_entries()) == 3  # only the corrupt one again
+
+
+def test_failed_runs_are_retried_unless_no_retry(tmp_path, monkeypatch):
+    real = sweep.execute
+
+    def transient(spec, data_dir=None):
+        return {**real(spec, data_dir)[0], "status": "error", "error": "OSError: flaky"}, {}
+
+    monkeypatch.setattr(sweep, "execute", transient)
+    assert all(r["status"] == "error" for r in run_specs(_specs(2), tmp_path, progress=False))
+    monkeypatch.setattr(sweep, "execute", real)
+    kept = run_specs(_specs(2), tmp_path, progress=False, retry=False)
+    assert all(r["status"] == "error" and r["error"] == "OSError: flaky" for r in kept)
+    retried = run_specs(_specs(2), tmp_path, progress=False)
+    assert all(r["status"] == "ok" for r in retried)
+    assert {r["status"] for r in read_table(tmp_path)} == {"ok"}
+
+
+def test_other_code_versions_are_not_reused_unless_asked(tmp_path, monkeypatch):
+    monkeypatch.setattr(store_mod, "code_version", lambda: "0ld0ld0ld0ld")
+    old = run_specs(_specs(2), tmp_path, progress=False)
+    monkeypatch.undo()
+    journal = ResultsStore(tmp_path).journal_entries
+    reused = run_specs(_specs(2), tmp_path, progress=False, reuse_stale=True)
+    assert len(journal()) == 2 and [r["entry"] for r in reused] == [r["entry"] for r in old]
+    fresh = run_specs(_specs(2), tmp_path, progress=False)
+    assert len(journal()) == 4 and all(r["code_version"] == code_version() for r in fresh)
+    # the table holds this code's runs only
+    assert {r["code_version"] for r in read_table(tmp_path)} == {code_version()}
+
+
+def test_code_version_hashes_the_result_sources():
+    root = Path(store_mod.__file__).resolve().parents[2]
+    for rel in store_mod.RESULT_SOURCES:
+        assert (root / rel).exists(), rel
+    assert len(code_version()) == 12 and code_version() == code_version()
+
+
+def test_killed_runner_resumes_with_only_the_missing_runs(tmp_path):
+    out, n = tmp_path / "out", 8
+    proc = _popen(_runner(tmp_path, out, n, 3000))
+    runs = out / "runs"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(runs.glob("*.json"))) < 2:
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = len(list(runs.glob("*.json")))
+    assert 2 <= done_before < n, "the runner must be killed mid-sweep"
+    store = ResultsStore(out)
+    before = len(store.journal_entries())
+    rows = run_specs(_specs(n, 3000), out, progress=False)
+    again = store.journal_entries()[before:]
+    assert len(again) == n - done_before and {e["pid"] for e in again} == {os.getpid()}
+    assert all(r["status"] == "ok" for r in rows)
+
+
+def test_two_concurrent_runners_compute_each_run_once(tmp_path):
+    out, n = tmp_path / "out", 6
+    procs = [_popen(_runner(tmp_path, out, n, 1500, barrier=2), text=True)
+             for _ in range(2)]
+    results = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
+    a, b = (json.loads(r[0].strip().splitlines()[-1]) for r in results)
+    assert a == b and len(a) == n
+    journal = ResultsStore(out).journal_entries()
+    keys = [e["key"] for e in journal]
+    assert sorted(keys) == sorted(s.key() for s in _specs(n, 1500))  # each exactly once
+    assert len({e["pid"] for e in journal}) == 2, "both runners should have taken work"
+
+
+def test_cli_exits_nonzero_with_the_first_error(tmp_path, capsys, monkeypatch):
+    from uhs_lab.experiments import definitions
+
+    bad = RunSpec(experiment="t", label="bad", scenario="loop", filter="ekf", seed=0,
+                  scenario_kwargs={"n_landmarks": -3})
+    exp = definitions.Experiment("t", "0", "a failing study", lambda runs, scale: [bad])
+    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    code = cli.main(["experiment", "t", "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "1 of 1 runs of t failed" in err and "n_landmarks" in err
+
+
+def test_ray_backend_without_ray_names_the_extra(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["experiment", "loop_closing", "--backend", "ray", "--out", str(tmp_path),
+                  "--scale", "small", "--runs", "1", "--quiet"])
+    assert exit_.value.code == 2 and '".[ray]"' in capsys.readouterr().err
+
+
+def test_bad_backend_options():
+    with pytest.raises(ValueError, match="backend"):
+        run_specs(_specs(1), "unused", backend="slurm")
+    with pytest.raises(ValueError, match="address"):
+        run_specs(_specs(1), "unused", address="auto")
+
+
+def test_missing_dataset_says_what_where_and_how(tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="beacon_detections.txt") as err:
+        datasets.data_root("acfr_car_park", tmp_path)
+    assert str(tmp_path) in str(err.value) and "UHS_GYM_DATA" in str(err.value)
+    monkeypatch.setenv("UHS_GYM_DATA", str(tmp_path))
+    assert datasets.default_data_dir() == tmp_path.resolve()
+    monkeypatch.delenv("UHS_GYM_DATA")
+    monkeypatch.chdir(tmp_path)  # never relative to the current directory
+    assert datasets.default_data_dir().is_absolute()
+    assert datasets.default_data_dir().parent.name == "shared"
+
+
+def test_ray_backend_is_bit_identical_to_the_process_pool(tmp_path):
+    pytest.importorskip("ray", reason="the Ray backend needs the 'ray' extra")
+    specs = _specs(2, 300) + [RunSpec(experiment="t", label="uhs", scenario="clusters",
+                                      filter="uhs", n_particles=10, seed=0, max_steps=300)]
+    local = run_specs(specs, tmp_path / "local", jobs=2, progress=False)
+    ray_rows = run_specs(specs, tmp_path / "ray", jobs=2, progress=False, backend="ray")
+    assert all(r["status"] == "ok" for r in local + ray_rows)
+    assert [_comparable(r) for r in ray_rows] == [_comparable(r) for r in local]
+    for a, b in zip(local, ray_rows, strict=True):
+        with np.load(tmp_path / "local" / "runs" / f"{a['entry']}.npz") as da, \
+                np.load(tmp_path / "ray" / "runs" / f"{b['entry']}.npz") as db:
+            assert da.files == db.files
+            for k in da.files:
+                if k != "step_seconds":
+                    np.testing.assert_array_equal(da[k], db[k], err_msg=k)

@@ -1,0 +1,216 @@
+"""The results store of the experiment runner: one entry per run, crash-safe and shared.
+
+Layout of a results folder ``OUT``::
+
+    OUT/runs/SPEC-CODE.json   the run's table row (written last: its presence commits the run)
+    OUT/runs/SPEC-CODE.npz    its per-step traces
+    OUT/locks/SPEC.lock       claim of a run being computed (an OS file lock)
+    OUT/journal.log           one line per computation started: key, host, pid, time
+
+``SPEC`` hashes the :class:`~uhs_lab.experiments.runner.RunSpec` (every field of the
+experiment definition's run: scenario, filter, options, seed, ...); ``CODE`` is
+:func:`code_version`, a hash of the package version and of the source that determines a
+result, so results of other code are never reused silently (``reuse_stale=True`` takes
+them deliberately).
+
+Guarantees:
+
+* **Atomic entries**: a file is written to a temporary name in the same folder, flushed,
+  fsync'ed and renamed over the target (``os.replace``), so a reader sees the old entry or
+  the complete new one, never a truncated one — a run killed mid-write leaves no entry.
+* **Each run computed once** across concurrent runners on one folder: a runner computes a
+  run only while holding its lock (``fcntl``/``flock`` through :mod:`filelock`, released by
+  the operating system when the process dies, so a killed runner leaves no stale claim) and
+  looks the entry up again after acquiring it. Runs locked by another runner are deferred
+  and read from the store once that runner finishes them (or computed, if it died).
+  ``flock`` is reliable on local file systems; on network file systems use one driver per
+  folder.
+* **Corrupt entries** (unparsable JSON, a row without its key) are reported with their path,
+  moved aside to ``*.corrupt`` and recomputed; they never stop a study.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import io
+import json
+import os
+import socket
+import tempfile
+import time
+import warnings
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from filelock import FileLock, Timeout
+
+#: source whose change changes results: relative to the project root (folders recursively)
+RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
+                  "uhs_lab/experiments/runner.py")
+#: row fields that record the environment of a run, not its result
+TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step", "ms_per_step_mean",
+                 "wall_time", "computed_by")
+
+
+def package_version() -> str:
+    try:
+        return metadata.version("uhs-gym")
+    except metadata.PackageNotFoundError:  # a source tree that is not installed
+        return "0+unknown"
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """Hash (12 hex digits) of the package version and of every file in
+    :data:`RESULT_SOURCES` (paths and contents, in sorted order)."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256(package_version().encode())
+    files: list[Path] = []
+    for rel in RESULT_SOURCES:
+        p = root / rel
+        files.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
+    for f in files:
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(f.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()[:12]
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically and durably (temp file, fsync, rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:  # make the rename itself durable
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+class ResultsStore:
+    """Entries of one results folder (see the module docstring).
+
+    ``retry_failed``: a stored failed run counts as missing (recomputed); ``reuse_stale``:
+    an entry of the same spec made by other code is used when none of this code exists.
+    """
+
+    def __init__(self, root: str | Path, *, retry_failed: bool = True,
+                 reuse_stale: bool = False, code: str | None = None) -> None:
+        self.root = Path(root)
+        self.runs = self.root / "runs"
+        self.locks = self.root / "locks"
+        self.runs.mkdir(parents=True, exist_ok=True)
+        self.locks.mkdir(parents=True, exist_ok=True)
+        self.code = code or code_version()
+        self.retry_failed = bool(retry_failed)
+        self.reuse_stale = bool(reuse_stale)
+
+    # ------------------------------------------------------------------ entries
+
+    def entry(self, key: str, code: str | None = None) -> Path:
+        """Path of the JSON entry of spec ``key`` made by ``code`` (default: this code)."""
+        return self.runs / f"{key}-{code or self.code}.json"
+
+    def _read(self, path: Path) -> dict[str, Any] | None:
+        try:
+            row = json.loads(path.read_text())
+            if not isinstance(row, dict) or "key" not in row or "status" not in row:
+                raise ValueError("not a run row (no 'key' or 'status')")
+        except FileNotFoundError:
+            return None
+        except (ValueError, UnicodeDecodeError) as exc:
+            bad = path.with_name(path.name + ".corrupt")
+            warnings.warn(f"corrupt results entry {path} ({type(exc).__name__}: {exc}); "
+                          f"moved to {bad.name}, the run is recomputed", stacklevel=3)
+            try:
+                os.replace(path, bad)
+            except FileNotFoundError:  # another runner moved it first
+                pass
+            return None
+        return row
+
+    def load(self, key: str) -> dict[str, Any] | None:
+        """The stored row of spec ``key``, or ``None`` when it must be computed (absent,
+        corrupt, a failed run with ``retry_failed``, or only stale without
+        ``reuse_stale``)."""
+        row = self._read(self.entry(key))
+        if row is None and self.reuse_stale:
+            for path in sorted(self.runs.glob(f"{key}-*.json")):
+                row = self._read(path)
+                if row is not None:
+                    break
+        if row is not None and row["status"] == "error" and self.retry_failed:
+            return None
+        return row
+
+    def save(self, key: str, row: dict[str, Any],
+             arrays: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+        """Store a run: the traces first, then the row (which commits the entry)."""
+        path = self.entry(key)
+        row = dict(row, entry=path.stem, code_version=self.code,
+                   package_version=package_version())
+        if arrays:
+            buf = io.BytesIO()
+            np.savez_compressed(buf, **arrays)
+            atomic_write(path.with_suffix(".npz"), buf.getvalue())
+        atomic_write(path, json.dumps(row, default=float).encode())
+        return row
+
+    def rows(self, extra: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+        """Every readable row of this code (plus the entries named in ``extra``)."""
+        names = {f"{e}.json" for e in extra}
+        out = []
+        for path in sorted(self.runs.glob("*.json")):
+            if path.name.endswith(f"-{self.code}.json") or path.name in names:
+                row = self._read(path)
+                if row is not None:
+                    out.append(row)
+        return out
+
+    def n_stale(self) -> int:
+        """Entries made by other code (kept, not used)."""
+        return sum(not p.name.endswith(f"-{self.code}.json") for p in self.runs.glob("*.json"))
+
+    # ------------------------------------------------------------------ claims
+
+    def claim(self, key: str) -> FileLock | None:
+        """The lock of spec ``key`` if no other runner holds it (release it after
+        :meth:`save`), else ``None``."""
+        lock = FileLock(self.locks / f"{key}.lock", is_singleton=False, thread_local=False)
+        try:
+            lock.acquire(timeout=0)
+        except Timeout:
+            return None
+        return lock
+
+    def journal(self, key: str) -> None:
+        """Record that this process starts computing ``key`` (one appended line)."""
+        line = json.dumps({"key": key, "code": self.code, "host": socket.gethostname(),
+                           "pid": os.getpid(), "time": time.time()}) + "\n"
+        with open(self.root / "journal.log", "a") as fh:
+            fh.write(line)
+
+    def journal_entries(self) -> list[dict[str, Any]]:
+        path = self.root / "journal.log"
+        if not path.exists():
+            return []
+        out = []
+        for line in path.read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except ValueError:  # a line cut by a kill: not an entry
+                continue
+        return out

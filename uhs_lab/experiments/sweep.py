@@ -1,0 +1,277 @@
+"""Run many :class:`~uhs_lab.experiments.runner.RunSpec` on a backend, into a results store.
+
+Backends (``backend=``):
+
+* ``"local"`` — this process (``jobs=1``) or a pool of ``jobs`` worker processes;
+* ``"ray"`` — one Ray task per run (``num_cpus=1`` each): ``address=None`` starts a local
+  Ray instance with ``jobs`` CPUs, ``"auto"`` or ``"ray://host:port"`` joins a cluster
+  (``pip install -c constraints.txt -e ".[ray]"``).
+
+Every backend runs :func:`~uhs_lab.experiments.runner.execute` with one BLAS/OpenMP thread
+per worker, so seeds alone decide the results and they are bit-identical across backends.
+Results stream back to this driver as they finish and are written to the
+:class:`~uhs_lab.experiments.store.ResultsStore` at once: an interrupted sweep resumes
+where it stopped, and runners sharing a folder never compute a run twice.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import os
+import time
+from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from uhs_lab.experiments.runner import Result, RunSpec, execute
+from uhs_lab.experiments.store import ResultsStore
+
+BACKENDS = ("local", "ray")
+#: variables that make OpenMP/BLAS libraries start with one thread in a new worker
+ONE_THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                         "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
+
+
+def execute_pinned(spec: RunSpec, data_dir: str | None = None) -> Result:
+    """:func:`execute` with BLAS/OpenMP pools limited to one thread."""
+    with threadpool_limits(limits=1):
+        return execute(spec, data_dir)
+
+
+def _pin_worker() -> None:
+    os.environ.update(ONE_THREAD_ENV)
+    threadpool_limits(limits=1)
+
+
+class _Serial:
+    """This process as a backend: ``submit`` runs at once and returns a done future."""
+
+    capacity = 1
+
+    def submit(self, spec: RunSpec, data_dir: str | None) -> cf.Future:
+        fut: cf.Future = cf.Future()
+        fut.set_result(execute_pinned(spec, data_dir))
+        return fut
+
+    def wait(self, handles: list, timeout: float | None):
+        return [(h, h.result()) for h in handles if h.done()]
+
+
+class _Pool:
+    def __init__(self, jobs: int) -> None:
+        self.pool = cf.ProcessPoolExecutor(max_workers=jobs, initializer=_pin_worker)
+        self.capacity = 2 * jobs  # keep every worker busy while results are stored
+
+    def submit(self, spec: RunSpec, data_dir: str | None) -> cf.Future:
+        return self.pool.submit(execute_pinned, spec, data_dir)
+
+    def wait(self, handles: list, timeout: float | None):
+        done, _ = cf.wait(handles, timeout=timeout, return_when=cf.FIRST_COMPLETED)
+        return [(h, _future_result(h)) for h in done]
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _future_result(fut: cf.Future) -> Result:
+    try:
+        return fut.result()
+    except Exception as exc:  # the worker died (BrokenProcessPool, ...): a failed run
+        return {"status": "error", "error": f"{type(exc).__name__}: {exc}"}, {}
+
+
+class _Ray:
+    def __init__(self, jobs: int, address: str | None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ImportError("backend='ray' needs Ray: pip install -c constraints.txt -e "
+                              '".[ray]"') from None
+        self.ray = ray
+        self.started = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                                      "runtime_env": {"env_vars": dict(ONE_THREAD_ENV)}}
+            if address is None:
+                kwargs["num_cpus"] = jobs
+            ray.init(address=address, **kwargs)
+            self.started = True
+        cpus = int(ray.cluster_resources().get("CPU", jobs))
+        self.capacity = 2 * max(cpus, 1)
+        self.task = ray.remote(num_cpus=1, max_retries=0)(execute_pinned)
+
+    def submit(self, spec: RunSpec, data_dir: str | None):
+        return self.task.remote(spec, data_dir)
+
+    def wait(self, handles: list, timeout: float | None):
+        done, _ = self.ray.wait(handles, num_returns=1, timeout=timeout)
+        out = []
+        for h in done:
+            try:
+                out.append((h, self.ray.get(h)))
+            except Exception as exc:  # a worker crash, an unpicklable result, ...
+                out.append((h, ({"status": "error", "error": f"{type(exc).__name__}: {exc}"},
+                                {})))
+        return out
+
+    def close(self) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+
+@contextmanager
+def open_backend(backend: str, jobs: int, address: str | None = None) -> Iterator[Any]:
+    """A backend object with ``capacity``, ``submit(spec, data_dir)`` and
+    ``wait(handles, timeout) -> [(handle, (row, arrays))]``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for backend='ray' only, got backend={backend!r}")
+    if backend == "ray":
+        b: Any = _Ray(jobs, address)
+    else:
+        b = _Serial() if jobs == 1 else _Pool(jobs)
+    try:
+        yield b
+    finally:
+        if hasattr(b, "close"):
+            b.close()
+
+
+def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bool = True,
+              *, backend: str = "local", address: str | None = None, retry: bool = True,
+              reuse_stale: bool = False, data_dir: str | Path | None = None
+              ) -> list[dict[str, Any]]:
+    """Run every spec not already in the store ``out`` and return all their rows in spec
+    order; rewrites ``out/results.csv`` with every run of this code stored in ``out``.
+
+    ``retry``: recompute stored failed runs (``False`` keeps them); ``reuse_stale``: use
+    entries made by other code versions; ``data_dir``: where recorded datasets are.
+    """
+    store = ResultsStore(out, retry_failed=retry, reuse_stale=reuse_stale)
+    data = None if data_dir is None else str(Path(data_dir).expanduser().resolve())
+    rows: dict[int, dict[str, Any]] = {}
+    keys = [s.key() for s in specs]
+    pending = deque(range(len(specs)))
+    deferred: list[int] = []
+    inflight: dict[Any, tuple[int, Any]] = {}
+    counts = {"computed": 0, "stored": 0, "failed": 0}
+    bar = tqdm(total=len(specs), disable=not progress, unit="run", dynamic_ncols=True)
+
+    def finish(i: int, row: dict[str, Any]) -> None:
+        rows[i] = row
+        counts["failed"] += row.get("status") == "error"
+        bar.update(1)
+        bar.set_postfix(counts, refresh=False)
+
+    with open_backend(backend, jobs, address) as pool, bar:
+        while pending or deferred or inflight:
+            busy = {keys[i] for i, _ in inflight.values()}
+            while pending and len(inflight) < pool.capacity:
+                i = pending.popleft()
+                row = store.load(keys[i])
+                if row is not None:
+                    counts["stored"] += 1
+                    finish(i, row)
+                    continue
+                lock = None if keys[i] in busy else store.claim(keys[i])
+                if lock is None:  # another runner (or this one) is computing it
+                    deferred.append(i)
+                    continue
+                row = store.load(keys[i])  # it may have finished before we locked
+                if row is not None:
+                    lock.release()
+                    counts["stored"] += 1
+                    finish(i, row)
+                    continue
+                store.journal(keys[i])
+                inflight[pool.submit(specs[i], data)] = (i, lock)
+                busy.add(keys[i])
+            if inflight:
+                for handle, (row, arrays) in pool.wait(list(inflight),
+                                                       0.2 if deferred else None):
+                    i, lock = inflight.pop(handle)
+                    if "key" not in row:  # the backend lost the run: say which
+                        row = {**_identity(specs[i]), **row}
+                    try:
+                        row = store.save(keys[i], row, arrays)
+                    finally:
+                        lock.release()
+                    counts["computed"] += 1
+                    finish(i, row)
+            elif deferred:
+                time.sleep(0.2)
+            if not pending and deferred:
+                pending.extend(deferred)
+                deferred.clear()
+    # the table covers every run of this code stored in ``out`` (all experiments so far)
+    order = {r["key"]: i for i, r in rows.items()}
+    table = store.rows(extra=tuple(r["entry"] for r in rows.values() if "entry" in r))
+    table.sort(key=lambda r: (r["key"] not in order, order.get(r["key"], 0),
+                              r.get("experiment", ""), r.get("label", ""), r.get("seed", 0)))
+    write_table(table, Path(out))
+    return [rows[i] for i in range(len(specs))]
+
+
+def _identity(spec: RunSpec) -> dict[str, Any]:
+    return {"key": spec.key(), "experiment": spec.experiment, "label": spec.label,
+            "scenario": spec.scenario, "filter": spec.filter, "seed": spec.seed,
+            "n_particles": spec.n_particles, **spec.params}
+
+
+def write_table(rows: list[dict[str, Any]], out: Path) -> Path:
+    """``results.csv`` (all columns that any row has), plus Parquet with pyarrow; both
+    replaced atomically."""
+    cols: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in cols and k != "traceback":
+                cols.append(k)
+    path = out / "results.csv"
+    tmp = out / f".results.csv.{os.getpid()}.tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return path
+    tmp = out / f".results.parquet.{os.getpid()}.tmp"
+    pq.write_table(pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows]), tmp)
+    os.replace(tmp, out / "results.parquet")
+    return path
+
+
+def read_table(out: str | Path) -> list[dict[str, Any]]:
+    """Rows of ``results.csv`` with numbers parsed."""
+    rows = []
+    with open(Path(out) / "results.csv") as fh:
+        for r in csv.DictReader(fh):
+            parsed = {}
+            for k, v in r.items():
+                try:
+                    parsed[k] = float(v) if v not in ("", "None") else None
+                except ValueError:
+                    parsed[k] = v
+            rows.append(parsed)
+    return rows
+
+
+def run_one(spec: RunSpec, out: str | Path | None = None,
+            data_dir: str | Path | None = None) -> dict[str, Any]:
+    """One spec: its row, read from the store ``out`` when there, else computed (and
+    stored when ``out`` is given)."""
+    if out is None:
+        return execute_pinned(spec, None if data_dir is None else str(data_dir))[0]
+    return run_specs([spec], out, progress=False, data_dir=data_dir)[0]

@@ -33,6 +33,7 @@ from filters import moments
 from filters.association import beyond_reach, max_likelihood
 from filters.base import Belief, SLAMFilter
 from filters.existence import Existence, inv2
+from filters.landmark_ekf import RangeBearingEKF
 from filters.landmark_store import DenseStore, LandmarkStore, TreeStore
 from filters.moments import sym
 from filters.resampling import (
@@ -45,7 +46,6 @@ from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import (
     inverse_observe,
     inverse_observe_jacobians,
-    observe_with_jacobians,
 )
 from uhs_gym.models.vehicle import motion, motion_jacobians
 from uhs_gym.validation import check_int, check_positive, check_range
@@ -187,51 +187,20 @@ class FastSLAM(SLAMFilter):
     # ------------------------------------------------------------------ update
 
     def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
-        k = len(z)
         n = self.n_particles
-        rows = np.arange(n)
-        # at most k new slots this scan: size ``used`` once
-        used = np.zeros((n, self.n_slots + k), dtype=bool)
-        plans = []  # per observation: (z, slots (N,), is_new (N,), label or labels)
-        n_new_obs = 0
-        assoc_best = np.full(k, -1, dtype=np.int64)
-        for i in range(k):
-            zi = z[i]
-            if self.association == "known":
-                lid = int(ids[i])
-                if lid < 0:
-                    self.counters["rejected"] += 1
-                    continue
-                slot = self._slot_of_id.get(lid)
-                if slot is None:
-                    slot = self.n_slots
-                    self._slot_of_id[lid] = slot
-                    self.n_slots += 1
-                    self.store.ensure(slot)
-                    n_new_obs += 1
-                slots = np.full(n, slot, dtype=np.int64)
-                lm = self.store.get(slot)
-                is_new = ~lm["active"]
-                labels = np.full(n, lid, dtype=np.int64)
-                self._weigh_known(zi, lm, is_new)
-            else:
-                slots, is_new, labels = self._associate_ml(zi, used)
-                if is_new.any():
-                    n_new_obs += 1
-            used[rows, slots] = True
-            plans.append((zi, slots, is_new, labels))
-        self._finish_proposal()
-        best = int(np.argmax(self.logw))
-        for j, (zi, slots, is_new, labels) in enumerate(plans):
-            self._update_landmarks(zi, slots, is_new, labels)
-            assoc_best[j] = labels[best]
+        # at most len(z) new slots this scan: size ``used`` once
+        used = np.zeros((n, self.n_slots + len(z)), dtype=bool)
+        if self.association == "known":
+            slots_per_obs, n_new_obs = self._update_known(z, ids, used)
+        else:
+            slots_per_obs, n_new_obs = self._update_ml(z, used)
+        n_obs = slots_per_obs.shape[1]
         if self.existence and self.n_slots:
             ex = self.existence_model
             ex.negative_evidence(self.store, self.n_slots, self.poses, used, self.max_range,
                                  self.half_fov)
-            if ex.merge_nis > 0 and plans:
-                ex.merge_duplicates(self.store, self.n_slots, self.poses,
-                                    np.stack([p[1] for p in plans], axis=1),
+            if ex.merge_nis > 0 and n_obs:
+                ex.merge_duplicates(self.store, self.n_slots, self.poses, slots_per_obs,
                                     self.sensor_noise_cov)
         self.logw, w = normalise_log_weights(self.logw)
         self.last_ess = effective_sample_size(w)
@@ -239,9 +208,78 @@ class FastSLAM(SLAMFilter):
             idx = resample_indices(w, self.rng, self.resampling)
             self._resample(idx)
             self.resample_count += 1
-        self.last_association = assoc_best[: len(plans)]
         self.counters["new_landmarks"] += n_new_obs
-        self.counters["associated"] += len(plans) - n_new_obs
+        self.counters["associated"] += n_obs - n_new_obs
+
+    def _update_known(self, z: np.ndarray, ids: np.ndarray, used: np.ndarray
+                      ) -> tuple[np.ndarray, int]:
+        """Known association: the scan's landmarks are distinct, so weighting and
+        landmark updates run over all observations at once (``(K, N)`` arrays); only
+        FastSLAM 2.0's proposal conditions observation by observation."""
+        keep = np.flatnonzero(ids >= 0)
+        self.counters["rejected"] += len(ids) - keep.size
+        z, lids = z[keep], ids[keep]
+        slot_of = np.empty(keep.size, dtype=np.int64)
+        n_new_obs = 0
+        for j, lid in enumerate(lids.tolist()):  # the K ids: a dict lookup each
+            slot = self._slot_of_id.get(lid)
+            if slot is None:
+                slot = self._slot_of_id[lid] = self.n_slots
+                self.n_slots += 1
+                n_new_obs += 1
+            slot_of[j] = slot
+        if keep.size:
+            self.store.ensure(int(slot_of.max()))
+        lm = self.store.get_slots(slot_of)  # (K, N, ...)
+        is_new = ~lm["active"]
+        self._weigh_known(z, lm, is_new)
+        self._finish_proposal()
+        self._update_known_landmarks(z, lids, slot_of, lm, is_new)
+        used[:, slot_of] = True
+        self.last_association = lids.astype(np.int64)
+        return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
+
+    def _update_known_landmarks(self, z, lids, slot_of, lm, is_new) -> None:
+        """Landmark EKF updates (associated) and initialisations (new), ``(K, N)``."""
+        if not slot_of.size:
+            return
+        poses = self.poses[None]
+        zb = z[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
+            mu, sig = RangeBearingEKF(poses, lm["means"], lm["covs"], zb,
+                                      self.sensor_noise_cov).posterior()
+        logodds = self.existence_model.hit_logodds(lm["logodds"])
+        if is_new.any():
+            zr = np.broadcast_to(zb, is_new.shape + (2,))
+            _, gz = inverse_observe_jacobians(poses, zr)
+            init_cov = gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)
+            mu = np.where(is_new[..., None], inverse_observe(poses, zr), mu)
+            sig = np.where(is_new[..., None, None], sym(init_cov), sig)
+            logodds = np.where(is_new, 0.0, logodds)
+        self.store.set_slots(slot_of, means=mu, covs=sig, logodds=logodds,
+                             active=np.ones(is_new.shape, dtype=bool),
+                             labels=np.broadcast_to(lids[:, None], is_new.shape))
+
+    def _update_ml(self, z: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, int]:
+        """Maximum-likelihood association, one observation after the other (an
+        observation's landmark is not a candidate for the next ones)."""
+        n = self.n_particles
+        rows = np.arange(n)
+        plans = []  # per observation: (z, slots (N,), is_new (N,), labels (N,))
+        n_new_obs = 0
+        for zi in z:
+            slots, is_new, labels = self._associate_ml(zi, used)
+            n_new_obs += bool(is_new.any())
+            used[rows, slots] = True
+            plans.append((zi, slots, is_new, labels))
+        self._finish_proposal()
+        best = int(np.argmax(self.logw))
+        self.last_association = np.array([p[3][best] for p in plans], dtype=np.int64)
+        for zi, slots, is_new, labels in plans:
+            self._update_landmarks(zi, slots, is_new, labels)
+        if not plans:
+            return np.zeros((n, 0), dtype=np.int64), 0
+        return np.stack([p[1] for p in plans], axis=1), n_new_obs
 
     def _associate_ml(self, zi: np.ndarray, used: np.ndarray):
         """Maximum-likelihood association of one observation in every particle
@@ -308,14 +346,8 @@ class FastSLAM(SLAMFilter):
             lm = self.store.get(int(slots[0]) if uniform else np.where(old, slots, 0))
             r = rows[old]
             mu, sig = lm["means"][old], lm["covs"][old]
-            zhat, _, hm = observe_with_jacobians(self.poses[r], mu)
-            s = hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
-            s_inv, _ = inv2(s)
-            gain = sig @ np.swapaxes(hm, -1, -2) @ s_inv
-            nu = zi - zhat
-            nu[:, 1] = wrap_angle(nu[:, 1])
-            mu = mu + np.einsum("nij,nj->ni", gain, nu)
-            sig = sym(sig - gain @ s @ np.swapaxes(gain, -1, -2))
+            mu, sig = RangeBearingEKF(self.poses[r], mu, sig, zi,
+                                      self.sensor_noise_cov).posterior()
             self.store.set(r, slots[old], means=mu, covs=sig,
                            logodds=self.existence_model.hit_logodds(lm["logodds"][old]))
         if is_new.any():
@@ -359,8 +391,9 @@ class FastSLAM(SLAMFilter):
         """Association log-likelihoods ``(N, C)`` of one observation."""
 
     @abstractmethod
-    def _weigh_known(self, zi, lm, is_new) -> None:
-        """Weight (and, for FS2, condition) the particles on one known observation."""
+    def _weigh_known(self, z, lm, is_new) -> None:
+        """Weight (and, for FS2, condition) the particles on a scan's known observations
+        ``z (K, 2)`` of landmarks ``lm`` (arrays ``(K, N, ...)``; ``is_new (K, N)``)."""
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         """FastSLAM 2.0's proposal step for the associated rows (FS1: nothing)."""
@@ -456,22 +489,14 @@ class FastSLAM1(FastSLAM):
         self.poses = motion(self.poses, self._sample_controls(u), dt, self.vehicle)
 
     def _loglik_all(self, zi, lm):
-        zhat, _, hm = observe_with_jacobians(self.poses[:, None, :], lm["means"])
-        s = hm @ lm["covs"] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
-        nu = zi - zhat
-        nu[..., 1] = wrap_angle(nu[..., 1])
-        return gauss_loglik(nu, s)
+        return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
+                               self.sensor_noise_cov).loglik()
 
-    def _weigh_known(self, zi, lm, is_new) -> None:
-        old = ~is_new
-        add = np.full(self.n_particles, self.log_p0)
-        if old.any():
-            zhat, _, hm = observe_with_jacobians(self.poses[old], lm["means"][old])
-            s = hm @ lm["covs"][old] @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
-            nu = zi - zhat
-            nu[:, 1] = wrap_angle(nu[:, 1])
-            add[old] = gauss_loglik(nu, s)
-        self.logw += add
+    def _weigh_known(self, z, lm, is_new) -> None:
+        with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
+            ll = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"], z[:, None, :],
+                                 self.sensor_noise_cov).loglik()
+        self.logw += np.where(is_new, self.log_p0, ll).sum(axis=0)
 
 
 class FastSLAM2(FastSLAM):
@@ -503,44 +528,36 @@ class FastSLAM2(FastSLAM):
         a landmark ``N(mu, sig)`` (batched): ``(nu, S, H_v)`` with ``nu = z - h(pose, mu)``
         (bearing wrapped) and ``S = H_v pcov H_v^T + H_m sig H_m^T + R`` — the density
         that weights the particle."""
-        zhat, hx, hm = observe_with_jacobians(pose, mu)
-        s = (hm @ sig @ np.swapaxes(hm, -1, -2) + self.sensor_noise_cov
-             + hx @ pcov @ np.swapaxes(hx, -1, -2))
-        nu = zi - zhat
-        nu[..., 1] = wrap_angle(nu[..., 1])
-        return nu, s, hx
+        ekf = RangeBearingEKF(pose, mu, sig, zi, self.sensor_noise_cov, pose_cov=pcov)
+        return ekf.nu, ekf.s(), ekf.hx()
 
     def _loglik_all(self, zi, lm):
-        nu, s, _ = self.proposal_innovation(zi, self.poses[:, None, :],
-                                         self.pose_covs[:, None, :, :], lm["means"],
-                                         lm["covs"])
-        return gauss_loglik(nu, s)
+        return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
+                               self.sensor_noise_cov,
+                               pose_cov=self.pose_covs[:, None, :, :]).loglik()
 
-    def _condition(self, rows, nu, s, hx) -> None:
-        p = self.pose_covs[rows]
-        s_inv, _ = inv2(s)
-        gain = p @ np.swapaxes(hx, -1, -2) @ s_inv  # (R, 3, 2)
-        x = self.poses[rows] + np.einsum("nij,nj->ni", gain, nu)
-        x[:, 2] = wrap_angle(x[:, 2])
-        self.poses[rows] = x
-        self.pose_covs[rows] = sym(p - gain @ s @ np.swapaxes(gain, -1, -2))
-
-    def _weigh_known(self, zi, lm, is_new) -> None:
-        old = ~is_new
-        add = np.full(self.n_particles, self.log_p0)
-        if old.any():
-            r = np.flatnonzero(old)
-            nu, s, hx = self.proposal_innovation(zi, self.poses[r], self.pose_covs[r],
-                                              lm["means"][r], lm["covs"][r])
-            add[r] = gauss_loglik(nu, s)
-            self._condition(r, nu, s, hx)
+    def _weigh_known(self, z, lm, is_new) -> None:
+        # sequential: each observation conditions the proposal the next one sees
+        add = np.zeros(self.n_particles)
+        for k in range(len(z)):
+            old = ~is_new[k]
+            add[~old] += self.log_p0
+            if not old.any():
+                continue
+            every = bool(old.all())
+            r = slice(None) if every else np.flatnonzero(old)
+            ekf = RangeBearingEKF(self.poses[r], lm["means"][k, r], lm["covs"][k, r], z[k],
+                                  self.sensor_noise_cov, pose_cov=self.pose_covs[r])
+            add[r] += ekf.loglik()
+            self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
         self.logw += add
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         r = np.flatnonzero(rows_mask)
-        nu, s, hx = self.proposal_innovation(zi, self.poses[r], self.pose_covs[r],
-                                          lm["means"][r, slots[r]], lm["covs"][r, slots[r]])
-        self._condition(r, nu, s, hx)
+        ekf = RangeBearingEKF(self.poses[r], lm["means"][r, slots[r]],
+                              lm["covs"][r, slots[r]], zi, self.sensor_noise_cov,
+                              pose_cov=self.pose_covs[r])
+        self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
 
     def _finish_proposal(self) -> None:
         # sample x ~ N(x_hat, P_v) (eigen square root: P_v may be singular)

@@ -7,6 +7,8 @@ vectorised operations — never a Python loop over particles:
 
 * ``get(slots)`` with one slot per particle -> arrays ``(N, ...)``;
 * ``set(rows, slots, ...)`` writes one slot in each listed particle;
+* ``get_slots(slots)`` / ``set_slots(slots, ...)``: ``K`` slots of every particle,
+  arrays ``(K, N, ...)`` (a scan's known observations at once);
 * ``get_all()`` -> arrays ``(N, C, ...)``;
 * ``resample(idx)`` keeps particles ``idx``.
 
@@ -36,6 +38,11 @@ def _empty(n: int, c: int) -> dict[str, np.ndarray]:
         "active": np.zeros((n, c), dtype=bool),
         "labels": np.full((n, c), -1, dtype=np.int64),
     }
+
+
+def _empty_major(c: int, n: int) -> dict[str, np.ndarray]:
+    """:func:`_empty` with the slot axis first: arrays ``(c, n, ...)``."""
+    return {k: np.ascontiguousarray(np.swapaxes(v, 0, 1)) for k, v in _empty(n, c).items()}
 
 
 class LandmarkStore(ABC):
@@ -84,6 +91,20 @@ class LandmarkStore(ABC):
             sel = rank == r
             self.set(rows[sel], slots[sel], **{k: v[sel] for k, v in values.items()})
 
+    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
+        """Slots ``slots (K,)`` of every particle: arrays ``(K, N, ...)``."""
+        got = [self.get(int(s)) for s in slots]
+        if not got:
+            return {k: v[:0] for k, v in _empty_major(0, self.n).items()}
+        return {k: np.stack([g[k] for g in got]) for k in FIELDS}
+
+    def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
+        """Write ``values`` (arrays ``(K, N, ...)``) into slots ``slots (K,)`` (distinct)
+        of every particle."""
+        rows = np.arange(self.n)
+        for j, s in enumerate(np.asarray(slots).tolist()):
+            self.set(rows, np.full(self.n, s), **{k: v[j] for k, v in values.items()})
+
     @abstractmethod
     def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
         """Slots ``0..limit-1`` of particle ``row``: arrays ``(limit, ...)``."""
@@ -95,44 +116,59 @@ class LandmarkStore(ABC):
 
 
 class DenseStore(LandmarkStore):
-    """``(N, C, ...)`` arrays; resampling copies every particle's whole map."""
+    """Landmark-major arrays ``(C, N, ...)``: slot ``s`` of every particle is one
+    contiguous row, so the per-observation reads and writes of a scan touch contiguous
+    memory; resampling gathers along the particle axis, so no two particles ever share
+    storage. The ``(N, ...)``-first views of the interface are transposed views."""
 
     def __init__(self, n: int, capacity: int = 16) -> None:
         self.n = n
         self.capacity = capacity
-        self.data = _empty(n, capacity)
+        self.data = _empty_major(capacity, n)
 
     def get(self, slots) -> dict[str, np.ndarray]:
-        if np.ndim(slots) == 0:  # one slot for every particle: a strided copy
+        if np.ndim(slots) == 0:  # one slot for every particle: a contiguous copy
             s = int(slots)
-            return {k: v[:, s].copy() for k, v in self.data.items()}
+            return {k: v[s].copy() for k, v in self.data.items()}
         r = np.arange(self.n)
-        return {k: v[r, slots] for k, v in self.data.items()}
+        return {k: v[slots, r] for k, v in self.data.items()}
 
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        if np.ndim(slots) == 0 and len(rows) == self.n:  # a whole row (rows are distinct)
+            s = int(slots)
+            for k, v in values.items():
+                self.data[k][s, rows] = v
+            return
         for k, v in values.items():
-            self.data[k][rows, slots] = v
+            self.data[k][slots, rows] = v
+
+    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
+        return {k: v[slots] for k, v in self.data.items()}  # fancy index: a copy
+
+    def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
+        for k, v in values.items():
+            self.data[k][slots] = v
 
     def get_all(self, limit: int) -> dict[str, np.ndarray]:
-        return {k: v[:, :limit] for k, v in self.data.items()}
+        return {k: np.swapaxes(v[:limit], 0, 1) for k, v in self.data.items()}
 
     def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
-        return {k: v[row, :limit] for k, v in self.data.items()}
+        return {k: v[:limit, row] for k, v in self.data.items()}
 
     def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         for k, v in values.items():
-            self.data[k][rows, slots] = v
+            self.data[k][slots, rows] = v
 
     def resample(self, idx: np.ndarray) -> None:
-        # fancy indexing copies: afterwards no two particles share landmark storage
-        self.data = {k: v[idx] for k, v in self.data.items()}
+        # a gather copies: afterwards no two particles share landmark storage
+        self.data = {k: np.take(v, idx, axis=1) for k, v in self.data.items()}
 
     def grow(self, capacity: int) -> None:
         if capacity <= self.capacity:
             return
-        new = _empty(self.n, capacity)
+        new = _empty_major(capacity, self.n)
         for k, v in self.data.items():
-            new[k][:, : self.capacity] = v
+            new[k][: self.capacity] = v
         self.data = new
         self.capacity = capacity
 
@@ -230,6 +266,22 @@ class TreeStore(LandmarkStore):
             out[k][ok] = v[leaf[ok], off[ok]]
         return out
 
+    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
+        slots = np.asarray(slots, dtype=np.int64)
+        k = slots.size
+        flat = np.repeat(slots, self.n)  # (K * N,): slot-major like the result
+        leaf = self._leaf_ids(np.tile(self.roots, k), flat)
+        off = flat % self.block
+        ok = leaf >= 0
+        out = {}
+        for key, v in self._leaves.items():
+            got = np.zeros((k * self.n,) + v.shape[2:], v.dtype)
+            if key == "labels":
+                got[:] = -1
+            got[ok] = v[leaf[ok], off[ok]]
+            out[key] = got.reshape((k, self.n) + v.shape[2:])
+        return out
+
     def get_all(self, limit: int) -> dict[str, np.ndarray]:
         n_blocks = -(-limit // self.block)
         out = _empty(self.n, n_blocks * self.block)
@@ -257,46 +309,70 @@ class TreeStore(LandmarkStore):
 
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         rows = np.asarray(rows, dtype=np.int64)
+        self._write(rows, np.broadcast_to(np.asarray(slots, dtype=np.int64), rows.shape),
+                    values)
+
+    def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
+        rows = np.asarray(rows, dtype=np.int64)
+        self._write(rows, np.broadcast_to(np.asarray(slots, dtype=np.int64), rows.shape),
+                    values)
+
+    def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
+        slots = np.asarray(slots, dtype=np.int64)
+        self._write(np.tile(np.arange(self.n), slots.size), np.repeat(slots, self.n),
+                    {k: np.reshape(v, (slots.size * self.n,) + np.shape(v)[2:])
+                     for k, v in values.items()})
+
+    def _write(self, rows: np.ndarray, slots: np.ndarray, values: dict) -> None:
+        """Write distinct ``(row, slot)`` pairs by path copying, all at once: every leaf
+        block and internal node on the pairs' paths is copied once per particle (pairs
+        that share a block or a node share its copy), then the copies are linked
+        bottom-up and become the particles' new roots."""
         if rows.size == 0:
             return
-        slots = np.broadcast_to(np.asarray(slots, dtype=np.int64), rows.shape)
         self.ensure(int(slots.max()))
+        # reclaim before the write (it renumbers nodes) when garbage could be half the
+        # pool after it: amortised O(1) per write
+        if self._n_leaves + rows.size > 2 * self._live_after_gc + 4 * self.n:
+            self.collect(headroom=rows.size)
         digits = self._digits(slots)
-        # walk down, remembering the path
-        path = [self.roots[rows]]
-        node = path[0]
+        path = [self.roots[rows]]  # old nodes on each pair's path, root first
         for digit in digits:
+            node = path[-1]
             ok = node >= 0
             nxt = np.full_like(node, -1)
             nxt[ok] = self._nodes[node[ok], digit[ok]]
             path.append(nxt)
-            node = nxt
-        old_leaf = path[-1]
-        # copy the leaf blocks (or start empty ones) and write
-        new_leaf = self._alloc_leaves(rows.size)
+        leaf_index = slots // self.block
+        # one new leaf block per (particle, block): a copy of the old one, or empty
+        _, first, group = np.unique(rows * (self.fanout**self.depth) + leaf_index,
+                                    return_index=True, return_inverse=True)
+        new_leaf = self._alloc_leaves(first.size)
+        old_leaf = path[-1][first]
         had = old_leaf >= 0
+        fresh = None if had.all() else _empty(1, self.block)
         for k, v in self._leaves.items():
             if had.any():
                 v[new_leaf[had]] = v[old_leaf[had]]
-            if (~had).any():
-                v[new_leaf[~had]] = _empty(1, self.block)[k][0]
+            if fresh is not None:
+                v[new_leaf[~had]] = fresh[k][0]
         off = slots % self.block
         for k, val in values.items():
-            self._leaves[k][new_leaf, off] = val
-        # copy the internal nodes bottom-up with the new child pointer
-        child = new_leaf
+            self._leaves[k][new_leaf[group], off] = val
+        # one new node per (particle, node) on the paths, bottom-up
+        child = new_leaf[group]  # per pair: the new id of its child on the path
         for level in range(self.depth - 1, -1, -1):
-            old = path[level]
-            new = self._alloc_nodes(rows.size)
+            prefix = leaf_index // self.fanout ** (self.depth - level)
+            _, first, group = np.unique(rows * (self.fanout**self.depth) + prefix,
+                                        return_index=True, return_inverse=True)
+            new = self._alloc_nodes(first.size)
+            old = path[level][first]
             ok = old >= 0
             self._nodes[new[ok]] = self._nodes[old[ok]]
             self._nodes[new[~ok]] = -1
-            self._nodes[new, digits[level]] = child
-            child = new
+            self._nodes[new[group], digits[level]] = child
+            child = new[group]
         self.roots[rows] = child
-        # reclaim when garbage could be half the pool (amortised O(1) per write)
-        if self._n_leaves > 2 * self._live_after_gc + 4 * self.n:
-            self.collect()
 
     def grow(self, capacity: int) -> None:
         while self.capacity < capacity:
@@ -313,8 +389,10 @@ class TreeStore(LandmarkStore):
 
     # ------------------------------------------------------------------ memory
 
-    def collect(self) -> None:
-        """Drop unreachable nodes and blocks (mark level by level, then compact)."""
+    def collect(self, headroom: int = 0) -> None:
+        """Drop unreachable nodes and blocks (mark level by level, then compact), keeping
+        room for the writes until the next collection plus ``headroom`` blocks."""
+        roots_before = self.roots
         live_nodes = []
         frontier = np.unique(self.roots[self.roots >= 0])
         for _ in range(self.depth):
@@ -328,7 +406,9 @@ class TreeStore(LandmarkStore):
         leaf_map = np.full(self._leaves["means"].shape[0], -1, dtype=np.int64)
         leaf_map[live_leaves] = np.arange(live_leaves.size)
         # rewrite pointers: internal levels point at nodes, the last level at leaves
-        new_nodes = np.full((max(all_live.size, 16), self.fanout), -1, dtype=np.int64)
+        new_nodes = np.full((2 * all_live.size + (4 * self.n + headroom) * self.depth + 16,
+                             self.fanout),
+                            -1, dtype=np.int64)
         pos = 0
         for level, ids in enumerate(live_nodes):
             ch = self._nodes[ids]
@@ -337,12 +417,17 @@ class TreeStore(LandmarkStore):
             pos += ids.size
         self._nodes = new_nodes
         self._n_nodes = all_live.size
-        self._leaves = {k: np.concatenate([v[live_leaves], np.zeros((16,) + v.shape[1:],
-                                                                    v.dtype)])
-                        for k, v in self._leaves.items()}
-        self._leaves["labels"][live_leaves.size:] = -1
+        # keep room for the writes until the next collection (it runs when the pool
+        # passes 2 x live + 4 N), so the pool is not regrown in between
+        cap = 2 * live_leaves.size + 4 * self.n + headroom + 16
+        leaves = _empty(cap, self.block)
+        for k, v in self._leaves.items():
+            leaves[k][: live_leaves.size] = v[live_leaves]
+        self._leaves = leaves
         self._n_leaves = live_leaves.size
-        self.roots = np.where(self.roots >= 0, node_map[np.maximum(self.roots, 0)], -1)
+        live_root = self.roots >= 0
+        self.roots = np.full_like(self.roots, -1)
+        self.roots[live_root] = node_map[roots_before[live_root]]
         self._live_after_gc = live_leaves.size
 
     def nbytes(self) -> int:

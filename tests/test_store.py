@@ -16,9 +16,8 @@ import pytest
 
 from uhs_gym import datasets
 from uhs_lab import cli
-from uhs_lab.experiments import ResultsStore, RunSpec, code_version, read_table, run_specs
+from uhs_lab.experiments import ResultsStore, RunSpec, code_version, read_table, run_specs, sweep
 from uhs_lab.experiments import store as store_mod
-from uhs_lab.experiments import sweep
 from uhs_lab.experiments.store import TIMING_FIELDS
 
 SPECS_SRC = """

@@ -20,7 +20,7 @@ import numpy as np
 
 from agents.train import make_vec
 from filters import EKFSLAM, UKFSLAM, FastSLAM1, FastSLAM2, HybridSLAM, UnscentedHybridSLAM
-from uhs_gym.models import observe
+from uhs_gym.models import VehicleParams, motion, observe
 from uhs_lab.episode import run_episode
 from uhs_lab.slam_env import make_slam_env
 
@@ -67,8 +67,14 @@ def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
     """Best-of-``repeats`` seconds per ``predict`` + ``update`` with ``n_obs`` known
     observations of already-mapped landmarks, with ``n_landmarks`` in the map.
     ``window``: observe only a window of that many landmarks that slides by one every
-    few steps (what a robot sees while it drives), instead of any landmark."""
+    few steps (what a robot sees while it drives), instead of any landmark.
+
+    The observations are made before the clock starts, from a true pose driven by the
+    same controls, so only the filter is timed."""
     best = np.inf
+    u = np.array([1.0, 0.05])
+    dt = 0.025
+    vehicle = VehicleParams()
     for rep in range(repeats):
         rng = np.random.default_rng(rep)
         f, lms = _mapped_filter(cls, n_landmarks, rng, **options)
@@ -77,14 +83,17 @@ def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
         else:
             start = (np.arange(steps) // 4)[:, None]
             ids_all = (start + rng.integers(0, window, (steps, n_obs))) % n_landmarks
-        u = np.array([1.0, 0.05])
         noise = rng.normal(0, [0.05, 0.005], (steps, n_obs, 2))
-        t0 = time.perf_counter()
+        pose = np.zeros(3)
+        scans = []
         for k in range(steps):
-            f.predict(u, 0.025)
+            pose = motion(pose, u, dt, vehicle)
             ids = np.unique(ids_all[k])
-            z = observe(f.x[:3] if hasattr(f, "x") else f.belief().pose_mean, lms[ids])
-            f.update(z + noise[k, : len(ids)], ids)
+            scans.append((observe(pose, lms[ids]) + noise[k, : len(ids)], ids))
+        t0 = time.perf_counter()
+        for z, ids in scans:
+            f.predict(u, dt)
+            f.update(z, ids)
         best = min(best, (time.perf_counter() - t0) / steps)
     return best
 

@@ -432,9 +432,13 @@ class FastSLAM(SLAMFilter):
         factor = self.spread_factor(w) if self.spread_correction else 1.0
         return moments.pose_moments(self.poses, w, self._pose_spread_cov(), factor)
 
-    def _belief(self) -> Belief:
-        logw, w = normalise_log_weights(self.logw)
-        mean, cov = self.pose_moments(w)
+    def landmark_estimate(self, w: np.ndarray | None = None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The map of the belief under weights ``w`` (default: the current ones): the
+        best particle's or the weighted mean per label (``belief_map``), as ``(ids (K,),
+        means (K, 2), covs (K, 2, 2))`` — without the pose moments of :meth:`belief`."""
+        self._require_reset()
+        w = self.weights if w is None else w
         if self.belief_map == "best" or self.n_slots == 0:
             best = int(np.argmax(w))
             lm = self.store.get_particle(best, self.n_slots)
@@ -442,9 +446,15 @@ class FastSLAM(SLAMFilter):
             ids, means, covs = lm["labels"][act], lm["means"][act], lm["covs"][act]
         else:
             ids, means, covs, _ = self._label_moments(w)
+        return ids.astype(np.int64), means.copy(), covs.copy()
+
+    def _belief(self) -> Belief:
+        logw, w = normalise_log_weights(self.logw)
+        mean, cov = self.pose_moments(w)
+        ids, means, covs = self.landmark_estimate(w)
         return Belief(
-            pose_mean=mean, pose_cov=cov, landmark_ids=ids.astype(np.int64),
-            landmark_means=means.copy(), landmark_covs=covs.copy(), joint_cov=None,
+            pose_mean=mean, pose_cov=cov, landmark_ids=ids,
+            landmark_means=means, landmark_covs=covs, joint_cov=None,
             particle_poses=self.poses.copy(), particle_weights=w, ess=self.last_ess,
             counters={**self.counters, "resamples": self.resample_count},
         )

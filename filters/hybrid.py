@@ -131,6 +131,7 @@ class HybridSLAM(SLAMFilter):
     # ------------------------------------------------------------------ cycle
 
     def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
+        self._map_cache = None
         self.global_.reset(pose0, cov0)
         self.time = 0.0
         self._last_seen: dict[int, float] = {}
@@ -215,17 +216,13 @@ class HybridSLAM(SLAMFilter):
         ja, jb = compose_pose_jacobians(xo, v_mean)
         pose = compose_pose(xo, v_mean)
         cov = ja @ poo @ ja.T + jb @ v_cov @ jb.T
-        ids, means, covs = g.ids, *g.landmark_blocks()
-        if self.association == "known" and self.local.n_slots:
-            lb = self.local.belief(joint=False)
-            fresh = ~np.isin(lb.landmark_ids, ids)
-            if fresh.any():
-                lm = lb.landmark_means[fresh]
-                pa, pp = compose_point_jacobians(xo, lm)
-                ids = np.concatenate([ids, lb.landmark_ids[fresh]])
-                means = np.concatenate([means, compose_point(xo, lm)])
-                covs = np.concatenate([covs, pa @ poo @ np.swapaxes(pa, 1, 2)
-                                       + pp @ lb.landmark_covs[fresh] @ np.swapaxes(pp, 1, 2)])
+        # the map part changes only with an update or the global map, not with a
+        # prediction: computed once per update (the key covers the global state too)
+        key = (self.counters["updates"], self.counters["fusions"], g.x.tobytes(),
+               g.P.diagonal().tobytes())
+        if self._map_cache is None or self._map_cache[0] != key:
+            self._map_cache = (key, self._map_estimate(xo, poo, w))
+        ids, means, covs = (a.copy() for a in self._map_cache[1])
         particles = compose_pose(xo, self.local.poses)
         return Belief(
             pose_mean=pose, pose_cov=0.5 * (cov + cov.T), landmark_ids=ids,
@@ -233,6 +230,23 @@ class HybridSLAM(SLAMFilter):
             particle_poses=particles, particle_weights=w, ess=self.local.last_ess,
             counters={**self.counters, "submap_steps": self._steps},
         )
+
+    def _map_estimate(self, xo: np.ndarray, poo: np.ndarray, w: np.ndarray):
+        """The global map plus, under known association, the submap's landmarks the
+        global map does not have yet (composed onto the submap's origin)."""
+        g = self.global_
+        ids, means, covs = g.ids, *g.landmark_blocks()
+        if self.association == "known" and self.local.n_slots:
+            l_ids, l_means, l_covs = self.local.landmark_estimate(w)
+            fresh = ~np.isin(l_ids, ids)
+            if fresh.any():
+                lm = l_means[fresh]
+                pa, pp = compose_point_jacobians(xo, lm)
+                ids = np.concatenate([ids, l_ids[fresh]])
+                means = np.concatenate([means, compose_point(xo, lm)])
+                covs = np.concatenate([covs, pa @ poo @ np.swapaxes(pa, 1, 2)
+                                       + pp @ l_covs[fresh] @ np.swapaxes(pp, 1, 2)])
+        return np.asarray(ids), means, covs
 
 
 class UnscentedHybridSLAM(HybridSLAM):

@@ -190,7 +190,7 @@ class TreeStore(LandmarkStore):
         fanout: children per internal node.
     """
 
-    def __init__(self, n: int, capacity: int = 16, block: int = 8, fanout: int = 8) -> None:
+    def __init__(self, n: int, capacity: int = 16, block: int = 4, fanout: int = 8) -> None:
         if block < 1 or fanout < 2:
             raise ValueError(f"block must be >= 1 and fanout >= 2, got {block}, {fanout}")
         self.n = n
@@ -319,11 +319,22 @@ class TreeStore(LandmarkStore):
 
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
-        self._write(np.tile(np.arange(self.n), slots.size), np.repeat(slots, self.n),
-                    {k: np.reshape(v, (slots.size * self.n,) + np.shape(v)[2:])
-                     for k, v in values.items()})
+        n, k = self.n, slots.size
+        cols = np.arange(n)[None, :]
 
-    def _write(self, rows: np.ndarray, slots: np.ndarray, values: dict) -> None:
+        def grouping(div: int) -> tuple[np.ndarray, np.ndarray]:
+            # pairs are (slot j, particle r) at j * N + r: the groups follow from the K
+            # slots' prefixes alone, no sort over K * N pairs
+            _, first_j, rank = np.unique((slots // self.block) // div, return_index=True,
+                                         return_inverse=True)
+            return (first_j[:, None] * n + cols).ravel(), (rank[:, None] * n + cols).ravel()
+
+        self._write(np.tile(np.arange(n), k), np.repeat(slots, n),
+                    {key: np.reshape(v, (k * n,) + np.shape(v)[2:])
+                     for key, v in values.items()}, grouping)
+
+    def _write(self, rows: np.ndarray, slots: np.ndarray, values: dict,
+               grouping=None) -> None:
         """Write distinct ``(row, slot)`` pairs by path copying, all at once: every leaf
         block and internal node on the pairs' paths is copied once per particle (pairs
         that share a block or a node share its copy), then the copies are linked
@@ -344,9 +355,16 @@ class TreeStore(LandmarkStore):
             nxt[ok] = self._nodes[node[ok], digit[ok]]
             path.append(nxt)
         leaf_index = slots // self.block
+        if grouping is None:
+            def grouping(div: int) -> tuple[np.ndarray, np.ndarray]:
+                """``(first pair of each group, group of each pair)`` for the groups of
+                pairs sharing a particle and ``leaf_index // div``."""
+                _, first, group = np.unique(rows * (self.fanout**self.depth)
+                                            + leaf_index // div, return_index=True,
+                                            return_inverse=True)
+                return first, group
         # one new leaf block per (particle, block): a copy of the old one, or empty
-        _, first, group = np.unique(rows * (self.fanout**self.depth) + leaf_index,
-                                    return_index=True, return_inverse=True)
+        first, group = grouping(1)
         new_leaf = self._alloc_leaves(first.size)
         old_leaf = path[-1][first]
         had = old_leaf >= 0
@@ -362,9 +380,7 @@ class TreeStore(LandmarkStore):
         # one new node per (particle, node) on the paths, bottom-up
         child = new_leaf[group]  # per pair: the new id of its child on the path
         for level in range(self.depth - 1, -1, -1):
-            prefix = leaf_index // self.fanout ** (self.depth - level)
-            _, first, group = np.unique(rows * (self.fanout**self.depth) + prefix,
-                                        return_index=True, return_inverse=True)
+            first, group = grouping(self.fanout ** (self.depth - level))
             new = self._alloc_nodes(first.size)
             old = path[level][first]
             ok = old >= 0

@@ -139,18 +139,44 @@ def bench_new_landmarks(k: int = 2000, repeats: int = 3) -> dict[str, float]:
     return out
 
 
+#: particle-core targets of issue #15, on an idle 2-core machine (M = 200, K = 5)
+PARTICLE_TARGETS = {  # (class, N): (us per particle-observation, ms per step)
+    ("FastSLAM1", 1000): (0.5, None), ("FastSLAM2", 1000): (0.8, None),
+    ("FastSLAM1", 100): (None, 0.6), ("FastSLAM2", 100): (None, 0.9),
+}
+TREE_VS_DENSE_TARGET = 1.5
+UHS_STEP_TARGET_MS = 1.2
+UHS_LAP_TARGET_S = 4.0
+FS2_5000_TARGET_MS = 20.0
+
+
+def _target_text(value: float, target: float | None, unit: str) -> str:
+    if target is None:
+        return ""
+    return f"  [target <= {target:g} {unit}: {'met' if value <= target else 'NOT met'}]"
+
+
 def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                     repeats: int) -> None:
     """FastSLAM rows: time per step with 5 known observations, and the per-particle
-    cost per observation; dense vs tree store, and the tree's payoff at M = 5000."""
+    cost per observation, next to their targets; dense vs tree store, the tree's payoff
+    at M = 5000, and FastSLAM 2.0 with 5000 particles on ``dense_road``."""
     for cls in (FastSLAM1, FastSLAM2):
         for n in particles:
+            dense = None
             for store in ("dense", "tree"):
                 t = time_filter_step(cls, n_landmarks, steps=steps, repeats=repeats,
                                      n_particles=n, store=store)
+                us, ms = 1e6 * t / (5 * n), 1e3 * t
+                us_t, ms_t = PARTICLE_TARGETS.get((cls.__name__, n), (None, None))
+                if store == "dense":
+                    dense = t
+                    note = _target_text(us, us_t, "us") + _target_text(ms, ms_t, "ms")
+                else:
+                    note = _target_text(t / dense, TREE_VS_DENSE_TARGET, "x dense")
+                    note = f"  {t / dense:.2f}x dense" + note
                 print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<5d} {store:<5} "
-                      f"{1e3 * t:8.3f} ms/step  {1e6 * t / (5 * n):6.2f} us/particle/obs",
-                      flush=True)
+                      f"{ms:8.3f} ms/step  {us:6.2f} us/particle/obs{note}", flush=True)
     for store in ("dense", "tree"):
         rng = np.random.default_rng(0)
         f, lms = _mapped_filter(FastSLAM1, 5000, rng, n_particles=100, store=store,
@@ -166,26 +192,38 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
         print(f"filters  FastSLAM1  N=100   M=5000  {store:<5} {1e3 * t:8.3f} ms/step with "
               f"resampling, landmark memory {f.store.nbytes() / 2**20:7.2f} MiB after "
               f"{f.resample_count} resamplings", flush=True)
+    env = make_slam_env("dense_road", filter="fastslam2", n_particles=5000)
+    steps_road = 200
+    t0 = time.perf_counter()
+    run_episode(env, seed=0, max_steps=steps_road)
+    ms = 1e3 * (time.perf_counter() - t0) / steps_road
+    env.close()
+    print(f"filters  FastSLAM2  N=5000 dense_road {ms:8.2f} ms/step (env + filter + belief, "
+          f"{steps_road} steps){_target_text(ms, FS2_5000_TARGET_MS, 'ms')}", flush=True)
 
 
 def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
     """HybridSLAM / UHS rows (N = 100): time per step including the amortised fusions,
-    and a full ``loop`` run with UHS against real time."""
+    and a full ``loop`` run with UHS against real time, next to their targets."""
     for cls in (HybridSLAM, UnscentedHybridSLAM):
         for m in sizes:
             t = time_filter_step(cls, m, steps=steps, repeats=repeats, window=20,
                                  n_particles=100)
+            note = _target_text(1e3 * t, UHS_STEP_TARGET_MS, "ms") \
+                if cls is UnscentedHybridSLAM and m == 200 else ""
             print(f"filters  {cls.__name__:<19} N=100 M={m:<5d} {1e3 * t:8.3f} ms/step "
-                  "(5 obs from a sliding window of 20; fusion every 80 steps, amortised)",
-                  flush=True)
+                  f"(5 obs from a sliding window of 20; fusion every 80 steps, amortised)"
+                  f"{note}", flush=True)
     env = make_slam_env("loop", filter="uhs", n_particles=100)
     t0 = time.perf_counter()
     rec = run_episode(env, seed=0)
     wall = time.perf_counter() - t0
+    env.close()
     sim = rec.summary["sim_seconds"]
     print(f"filters  UnscentedHybridSLAM full loop: {rec.summary['steps']} steps, {sim:.0f} s "
           f"simulated in {wall:.2f} s wall = {sim / wall:.1f}x real time "
-          f"(position RMSE {rec.summary['position_rmse']:.3f} m)", flush=True)
+          f"(position RMSE {rec.summary['position_rmse']:.3f} m)"
+          f"{_target_text(wall, UHS_LAP_TARGET_S, 's')}", flush=True)
 
 
 def _decisions_per_second(env, actions: np.ndarray, repeats: int) -> tuple[float, float]:

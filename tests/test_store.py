@@ -34,7 +34,8 @@ def _specs(n=3, steps=150):
     return ns["specs"](n, steps)
 
 
-def _runner(tmp_path: Path, out: Path, n: int, steps: int, barrier: int = 1) -> list[str]:
+def _runner(tmp_path: Path, out: Path, n: int, steps: int, barrier: int = 1,
+            backend: str = "local") -> list[str]:
     """A runner script; it starts its sweep once ``barrier`` runners have imported."""
     script = tmp_path / "runner.py"
     script.write_text(SPECS_SRC + textwrap.dedent(f"""
@@ -44,7 +45,8 @@ def _runner(tmp_path: Path, out: Path, n: int, steps: int, barrier: int = 1) -> 
         ready.touch()
         while len(list(ready.parent.glob("ready.*"))) < {barrier}:
             time.sleep(0.01)
-        rows = run_specs(specs({n}, {steps}), {str(out)!r}, progress=False)
+        rows = run_specs(specs({n}, {steps}), {str(out)!r}, jobs=2 if {backend!r} == "ray"
+                         else 1, progress=False, backend={backend!r})
         print(json.dumps([r["position_rmse"] for r in rows]))
     """))
     return [sys.executable, str(script)]
@@ -124,9 +126,12 @@ def test_code_version_hashes_the_result_sources():
     assert len(code_version()) == 12 and code_version() == code_version()
 
 
-def test_killed_runner_resumes_with_only_the_missing_runs(tmp_path):
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_killed_runner_resumes_with_only_the_missing_runs(tmp_path, backend):
+    if backend == "ray":
+        pytest.importorskip("ray", reason="the Ray backend needs the 'ray' extra")
     out, n = tmp_path / "out", 8
-    proc = _popen(_runner(tmp_path, out, n, 3000))
+    proc = _popen(_runner(tmp_path, out, n, 3000, backend=backend))
     runs = out / "runs"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(runs.glob("*.json"))) < 2:

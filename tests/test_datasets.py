@@ -209,3 +209,22 @@ def test_utias_cut_down_barcodes_are_refused(tmp_path):
     (d / "Barcodes.dat").write_text("".join(lines[:-8]))  # the last 8 subjects' barcodes
     with pytest.raises(ValueError, match=r"Barcodes.dat: no barcode for subjects \[13, "):
         load_utias(d, robot=1)
+
+
+@needs_acfr
+def test_acfr_replay_exports_tum_and_evo_agrees_with_the_replay_rmse(tmp_path):
+    pytest.importorskip("evo", reason="APE/RPE are computed by evo (extra 'eval')")
+    from evo.tools import file_interface
+
+    from uhs_gym.datasets import load_acfr_car_park, replay
+    from uhs_lab.trajectory import evaluate_replay, export_replay
+
+    run = load_acfr_car_park(ACFR)
+    res = replay(run, UKFSLAM(vehicle=run.vehicle), t_end=run.extras["start_time"] + 30.0)
+    est, ref = export_replay(res, run, tmp_path)
+    assert file_interface.read_tum_trajectory_file(str(est)).num_poses == len(res.est_track)
+    e = evaluate_replay(res, run)
+    # evo's APE against the GPS-derived poses and the replay's RMSE against GPS: one
+    # quantity, sampled at the estimate's steps vs at the GPS times
+    assert e["ape_rmse"] == pytest.approx(res.position_rmse, rel=0.15)
+    assert np.isfinite(e["rpe_trans_rmse"]) and np.isfinite(e["rpe_rot_rmse"])

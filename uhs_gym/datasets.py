@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.vehicle import VehicleParams, motion
 
 #: environment variable naming the folder that holds the dataset folders
@@ -297,6 +298,10 @@ class ReplayResult:
     landmark_rmse: float
     landmarks_mapped: int
     nis_per_dof: float
+    #: estimated poses ``(T, 3)`` at the reference times (heading interpolated unwrapped)
+    est_pose: np.ndarray | None = None
+    #: every estimated pose of the replay: ``(t [s], x, y, phi)`` rows, one per step
+    est_track: np.ndarray | None = None
 
 
 def _landmark_rmse(run: RecordedRun, belief, association: str) -> float:
@@ -351,7 +356,7 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     scan_of = det[:, 0].astype(int)
     bounds = np.searchsorted(scan_of, np.arange(len(run.scan_times) + 1))
     scan_idx = int(np.searchsorted(run.scan_times, t0))
-    times, xy = [t0], [pose[:2].copy()]
+    times, xy = [t0], [pose.copy()]
     t_prev = t0
     u = odo[max(start - 1, 0), 1:3]
     nis_sum, nis_dof = 0.0, 0
@@ -383,11 +388,14 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
         t_prev = t
         u = odo[k, 1:3]
         times.append(t)
-        xy.append(pose[:2].copy())
-    times, xy = np.array(times), np.array(xy)
+        xy.append(pose.copy())
+    times, track = np.array(times), np.array(xy)
     ref = run.reference[(run.reference[:, 0] >= t0) & (run.reference[:, 0] <= times[-1])]
-    est = np.stack([np.interp(ref[:, 0], times, xy[:, 0]),
-                    np.interp(ref[:, 0], times, xy[:, 1])], axis=1)
+    est_pose = np.stack([np.interp(ref[:, 0], times, track[:, 0]),
+                         np.interp(ref[:, 0], times, track[:, 1]),
+                         wrap_angle(np.interp(ref[:, 0], times, np.unwrap(track[:, 2])))],
+                        axis=1)
+    est = est_pose[:, :2]
     err = np.hypot(*(est - ref[:, 1:3]).T)
     lm_rmse, mapped = math.nan, 0
     if filt is not None and update:
@@ -397,7 +405,8 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     return ReplayResult(times=ref[:, 0], est_xy=est, ref_xy=ref[:, 1:3],
                         position_rmse=float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
                         landmark_rmse=lm_rmse, landmarks_mapped=mapped,
-                        nis_per_dof=nis_sum / nis_dof if nis_dof else math.nan)
+                        nis_per_dof=nis_sum / nis_dof if nis_dof else math.nan,
+                        est_pose=est_pose, est_track=np.column_stack([times, track]))
 
 
 def replay_acfr(data: RecordedRun, filt=None, association: str = "known",

@@ -21,6 +21,32 @@ def _trace_file(out: Path, row: dict) -> Path:
     return out / "runs" / f"{row.get('entry') or row['key']}.npz"
 
 
+def _column(rows: list[dict], key: str) -> tuple[float, float]:
+    """Monte Carlo mean and 95 % half-width of ``key`` over ``rows`` (missing: NaN)."""
+    return monte_carlo_summary(np.array([r.get(key) if r.get(key) is not None else np.nan
+                                         for r in rows], dtype=float))
+
+
+def _trajectory_table(sub: list[dict]) -> list[str]:
+    """APE / RPE (evo) per configuration, for runs that have them (recorded data)."""
+    if not any(r.get("ape_rmse") is not None for r in sub):
+        return []
+    out = ["", "Trajectory errors (evo): APE RMSE without alignment and after a rigid "
+           "Umeyama alignment; RPE over 10 m of driving (translation, rotation; needs the "
+           "reference's headings).", "",
+           "| configuration | APE [m] | APE aligned [m] | RPE trans [m] | RPE rot [deg] |",
+           "|---|---|---|---|---|"]
+    for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
+        ok = [r for r in sub if r["label"] == lab and r.get("status") == "ok"]
+
+        def col(k, rows_=ok):
+            return _column(rows_, k)
+
+        out.append(f"| {lab} | {_fmt(*col('ape_rmse'))} | {_fmt(*col('ape_rmse_aligned'))} | "
+                   f"{_fmt(*col('rpe_trans_rmse'))} | {_fmt(*col('rpe_rot_rmse'), 2)} |")
+    return out
+
+
 def _natural(label: str):
     """Sort key: numbers inside labels compare as numbers (fastslam2/30 < /100)."""
     import re
@@ -363,8 +389,7 @@ def write_report(out: str | Path) -> Path:
             ok = [r for r in rr if r.get("status") == "ok"]
 
             def col(k, rows_=ok):
-                return monte_carlo_summary(np.array([r.get(k) if r.get(k) is not None
-                                                     else np.nan for r in rows_], dtype=float))
+                return _column(rows_, k)
 
             r_ = ref.get(world_key(ok[0])) if ok else None
             ratio = col("position_rmse")[0] / r_ if r_ else math.nan
@@ -375,6 +400,7 @@ def write_report(out: str | Path) -> Path:
                          f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
                          f"{_fmt(*col('ms_per_step'), 2)} | "
                          f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
+        lines += _trajectory_table(sub)
         dead = [r["dead_reckoning_rmse"] for r in sub if r.get("dead_reckoning_rmse") is not None]
         if dead:
             mapped = ", ".join(f"{r['label']} {int(r['mapped'])}" for r in

@@ -146,6 +146,21 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any],
                ms_per_step=1e3 * wall / steps, steps=steps,
                final_position_error=float(np.hypot(*(res.est_xy[-1] - res.ref_xy[-1])))
                if len(res.est_xy) else float("nan"))
+    row.update(_trajectory_errors(res, run))
     return {"time": res.times, "position_error": np.hypot(*(res.est_xy - res.ref_xy).T),
             "est_xy": res.est_xy, "ref_xy": res.ref_xy, "dr_xy": dr.est_xy,
             "map_xy": filt.belief(joint=False).landmark_means}
+
+
+def _trajectory_errors(res, run) -> dict[str, float]:
+    """evo's APE (no alignment: the replay starts at the reference's start pose; and
+    Umeyama-aligned) and RPE over 10 m, when evo is installed (extra ``.[eval]``)."""
+    try:
+        from uhs_lab.trajectory import evaluate_replay
+
+        plain = evaluate_replay(res, run, align="none")
+        aligned = evaluate_replay(res, run, align="umeyama")
+    except ImportError:
+        return {}
+    return {"ape_rmse": plain["ape_rmse"], "ape_rmse_aligned": aligned["ape_rmse"],
+            "rpe_trans_rmse": plain["rpe_trans_rmse"], "rpe_rot_rmse": plain["rpe_rot_rmse"]}

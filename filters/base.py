@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.noise import NoiseModel, check_noise
 from uhs_gym.models.vehicle import VehicleParams
 from uhs_gym.validation import as_float_array
 
@@ -98,6 +99,14 @@ def _check_cov(name: str, value, dim: int, min_eig: float | None = None) -> np.n
     return cov
 
 
+def _model_cov(name: str, model: NoiseModel) -> np.ndarray:
+    cov = np.asarray(model.cov, dtype=float)
+    if not np.all(np.isfinite(cov)):
+        raise ValueError(f"{name} must have a finite covariance (a Student-t needs dof > 2), "
+                         f"got {model!r}")
+    return cov
+
+
 class SLAMFilter(ABC):
     """Base class: validated inputs, counters and the shared constructor signature.
 
@@ -109,18 +118,48 @@ class SLAMFilter(ABC):
             eigenvalues in [1e-12, 1e6] (every 2x2 inverse and log-determinant finite).
         association: ``"known"`` (ids given to ``update``) or an unknown-association rule
             the filter supports.
+        motion_noise, sensor_noise: the noise *models* (:mod:`uhs_gym.models.noise`:
+            ``Gaussian``, ``Mixture``, ``StudentT``) instead of the covariances: the
+            filter then uses their true mean and covariance (the mean corrects a biased
+            noise: the control is taken as ``u - E[n_u]``, the observation as
+            ``z - E[n_z]``), and particle filters sample and weight with the models
+            themselves (see :class:`~filters.FastSLAM1`). Give a model or its
+            covariance, not both.
     """
 
     #: association rules this filter implements
     supported_associations: tuple[str, ...] = ("known",)
+    #: whether :meth:`predict`/:meth:`update` remove the noise models' means (a filter
+    #: that hands its inputs to parts of its own lets the parts do it)
+    removes_noise_mean: bool = True
 
     def __init__(self, vehicle: VehicleParams | None = None, motion_noise_cov=None,
-                 sensor_noise_cov=None, association: str = "known") -> None:
+                 sensor_noise_cov=None, association: str = "known", *,
+                 motion_noise: NoiseModel | None = None,
+                 sensor_noise: NoiseModel | None = None) -> None:
         if vehicle is None:
             vehicle = VehicleParams()
         if not isinstance(vehicle, VehicleParams):
             raise ValueError(f"vehicle must be a VehicleParams, got {vehicle!r}")
         self.vehicle = vehicle
+        self.motion_noise = None if motion_noise is None else check_noise("motion_noise",
+                                                                          motion_noise)
+        self.sensor_noise = None if sensor_noise is None else check_noise("sensor_noise",
+                                                                          sensor_noise)
+        for name, model, cov in (("motion_noise", motion_noise, motion_noise_cov),
+                                 ("sensor_noise", sensor_noise, sensor_noise_cov)):
+            if model is not None and cov is not None:
+                raise ValueError(f"give {name} or {name}_cov, not both")
+        if motion_noise is not None:
+            motion_noise_cov = _model_cov("motion_noise", motion_noise)
+        if sensor_noise is not None:
+            sensor_noise_cov = _model_cov("sensor_noise", sensor_noise)
+        self.motion_noise_mean = np.zeros(2) if motion_noise is None else \
+            np.array(motion_noise.mean, dtype=float)
+        self.sensor_noise_mean = np.zeros(2) if sensor_noise is None else \
+            np.array(sensor_noise.mean, dtype=float)
+        self._shift_u = bool(np.any(self.motion_noise_mean)) and self.removes_noise_mean
+        self._shift_z = bool(np.any(self.sensor_noise_mean)) and self.removes_noise_mean
         if motion_noise_cov is None:
             motion_noise_cov = np.diag([0.3**2, math.radians(3.0) ** 2])
         if sensor_noise_cov is None:
@@ -165,6 +204,8 @@ class SLAMFilter(ABC):
         dt = float(dt)
         if not (math.isfinite(dt) and 0 <= dt <= MAX_DT):
             raise ValueError(f"dt must be in [0, {MAX_DT:g}] s, got {dt!r}")
+        if self._shift_u:  # the measured control is u_true + n_u: remove E[n_u]
+            u = u - self.motion_noise_mean
         self._predict(u, dt)
         self.counters["predicts"] += 1
 
@@ -191,7 +232,7 @@ class SLAMFilter(ABC):
             ids_arr = None
         if self.association == "known" and ids_arr is None and z.shape[0]:
             raise ValueError("ids must be given to update() when association='known'")
-        z = z.copy()
+        z = z - self.sensor_noise_mean if self._shift_z else z.copy()
         z[:, 1] = wrap_angle(z[:, 1])
         self._update(z, ids_arr)
         self.counters["updates"] += 1

@@ -43,9 +43,11 @@ from filters.resampling import (
     resample_indices,
 )
 from uhs_gym.geometry import wrap_angle
+from uhs_gym.models.noise import Gaussian
 from uhs_gym.models.sensor import (
     inverse_observe,
     inverse_observe_jacobians,
+    observe,
 )
 from uhs_gym.models.vehicle import motion, motion_jacobians
 from uhs_gym.validation import check_int, check_positive, check_range
@@ -108,6 +110,7 @@ class FastSLAM(SLAMFilter):
     supported_associations = ("known", "ml")
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 motion_noise=None, sensor_noise=None,
                  n_particles: int = 100, association: str = "known",
                  resampling: str = "systematic", resample_threshold: float = 0.75,
                  store: str = "dense", new_landmark_nis: float = 9.21, ml_sample: bool = False,
@@ -117,7 +120,8 @@ class FastSLAM(SLAMFilter):
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
                  belief_map: str = "best", spread_correction: bool = False) -> None:
-        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
+                         motion_noise=motion_noise, sensor_noise=sensor_noise)
         check_int("n_particles", n_particles, minimum=1, maximum=MAX_PARTICLES)
         if resampling not in RESAMPLERS:
             raise ValueError(f"resampling must be one of {list(RESAMPLERS)}, "
@@ -148,6 +152,10 @@ class FastSLAM(SLAMFilter):
         self.spread_correction = bool(spread_correction)
         s0 = 2.0 * self.sensor_noise_cov
         self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)
+        self._sample_motion_model = self.motion_noise is not None and \
+            not isinstance(self.motion_noise, Gaussian)
+        self._weigh_sensor_model = self.sensor_noise is not None and \
+            not isinstance(self.sensor_noise, Gaussian)
         self._chol_q = np.linalg.cholesky(self.motion_noise_cov + 1e-300 * np.eye(2)) \
             if np.all(np.linalg.eigvalsh(self.motion_noise_cov) > 0) else \
             np.sqrt(np.maximum(self.motion_noise_cov, 0.0))
@@ -182,7 +190,30 @@ class FastSLAM(SLAMFilter):
     # ------------------------------------------------------------------ predict
 
     def _sample_controls(self, u: np.ndarray) -> np.ndarray:
+        if self._sample_motion_model:
+            # the odometry is u_true + n_u and ``u`` is already u - E[n_u]: the true
+            # control of a particle is u - (n - E[n_u]) with n drawn from the model
+            n = self.motion_noise.sample(self.rng, self.n_particles)
+            return u - (n - self.motion_noise_mean)
         return u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
+
+    def _true_density_loglik(self, z: np.ndarray, lm: dict[str, np.ndarray]) -> np.ndarray:
+        """``log p(z | x_n)`` under the sensor noise model, ``(K, N)``: an unbiased
+        one-sample estimate of ``int p_noise(z - h(x_n, m)) N(m; mu, Sigma) dm`` (one
+        landmark draw per particle and observation), so the weights are those of a
+        random-weight particle filter with the exact likelihood."""
+        mu, sig = lm["means"], lm["covs"]
+        a = np.maximum(sig[..., 0, 0], 0.0)
+        l00 = np.sqrt(a)
+        l10 = np.divide(sig[..., 0, 1], l00, out=np.zeros_like(l00), where=l00 > 0)
+        l11 = np.sqrt(np.maximum(sig[..., 1, 1] - l10 * l10, 0.0))
+        eps = self.rng.standard_normal(mu.shape)
+        m = np.stack([mu[..., 0] + l00 * eps[..., 0],
+                      mu[..., 1] + l10 * eps[..., 0] + l11 * eps[..., 1]], axis=-1)
+        nu = z[:, None, :] - observe(self.poses[None], m)
+        nu[..., 1] = wrap_angle(nu[..., 1])
+        # ``z`` had E[n_z] removed: the noise itself is nu + E[n_z]
+        return self.sensor_noise.logpdf(nu + self.sensor_noise_mean)
 
     # ------------------------------------------------------------------ update
 
@@ -484,6 +515,15 @@ class FastSLAM1(FastSLAM):
     """FastSLAM 1.0: poses sampled from the motion model, weights from the landmark
     innovation likelihood ``N(z; h(x_n, mu), H_m Sigma H_m^T + R)``.
 
+    Given noise *models* (``motion_noise=``, ``sensor_noise=``) instead of covariances:
+    the controls are sampled from the motion model itself; a known-association
+    observation weights the particle with the sensor model's density, as the
+    one-sample estimate ``p_noise(z - h(x_n, m))`` with ``m ~ N(mu, Sigma)`` — unbiased
+    for the exact likelihood ``int p_noise(z - h(x_n, m)) N(m; mu, Sigma) dm``, so the
+    filter is a random-weight particle filter with the true likelihood. The landmark EKFs,
+    the new-landmark likelihood ``p0`` and the ML association use the models' true mean
+    and covariance.
+
     Example:
         >>> import numpy as np
         >>> from filters import FastSLAM1
@@ -504,8 +544,11 @@ class FastSLAM1(FastSLAM):
 
     def _weigh_known(self, z, lm, is_new) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
-            ll = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"], z[:, None, :],
-                                 self.sensor_noise_cov).loglik()
+            if self._weigh_sensor_model:
+                ll = self._true_density_loglik(z, lm)
+            else:
+                ll = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"],
+                                     z[:, None, :], self.sensor_noise_cov).loglik()
         self.logw += np.where(is_new, self.log_p0, ll).sum(axis=0)
 
 
@@ -520,6 +563,11 @@ class FastSLAM2(FastSLAM):
     ``P_v`` is singular): ``K = P_v H_v^T S^-1``, ``x_hat += K nu``, ``P_v -= K S K^T``.
     Observations are taken sequentially (the chain rule of the joint likelihood). The
     pose is then sampled from the proposal and landmarks are updated from it.
+
+    Given noise *models*: the proposal and the weights use the models' true mean and
+    covariance (the Gaussian moment match of the noise), not their densities — the
+    density correction ``p(x) p(z | x) / q(x)`` needs the pose transition density, which
+    for a 2-D control noise driving a 3-D pose over several steps has no closed form.
     """
 
     def _reset(self, pose0, cov0) -> None:

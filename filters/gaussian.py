@@ -68,6 +68,7 @@ class GaussianSLAM(SLAMFilter):
     supported_associations = ("known", "nn", "jcbb")
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 motion_noise=None, sensor_noise=None,
                  association: str = "known", gate_accept: float = 4.0, gate_new: float = 25.0,
                  jcbb_confidence: float = 0.99, jcbb_max_nodes: int = 2000,
                  max_range: float | None = None, fov_deg: float = 360.0,
@@ -75,7 +76,8 @@ class GaussianSLAM(SLAMFilter):
                  confirm_window: int = 10, logodds_hit: float = 1.0,
                  logodds_miss: float = 0.6, logodds_min: float = -1.5,
                  logodds_max: float = 4.0) -> None:
-        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
+                         motion_noise=motion_noise, sensor_noise=sensor_noise)
         check_positive("gate_accept", gate_accept, maximum=1e6)
         check_range("gate_new", gate_new, gate_accept, 1e6)
         check_range("jcbb_confidence", jcbb_confidence, 0.0, 1.0, low_open=True, high_open=True)

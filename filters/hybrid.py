@@ -79,10 +79,12 @@ class HybridSLAM(SLAMFilter):
     """
 
     supported_associations = ("known", "nn")
+    removes_noise_mean = False  # the local filter removes them
     global_cls: type[GaussianSLAM] = EKFSLAM
     default_local = "fastslam1"
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 motion_noise=None, sensor_noise=None,
                  n_particles: int = 100, local: str | None = None, submap_steps: int = 80,
                  submap_distance: float | None = None, min_ess: float = 0.1,
                  max_spread: float | None = None, fusion_gate: float = 13.82,
@@ -90,7 +92,8 @@ class HybridSLAM(SLAMFilter):
                  local_options: dict | None = None, global_options: dict | None = None,
                  max_range: float | None = None, fov_deg: float = 360.0,
                  spread_correction: bool = True) -> None:
-        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
+                         motion_noise=motion_noise, sensor_noise=sensor_noise)
         local = local or self.default_local
         if local not in LOCAL_FILTERS:
             raise ValueError(f"local must be one of {sorted(LOCAL_FILTERS)}, got {local!r}")
@@ -102,8 +105,13 @@ class HybridSLAM(SLAMFilter):
             check_positive("max_spread", max_spread, maximum=1e6)
         check_positive("fusion_gate", fusion_gate, maximum=1e6)
         check_positive("loop_closure_time", loop_closure_time, allow_zero=True, maximum=1e7)
-        common = dict(vehicle=self.vehicle, motion_noise_cov=self.motion_noise_cov,
-                      sensor_noise_cov=self.sensor_noise_cov)
+        # the local filter gets the noise models themselves (it removes their means and
+        # samples / weights with them); the hybrid passes u and z through untouched
+        common = dict(vehicle=self.vehicle) | (
+            {"motion_noise": self.motion_noise} if self.motion_noise is not None
+            else {"motion_noise_cov": self.motion_noise_cov}) | (
+            {"sensor_noise": self.sensor_noise} if self.sensor_noise is not None
+            else {"sensor_noise_cov": self.sensor_noise_cov})
         lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
                      association="known" if association == "known" else "ml",
                      spread_correction=spread_correction)

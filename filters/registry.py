@@ -15,6 +15,7 @@ one of these is overridden by an explicit option.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import importlib.util
 import inspect
@@ -109,14 +110,36 @@ def matched_noise_covs(env) -> tuple[np.ndarray, np.ndarray]:
     return q, r
 
 
-def make(name: str, env=None, **options: Any) -> SLAMFilter:
+def matched_noise_models(env):
+    """The env's own noise models (true moments, true densities) with every ``sigma``
+    floored as in :func:`matched_noise_covs`, so a noise-free world still gives a proper
+    filter. Returns ``(motion model, sensor model)``."""
+    base = env.unwrapped
+    out = []
+    for model, floor in ((base.motion_noise, (0.01, math.radians(0.1))),
+                         (base.sensor_noise, (0.01, math.radians(0.1)))):
+        sigma = np.maximum(model.sigma, floor)
+        out.append(model if np.array_equal(sigma, model.sigma)
+                   else dataclasses.replace(model, sigma=sigma))
+    return out[0], out[1]
+
+
+MATCHED = ("nominal", "true")
+
+
+def make(name: str, env=None, matched: str = "nominal", **options: Any) -> SLAMFilter:
     """Build filter ``name`` (one of :func:`available`) with ``options``.
 
     Args:
         name: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``, ``"hybrid"``,
             ``"uhs"``, ``"isam2"`` (needs gtsam) or a :func:`register`-ed name.
-        env: a ``CarLikeSLAM-v0`` env to match: its vehicle, :func:`matched_noise_covs`,
-            the laser's ``max_range`` and ``fov_deg``.
+        env: a ``CarLikeSLAM-v0`` env to match: its vehicle, its noise, the laser's
+            ``max_range`` and ``fov_deg``.
+        matched: how the filter learns the env's noise: ``"nominal"`` — the covariance
+            of its Gaussian part (:func:`matched_noise_covs`; a mis-specified model for a
+            mixture or Student-t world) — or ``"true"`` — the noise models themselves
+            (:func:`matched_noise_models`: true mean and covariance for the Gaussian
+            filters, the densities for the particle filters).
         **options: the filter's constructor options; they override the env's values.
 
     Raises:
@@ -124,6 +147,8 @@ def make(name: str, env=None, **options: Any) -> SLAMFilter:
             ``association="known"`` on an env that hides the landmark ids.
         ImportError: ``isam2`` without gtsam (the message names the extra to install).
     """
+    if matched not in MATCHED:
+        raise ValueError(f"matched must be one of {list(MATCHED)}, got {matched!r}")
     factory = filter_class(name)
     accepted = accepted_options(factory)
     if env is not None:
@@ -131,9 +156,18 @@ def make(name: str, env=None, **options: Any) -> SLAMFilter:
         for attr in ("vehicle", "motion_noise", "sensor_noise", "sensor", "expose_ids"):
             if not hasattr(base, attr):
                 raise ValueError(f"env must be a CarLikeSLAM-v0 environment (missing {attr!r})")
-        q, r = matched_noise_covs(env)
-        options.setdefault("motion_noise_cov", q)
-        options.setdefault("sensor_noise_cov", r)
+        if matched == "true":
+            qm, rm = matched_noise_models(env)
+            if "motion_noise_cov" not in options:
+                options.setdefault("motion_noise", qm)
+            if "sensor_noise_cov" not in options:
+                options.setdefault("sensor_noise", rm)
+        else:
+            q, r = matched_noise_covs(env)
+            if "motion_noise" not in options:
+                options.setdefault("motion_noise_cov", q)
+            if "sensor_noise" not in options:
+                options.setdefault("sensor_noise_cov", r)
         options.setdefault("vehicle", base.vehicle)
         if accepted is None or "max_range" in accepted:
             options.setdefault("max_range", base.sensor.max_range)

@@ -49,9 +49,11 @@ class ISAM2SLAM(SLAMFilter):
     supported_associations = ("known",)
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
+                 motion_noise=None, sensor_noise=None,
                  association: str = "known", relinearize_threshold: float = 0.01,
                  relinearize_skip: int = 1, prior_sigma=(1e-4, 1e-4, 1e-5)) -> None:
-        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association)
+        super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
+                         motion_noise=motion_noise, sensor_noise=sensor_noise)
         check_positive("relinearize_threshold", relinearize_threshold, maximum=1e3)
         check_int("relinearize_skip", relinearize_skip, minimum=1, maximum=10**6)
         self.relinearize_threshold = float(relinearize_threshold)

@@ -15,7 +15,8 @@ SUBMAP_KEYS = ("submap_steps", "submap_distance", "min_ess", "max_spread")
 def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int = 8,
                   flatten: bool = False, expose=None, filter_options: dict | None = None,
                   n_particles: int | None = None, submap: dict | None = None,
-                  info_joint_cov: bool = True, **env_kwargs: Any) -> SLAMBelief:
+                  info_joint_cov: bool = True, matched: str = "nominal",
+                  **env_kwargs: Any) -> SLAMBelief:
     """``CarLikeSLAM-v0`` wrapped in :class:`filters.SLAMBelief` running ``filter``.
 
     The filter is built by :func:`filters.make` for the env: its vehicle, noise
@@ -29,6 +30,10 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
         n_particles: particle count of a particle or hybrid filter.
         submap: the hybrid filters' schedule, e.g. ``{"submap_steps": 80}``.
         info_joint_cov: keep the joint covariance in ``info["belief"]``.
+        matched: ``"nominal"`` (the filter is told the covariance of the world noise's
+            Gaussian part) or ``"true"`` (the world's noise models: true moments for the
+            Gaussian filters, true densities for the particle filters); see
+            :func:`filters.make`.
         k_nearest, flatten, expose: passed to :class:`filters.SLAMBelief`.
         filter_options: the filter's own options (``association``, ``sigma_points``, ...).
         **env_kwargs: ``gym.make`` keyword arguments of the env.
@@ -41,6 +46,8 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
         (3,)
     """
     options = dict(filter_options or {})
+    if matched != "nominal":
+        options.setdefault("matched", matched)
     if n_particles is not None:
         options["n_particles"] = n_particles
     if submap is not None:

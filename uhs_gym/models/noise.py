@@ -2,9 +2,10 @@
 
 DESIGN §4 / thesis §5.1.1. Each model is a small frozen object with
 ``sample(rng, shape) -> array of shape shape + (dim,)`` drawing from a caller-owned
-``np.random.Generator``. ``nominal_cov`` is the covariance of the Gaussian part — what
-a filter is usually told — while ``mean``/``cov`` are the true moments of the draw,
-which differ for the biased mixture and the heavy-tailed Student-t.
+``np.random.Generator`` and ``logpdf(x) -> array of shape x.shape[:-1]``, the log
+density of a draw (components are independent). ``nominal_cov`` is the covariance of the
+Gaussian part — what a filter is usually told — while ``mean``/``cov`` are the true
+moments of the draw, which differ for the biased mixture and the heavy-tailed Student-t.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import stats
 
 from uhs_gym.validation import check_positive
 
@@ -52,6 +54,20 @@ class NoiseModel(ABC):
     def sample(self, rng: np.random.Generator, shape=()) -> np.ndarray:
         """Draw noise of shape ``shape + (dim,)`` from ``rng``."""
 
+    @abstractmethod
+    def logpdf(self, x) -> np.ndarray:
+        """Log density [log of 1/units] of draws ``x (..., dim)``: an array ``x.shape[:-1]``.
+        Needs every ``sigma > 0`` (a zero component has no density)."""
+
+    def _checked(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != self.dim:
+            raise ValueError(f"x must have shape (..., {self.dim}), got {x.shape}")
+        if np.any(self.sigma == 0):
+            raise ValueError(f"logpdf needs every sigma > 0 (a zero component is a point "
+                             f"mass), got sigma={self.sigma.tolist()}")
+        return x
+
     @property
     def is_zero(self) -> bool:
         return bool(np.all(self.sigma == 0)) and not self._has_extra()
@@ -76,6 +92,9 @@ class Gaussian(NoiseModel):
 
     def sample(self, rng: np.random.Generator, shape=()) -> np.ndarray:
         return rng.standard_normal(_shape(shape) + (self.dim,)) * self.sigma
+
+    def logpdf(self, x) -> np.ndarray:
+        return np.sum(stats.norm.logpdf(self._checked(x), scale=self.sigma), axis=-1)
 
     @property
     def mean(self) -> np.ndarray:
@@ -129,6 +148,23 @@ class Mixture(NoiseModel):
             extra *= rng.choice(np.array([-1.0, 1.0]), size=full)
         return out + extra
 
+    def logpdf(self, x) -> np.ndarray:
+        """``(1 - w) N(x; 0, sigma^2) + w EMG(x)`` per component, where the exponentially
+        modified Gaussian ``EMG`` is the density of ``N(0, sigma^2) + Exp(exp_scale)``
+        (averaged with its mirror image when ``symmetric``); summed over components."""
+        x = self._checked(x)
+        sig, scale, w = self.sigma, self.exp_scale, self.weight
+        log_g = stats.norm.logpdf(x, scale=sig)
+        with np.errstate(divide="ignore"):  # a zero exponential scale: no extra term
+            k = np.where(scale > 0, scale / np.where(sig > 0, sig, 1.0), 1.0)
+            log_e = np.where(scale > 0, stats.exponnorm.logpdf(x, k, scale=sig), -np.inf)
+            if self.symmetric:
+                log_e = np.logaddexp(log_e, np.where(
+                    scale > 0, stats.exponnorm.logpdf(-x, k, scale=sig), -np.inf)) - np.log(2)
+            log_terms = np.logaddexp(np.log1p(-w) + log_g if w < 1 else -np.inf,
+                                     np.log(w) + log_e if w > 0 else -np.inf)
+        return np.sum(log_terms, axis=-1)
+
     @property
     def mean(self) -> np.ndarray:
         return np.zeros(self.dim) if self.symmetric else self.weight * self.exp_scale
@@ -155,6 +191,9 @@ class StudentT(NoiseModel):
     def sample(self, rng: np.random.Generator, shape=()) -> np.ndarray:
         return rng.standard_t(self.dof, _shape(shape) + (self.dim,)) * self.sigma
 
+    def logpdf(self, x) -> np.ndarray:
+        return np.sum(stats.t.logpdf(self._checked(x), self.dof, scale=self.sigma), axis=-1)
+
     @property
     def mean(self) -> np.ndarray:
         return np.zeros(self.dim)
@@ -162,7 +201,7 @@ class StudentT(NoiseModel):
     @property
     def cov(self) -> np.ndarray:
         if self.dof <= 2:
-            return np.full((self.dim, self.dim), np.inf) * np.eye(self.dim)
+            return np.diag(np.full(self.dim, np.inf))  # infinite variances, no NaN
         return self.nominal_cov * (self.dof / (self.dof - 2.0))
 
 

@@ -89,7 +89,8 @@ def test_one_experiment_runs_small_and_reports(tmp_path):
     assert "## loop_closing" in report and (tmp_path / "loop_closing_rmse.png").exists()
     for claim in EXPERIMENTS["loop_closing"].claims:
         line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
-        assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**"))
+        assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
+                                            "**inconclusive"))
 
 
 @pytest.mark.integration
@@ -106,7 +107,8 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
         assert (tmp_path / f"{name}_rmse.png").exists()
         for claim in exp.claims:
             line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
-            assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**"))
+            assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
+                                            "**inconclusive"))
     assert (tmp_path / "particle_sweep_particles.png").exists()
     assert "Machine:" in report
     table = read_table(tmp_path)

@@ -1,10 +1,12 @@
 """The thesis' Chapter 5 experiments as small declarative definitions.
 
 Each :class:`Experiment` lists its runs (``specs(runs, scale)``) and the thesis claims it
-tests; a claim is judged from the tidy results table and says *holds*, *partly* or
-*does not hold* with the measured numbers. A comparison "A beats B" holds only when the
-paired 95 % interval of the per-seed difference excludes zero; a point estimate in the
-claimed direction without that is *partly*. ``scale="small"`` shortens horizons and
+tests; a claim is judged from the tidy results table and says its verdict with the
+measured numbers. A comparison "A beats B" holds only when the paired 95 % interval of
+the per-seed difference excludes zero. Claims judged by :func:`compare` say *holds*,
+*does not hold* (the interval excludes zero the other way) or *inconclusive (n seeds
+would be needed)*; the older judges say *partly* for a point estimate in the claimed
+direction without significance. ``scale="small"`` shortens horizons and
 particle counts for the test suite; ``"full"`` is the CLI default.
 """
 
@@ -113,27 +115,79 @@ MIXTURE_R = {"kind": "mixture", "sigma": [0.1, math.radians(1.0)], "weight": 0.3
              "exp_scale": [0.3, math.radians(3.0)]}
 
 
+#: every filter of the thesis' comparison (FastSLAM 1.0 is the thesis' FastSLAM)
+ALL_FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs")
+
+
 def _gauss_specs(runs, scale):
+    """Every filter in a Gaussian world, and in the mixture world twice: told the
+    nominal Gaussian (the thesis' mis-specified EKF) and told the true noise models
+    (``matched="true"``: true moments for the Gaussian filters, true densities for the
+    particle filters) — the same information for every filter in each case."""
     entries = []
-    for noise in ("gaussian", "mixture"):
-        env = {} if noise == "gaussian" else {"motion_noise": MIXTURE,
-                                              "sensor_noise": MIXTURE_R}
-        kw = dict(scenario="loop", env_kwargs=env, max_steps=_steps(scale, None, 600),
-                  params={"noise": noise})
-        for f in ("ekf", "ukf"):
-            entries.append((f"{f}/{noise}", dict(filter=f, **kw)))
-        _with_smoother(entries, f"isam2/{noise}", **kw)
+    n = _particles(scale, 100)
+    steps = _steps(scale, None, 600)
+    worlds = [("gaussian", {}, ("nominal",)),
+              ("mixture", {"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R},
+               ("nominal", "true"))]
+    for noise, env, models in worlds:
+        for model in models:
+            opts = {} if model == "nominal" else {"matched": "true"}
+            kw = dict(scenario="loop", env_kwargs=env, max_steps=steps,
+                      params={"noise": noise, "model": model})
+            suffix = noise if noise == "gaussian" else f"{noise}/{model}"
+            for f in ALL_FILTERS:
+                entries.append((f"{f}/{suffix}", dict(
+                    filter=f, filter_options=dict(opts),
+                    n_particles=None if f in ("ekf", "ukf") else n, **kw)))
+            if "isam2" in filters.available():
+                entries.append((f"isam2/{suffix}", dict(filter="isam2",
+                                                        filter_options=dict(opts), **kw)))
     return _specs("gaussian_vs_nongaussian", runs, entries)
 
 
-def _judge_gauss(rows):
-    e = _mean(rows, "ekf/mixture", "position_rmse") / _mean(rows, "ekf/gaussian", "position_rmse")
-    u = _mean(rows, "ukf/mixture", "position_rmse") / _mean(rows, "ukf/gaussian", "position_rmse")
-    diff, sig, point = is_less(rows, "ukf/mixture", "ekf/mixture")
-    return (f"RMSE ratio mixture/Gaussian: EKF {e:.2f}, UKF {u:.2f}; {diff} m (paired 95 % CI)",
-            _verdict(e > 1.2 and sig, partly=e > 1.2))
+def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
+            claim: str = "less") -> tuple[str, str]:
+    """Verdict on "``a`` is below ``b``" from the paired 95 % interval of ``a - b``:
+    *holds* when it lies below zero, *does not hold* when it lies above zero, else
+    *inconclusive* with the number of seeds at which an effect of the measured size
+    would reach significance (``(1.96 sd / |mean|)^2``)."""
+    m, h = paired_difference(rows, a, b, key)
+    text = _diff_text(a, b, m, h)
+    if not math.isfinite(h):
+        return text, "inconclusive (too few paired seeds)"
+    if m + h < 0:
+        return text, "holds"
+    if m - h > 0:
+        return text, "does not hold"
+    n = len({r["seed"] for r in rows if r.get("label") == a and r.get("status") == "ok"})
+    sd = h * math.sqrt(n) / 1.96 if n else math.nan
+    need = math.ceil((1.96 * sd / abs(m)) ** 2) if m else math.inf
+    return text, f"inconclusive ({need} seeds would be needed)" if math.isfinite(need) \
+        else "inconclusive (no effect measured)"
 
 
+def _judge_gauss_ekf(rows):
+    text, verdict = compare(rows, "ekf/gaussian", "ekf/mixture/nominal")
+    e = _mean(rows, "ekf/mixture/nominal", "position_rmse")
+    g = _mean(rows, "ekf/gaussian", "position_rmse")
+    return (f"EKF RMSE {g:.3f} m (Gaussian) vs {e:.3f} m (mixture, nominal model; thesis: "
+            f"an offset of about 10 m); {text}", verdict)
+
+
+def _judge_gauss_equal(model: str):
+    def judge(rows):
+        texts, verdicts = [], []
+        for other in ("ekf", "ukf"):
+            t, v = compare(rows, f"uhs/mixture/{model}", f"{other}/mixture/{model}")
+            texts.append(f"{t} ({v})")
+            verdicts.append(v)
+        verdict = ("holds" if all(v == "holds" for v in verdicts) else
+                   "does not hold" if any(v == "does not hold" for v in verdicts)
+                   else next(v for v in verdicts if v.startswith("inconclusive")))
+        return "; ".join(texts), verdict
+
+    return judge
 # ------------------------------------------------------------------------------ 5.1.2
 
 def _nearby_specs(runs, scale):
@@ -411,9 +465,15 @@ def _real_vp_specs(runs, scale):
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("gaussian_vs_nongaussian", "5.1.1",
-               "EKF/UKF-SLAM under Gaussian vs exponential/Gaussian mixture noise",
-               _gauss_specs, (Claim("EKF-SLAM is fragile under non-Gaussian (biased) noise; "
-                                    "the UKF copes better", _judge_gauss),)),
+               "every filter under Gaussian vs exponential/Gaussian mixture noise, told the "
+               "nominal Gaussian or the true noise",
+               _gauss_specs,
+               (Claim("EKF-SLAM is fragile under non-Gaussian (exponential + Gaussian) noise "
+                      "when it assumes Gaussian noise", _judge_gauss_ekf),
+                Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
+                      "filter told the true noise", _judge_gauss_equal("true")),
+                Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
+                      "filter told the nominal Gaussian", _judge_gauss_equal("nominal")))),
     Experiment("nearby_landmarks", "5.1.2",
                "corridor of nearby landmarks: UHS/HS/FastSLAM 100 particles, FastSLAM 1000, "
                "EKF unknown association", _nearby_specs,

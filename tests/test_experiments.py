@@ -188,3 +188,29 @@ def test_smoother_ratio_is_taken_within_the_same_world():
     ref = smoother_reference(rows)
     assert ref == {world_key(rows[0]): pytest.approx(0.2), world_key(rows[2]): 1.0}
     assert ref[world_key(rows[4])] == 1.0  # UHS at 200 m is compared with iSAM2 at 200 m
+
+
+def test_compare_says_holds_does_not_hold_or_inconclusive_with_seeds_needed():
+    from uhs_lab.experiments.definitions import combine, compare
+
+    rng = np.random.default_rng(1)
+    base = rng.normal(1.0, 0.5, 10)
+    noise = 0.1 * (-1.0) ** np.arange(10)  # paired differences offset +- 0.1
+
+    def rows(offset, spread=1.0):
+        return [dict(label=lab, seed=s, status="ok",
+                     position_rmse=float(base[s] + (offset + spread * noise[s]
+                                                    if lab == "a" else 0.0)))
+                for s in range(10) for lab in ("a", "b")]
+
+    assert compare(rows(-0.5), "a", "b")[1] == "holds"
+    assert compare(rows(+0.5), "a", "b")[1] == "does not hold"
+    text, verdict = compare(rows(-0.02), "a", "b")
+    assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
+    m = float(np.mean(-0.02 + noise))
+    need = int(verdict.split("(")[1].split()[0])
+    assert need == pytest.approx((1.96 * np.std(noise, ddof=1) / abs(m)) ** 2, rel=0.3)
+    assert need > 10  # not significant with the 10 seeds we have
+    assert combine(["holds", "holds"]) == "holds"
+    assert combine(["holds", "does not hold"]) == "does not hold"
+    assert combine(["holds", "inconclusive (40 seeds would be needed)"]).startswith("incon")

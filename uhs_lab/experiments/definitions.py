@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import t as student_t
 
 import filters
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
@@ -161,10 +162,20 @@ def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
     if m - h > 0:
         return text, "does not hold"
     n = len({r["seed"] for r in rows if r.get("label") == a and r.get("status") == "ok"})
-    sd = h * math.sqrt(n) / 1.96 if n else math.nan
+    sd = h * math.sqrt(n) / float(student_t.ppf(0.975, n - 1))  # the t interval's sd
     need = math.ceil((1.96 * sd / abs(m)) ** 2) if m else math.inf
     return text, f"inconclusive ({need} seeds would be needed)" if math.isfinite(need) \
         else "inconclusive (no effect measured)"
+
+
+def combine(verdicts: list[str]) -> str:
+    """All of several :func:`compare` verdicts: *holds* when every one holds, *does not
+    hold* when any does not, else the first *inconclusive* (with its seeds needed)."""
+    if verdicts and all(v == "holds" for v in verdicts):
+        return "holds"
+    if any(v == "does not hold" for v in verdicts):
+        return "does not hold"
+    return next((v for v in verdicts if v.startswith("inconclusive")), "inconclusive")
 
 
 def _judge_gauss_ekf(rows):
@@ -182,10 +193,7 @@ def _judge_gauss_equal(model: str):
             t, v = compare(rows, f"uhs/mixture/{model}", f"{other}/mixture/{model}")
             texts.append(f"{t} ({v})")
             verdicts.append(v)
-        verdict = ("holds" if all(v == "holds" for v in verdicts) else
-                   "does not hold" if any(v == "does not hold" for v in verdicts)
-                   else next(v for v in verdicts if v.startswith("inconclusive")))
-        return "; ".join(texts), verdict
+        return "; ".join(texts), combine(verdicts)
 
     return judge
 # ------------------------------------------------------------------------------ 5.1.2
@@ -233,15 +241,14 @@ def _mismatch_specs(runs, scale):
 
 
 def _judge_mismatch(rows):
-    out, sig, point = [], [], []
+    out, verdicts = [], []
     for v in ("zero_motion", "zero_sensor"):
         u, f = _mean(rows, f"{v}/uhs/200", "position_rmse"), _mean(rows, f"{v}/fastslam2/200",
                                                                    "position_rmse")
-        diff, s_, p_ = is_less(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
-        out.append(f"{v}: UHS {u:.4f} m vs FastSLAM2(200) {f:.4f} m ({diff})")
-        sig.append(s_)
-        point.append(p_)
-    return "; ".join(out), _verdict(all(sig), partly=any(point))
+        diff, verdict = compare(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
+        out.append(f"{v}: UHS {u:.4f} m vs FastSLAM2(200) {f:.4f} m ({diff}: {verdict})")
+        verdicts.append(verdict)
+    return "; ".join(out), combine(verdicts)
 
 
 # ------------------------------------------------------------------------------ 5.1.4
@@ -262,14 +269,19 @@ def _sweep_specs(runs, scale):
 
 
 def _judge_sweep(rows):
+    """At the fewest particles, UHS against the thesis' FastSLAM (1.0, Appendix B) and
+    against FastSLAM 2.0: both must hold."""
     ns = sorted({int(r["n_particles"]) for r in rows if r.get("n_particles")})
     lo, hi = ns[0], ns[-1]
-    u_lo, f_lo = _mean(rows, f"uhs/{lo}", "position_rmse"), _mean(rows, f"fastslam2/{lo}",
-                                                                  "position_rmse")
-    f_hi = _mean(rows, f"fastslam2/{hi}", "position_rmse")
-    diff, sig, point = is_less(rows, f"uhs/{lo}", f"fastslam2/{lo}")
-    return (f"with N={lo}: UHS {u_lo:.3f} m, FastSLAM2 {f_lo:.3f} m ({diff}); FastSLAM2 at "
-            f"N={hi} {f_hi:.3f} m", _verdict(sig, partly=point))
+    u_lo = _mean(rows, f"uhs/{lo}", "position_rmse")
+    parts, verdicts = [], []
+    for f in ("fastslam1", "fastslam2"):
+        diff, verdict = compare(rows, f"uhs/{lo}", f"{f}/{lo}")
+        parts.append(f"{diff} ({verdict})")
+        verdicts.append(verdict)
+    f_hi = _mean(rows, f"fastslam1/{hi}", "position_rmse")
+    return (f"with N={lo}: UHS {u_lo:.3f} m; " + "; ".join(parts)
+            + f"; FastSLAM1 at N={hi} {f_hi:.3f} m", combine(verdicts))
 
 
 # ------------------------------------------------------------------------------ 5.2
@@ -330,13 +342,12 @@ def _judge_loop_size(rows):
 
 def _judge_loop_size_rmse(rows):
     sides = sorted({int(r["side"]) for r in rows if r.get("side")})
-    parts, sig, point = [], [], []
+    parts, verdicts = [], []
     for s_ in sides:
-        diff, a, b = is_less(rows, f"uhs/{s_}", f"fastslam2/{s_}")
-        parts.append(f"{s_} m: {diff}")
-        sig.append(a)
-        point.append(b)
-    return "; ".join(parts), _verdict(all(sig), partly=all(point))
+        diff, verdict = compare(rows, f"uhs/{s_}", f"fastslam2/{s_}")
+        parts.append(f"{s_} m: {diff} ({verdict})")
+        verdicts.append(verdict)
+    return "; ".join(parts), combine(verdicts)
 
 
 # ------------------------------------------------------------------------------ 5.4

@@ -220,6 +220,7 @@ class CarLikeSLAMEnv(gym.Env):
         self._obs_template = np.zeros(3 + (4 if self.expose_ids else 3) * k, np.float32)
         if self.expose_ids:
             self._obs_template[3 + 3 * k:] = -1.0
+        self._detected_template = np.full(k, NO_DETECTION, dtype=np.int64)
 
     # ------------------------------------------------------------------ configuration
 
@@ -381,7 +382,7 @@ class CarLikeSLAMEnv(gym.Env):
         w = self.world
         n = 0 if ids is None else len(ids)
         # fresh arrays every step: callers keep infos (Gymnasium's checker insists)
-        detected = np.full(self.max_detections, NO_DETECTION, dtype=np.int64)
+        detected = self._detected_template.copy()
         if n:
             detected[:n] = ids
         return {

@@ -1,0 +1,176 @@
+"""Make the text files the ACFR car-park loader reads from the published ``.mat`` files.
+
+The ACFR car-park data (E. Nebot, University of Sydney) circulate as ``data_set.mat``
+(odometry, kinematic GPS, SICK laser scans with intensities) and ``beac_juan3.mat`` (the
+15 surveyed beacons). :func:`convert_acfr_car_park` writes, next to nothing else:
+
+* ``odometry.txt`` — ``time_s speed_mps steering_rad`` (``Time_VS``, ``Velocity``,
+  ``Steering``);
+* ``gps.txt`` — ``time_s x_m y_m`` (``TimeGPS``, ``GPSLon``, ``GPSLat``: the laser point);
+* ``beacons_groundtruth.txt`` — ``beacon_id x_m y_m`` (rows of ``estbeac``);
+* ``groundtruth_pose_derived.txt`` — ``time_s x_laser y_laser heading_rad x_rear y_rear
+  gps_speed heading_valid``: the heading is the GPS track direction (central differences)
+  minus the laser point's slip angle ``atan2(a tan(delta) / L, 1 - b tan(delta) / L)``,
+  interpolated where the GPS speed is below 0.5 m/s (``heading_valid = 0``);
+* ``laser_scans.txt`` and ``beacon_detections.txt`` — beacons extracted from each scan
+  by :func:`extract_beacons` (beams with intensity > 0 and range < 80 m, runs joined
+  across gaps of up to 3 beams, the mean range and mean beam angle of each run), each
+  associated with the nearest surveyed beacon within 1 m of its projection from the
+  derived pose (``gt_beacon_id``, -1 if none) — for evaluation and known-association runs
+  only, never sensor input.
+
+The vehicle geometry is the car's (``L = 2.83, a = 3.78, b = 0.50`` m). The module needs
+only numpy and scipy (``scipy.io.loadmat``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from uhs_gym.geometry import wrap_angle
+
+#: the car's wheelbase and the laser's position in the rear-axle frame [m]
+ACFR_L, ACFR_A, ACFR_B = 2.83, 3.78, 0.50
+#: beams per scan (0 to 180 deg in 0.5 deg steps)
+BEAMS = 361
+
+
+def extract_beacons(ranges: np.ndarray, intensity: np.ndarray, max_range: float = 80.0,
+                    max_gap: int = 3) -> list[tuple[float, float, int, int]]:
+    """Beacons in one scan: ``[(range [m], bearing_laser [rad], n_beams, max_intensity)]``
+    for each run of reflective beams (intensity > 0, range < ``max_range``) whose beam
+    indices are at most ``max_gap`` apart; bearing 0 = right, pi/2 = ahead."""
+    ranges = np.asarray(ranges, dtype=float)
+    intensity = np.asarray(intensity)
+    if ranges.shape != intensity.shape or ranges.ndim != 1:
+        raise ValueError(f"ranges and intensity must be equal 1-D arrays, got "
+                         f"{ranges.shape} and {intensity.shape}")
+    idx = np.flatnonzero((intensity > 0) & (ranges < max_range))
+    if idx.size == 0:
+        return []
+    angles = np.linspace(0.0, math.pi, ranges.size)
+    splits = np.flatnonzero(np.diff(idx) > max_gap) + 1
+    out = []
+    for run in np.split(idx, splits):
+        out.append((float(ranges[run].mean()), float(angles[run].mean()), int(run.size),
+                    int(intensity[run].max())))
+    return out
+
+
+def derived_pose(t_gps: np.ndarray, x: np.ndarray, y: np.ndarray, t_odo: np.ndarray,
+                 steering: np.ndarray, min_speed: float = 0.5) -> np.ndarray:
+    """``(G, 8)`` rows of ``groundtruth_pose_derived.txt`` from the GPS track and the
+    steering (see the module docstring)."""
+    vx, vy = np.gradient(x, t_gps), np.gradient(y, t_gps)
+    speed = np.hypot(vx, vy)
+    delta = np.interp(t_gps, t_odo, steering)
+    tan_d = np.tan(delta)
+    phi = np.arctan2(vy, vx) - np.arctan2(ACFR_A * tan_d / ACFR_L, 1.0 - ACFR_B * tan_d / ACFR_L)
+    valid = speed >= min_speed
+    if valid.sum() >= 2:
+        phi = wrap_angle(np.interp(t_gps, t_gps[valid], np.unwrap(phi[valid])))
+    c, s = np.cos(phi), np.sin(phi)
+    xr = x - (c * ACFR_A - s * ACFR_B)
+    yr = y - (s * ACFR_A + c * ACFR_B)
+    return np.column_stack([t_gps, x, y, phi, xr, yr, speed, valid.astype(float)])
+
+
+def convert_acfr_car_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str, Path]:
+    """Read ``raw_dir/data_set.mat`` and ``raw_dir/beac_juan3.mat``; write the six text
+    files into ``out_dir`` (created). Returns ``{file name: path}``."""
+    from scipy.io import loadmat
+
+    raw, out = Path(raw_dir), Path(out_dir)
+    missing = [f for f in ("data_set.mat", "beac_juan3.mat") if not (raw / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{raw}: missing {', '.join(missing)} (the ACFR car-park "
+                                "originals; see the README's Datasets section)")
+    d = loadmat(raw / "data_set.mat")
+    need = ("Time_VS", "Velocity", "Steering", "TimeGPS", "GPSLon", "GPSLat", "TimeLaser",
+            "Laser", "Intensity")
+    absent = [k for k in need if k not in d]
+    if absent:
+        raise ValueError(f"{raw / 'data_set.mat'}: variables {absent} missing")
+    beacons = loadmat(raw / "beac_juan3.mat").get("estbeac")
+    if beacons is None or beacons.ndim != 2 or beacons.shape[1] != 2:
+        raise ValueError(f"{raw / 'beac_juan3.mat'}: needs estbeac, an (L, 2) array")
+    t_odo, vel, steer = (d[k].ravel().astype(float) for k in ("Time_VS", "Velocity",
+                                                               "Steering"))
+    t_gps, gx, gy = (d[k].ravel().astype(float) for k in ("TimeGPS", "GPSLon", "GPSLat"))
+    t_las = d["TimeLaser"].ravel().astype(float)
+    laser, inten = np.asarray(d["Laser"], float), np.asarray(d["Intensity"])
+    if laser.shape != (t_las.size, BEAMS) or inten.shape != laser.shape:
+        raise ValueError(f"Laser and Intensity must be ({t_las.size}, {BEAMS}), got "
+                         f"{laser.shape} and {inten.shape}")
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+
+    def write(name, rows, fmt, header):
+        path = out / name
+        np.savetxt(path, np.asarray(rows, dtype=float).reshape(-1, len(fmt)), fmt=fmt,
+                   header=header)
+        paths[name] = path
+
+    write("odometry.txt", np.column_stack([t_odo, vel, steer]), ["%.3f", "%.7f", "%.8f"],
+          "ACFR car park odometry from data_set.mat (Time_VS, Velocity, Steering)\n"
+          "columns: time_s  speed_mps  steering_rad")
+    write("gps.txt", np.column_stack([t_gps, gx, gy]), ["%.3f", "%.6f", "%.6f"],
+          "ACFR car park kinematic GPS of the laser point (TimeGPS, GPSLon, GPSLat)\n"
+          "columns: time_s  x_m  y_m")
+    write("beacons_groundtruth.txt", np.column_stack([np.arange(len(beacons)), beacons]),
+          ["%d", "%.6f", "%.6f"], "surveyed beacons (estbeac)\ncolumns: beacon_id  x_m  y_m")
+    pose = derived_pose(t_gps, gx, gy, t_odo, steer)
+    write("groundtruth_pose_derived.txt", pose,
+          ["%.3f", "%.6f", "%.6f", "%.6f", "%.6f", "%.6f", "%.4f", "%d"],
+          "DERIVED pose from the GPS track (uhs_gym.dataset_convert)\ncolumns: time_s  "
+          "x_laser_m  y_laser_m  heading_rad  x_rear_axle_m  y_rear_axle_m  gps_speed_mps  "
+          "heading_valid")
+    phi_u = np.unwrap(pose[:, 3])
+    dets, scans = [], []
+    for k, t in enumerate(t_las):
+        found = extract_beacons(laser[k], inten[k])
+        scans.append((k, t, len(found)))
+        px, py = np.interp(t, t_gps, gx), np.interp(t, t_gps, gy)
+        phi = np.interp(t, t_gps, phi_u)
+        for r, bl, nb, mi in found:
+            b = bl - math.pi / 2.0
+            p = np.array([px + r * math.cos(phi + b), py + r * math.sin(phi + b)])
+            dist = np.hypot(*(beacons - p).T)
+            j = int(np.argmin(dist))
+            gid, res = (j, float(dist[j])) if dist[j] <= 1.0 else (-1, float(dist[j]))
+            dets.append((k, t, r, bl, b, nb, mi, gid, res))
+    write("laser_scans.txt", scans, ["%d", "%.3f", "%d"],
+          "ACFR car park laser scan times (TimeLaser)\n"
+          "columns: scan_index  time_s  n_beacon_detections")
+    write("beacon_detections.txt", dets,
+          ["%d", "%.3f", "%.4f", "%.6f", "%.6f", "%d", "%d", "%d", "%.4f"],
+          "beacons extracted from the laser scans (uhs_gym.dataset_convert)\ncolumns: "
+          "scan_index  time_s  range_m  bearing_laser_rad  bearing_rad  n_beams  "
+          "max_intensity  gt_beacon_id  gt_residual_m")
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m uhs_gym.dataset_convert RAW_DIR OUT_DIR``: the ACFR conversion."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m uhs_gym.dataset_convert",
+                                 description="write the ACFR car-park text files from "
+                                 "data_set.mat and beac_juan3.mat")
+    ap.add_argument("raw_dir", help="folder with data_set.mat and beac_juan3.mat")
+    ap.add_argument("out_dir", help="folder for the text files (e.g. DATA/acfr_car_park)")
+    args = ap.parse_args(argv)
+    try:
+        paths = convert_acfr_car_park(args.raw_dir, args.out_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        ap.exit(2, f"error: {exc}\n")
+    for path in paths.values():
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -51,8 +51,7 @@ from filelock import FileLock, Timeout
 RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
                   "uhs_lab/experiments/runner.py")
 #: row fields that record the environment of a run, not its result
-TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step", "ms_per_step_mean",
-                 "wall_time", "computed_by")
+TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step")
 
 
 def package_version() -> str:

@@ -54,6 +54,7 @@ class World:
         self.sensor = sensor
         self.motion_noise = motion_noise
         self.sensor_noise = sensor_noise
+        self._sensor_noise_zero = sensor_noise.is_zero  # models are frozen: once
         self.max_detections = max_detections
         self.collision_radius = collision_radius
         self._motion_sigma = None
@@ -130,7 +131,7 @@ class World:
                 b = np.concatenate([b, bc])
         order = np.argsort(r, kind="stable")[: self.max_detections]
         z = np.stack([r[order], b[order]], axis=1)
-        if z.shape[0] and not self.sensor_noise.is_zero:
+        if z.shape[0] and not self._sensor_noise_zero:
             z += self.sensor_noise.sample(rng, z.shape[0])
             z[:, 1] = wrap_angle(z[:, 1])
         return Scan(z=z, ids=idx[order])

@@ -157,8 +157,9 @@ def test_reward_wrapper_validation_and_coverage_reward():
     assert total == info["n_seen"] and total >= 1
 
 
-@pytest.mark.integration
 def test_short_ppo_run_beats_random():
+    """15k decisions of PPO (~25 s): a broken pipeline (no learning, a wrong reward or
+    observation) does not clear 1.3x random and +8 over it."""
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
     from agents.train import load_model, train
 

@@ -90,7 +90,7 @@ def test_one_experiment_runs_small_and_reports(tmp_path):
     for claim in EXPERIMENTS["loop_closing"].claims:
         line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
         assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
-                                            "**inconclusive"))
+                                            "**inconclusive", "**not run**"))
 
 
 @pytest.mark.integration
@@ -108,7 +108,7 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
         for claim in exp.claims:
             line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
             assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
-                                            "**inconclusive"))
+                                            "**inconclusive", "**not run**"))
     assert (tmp_path / "particle_sweep_particles.png").exists()
     assert "Machine:" in report
     table = read_table(tmp_path)
@@ -214,3 +214,37 @@ def test_compare_says_holds_does_not_hold_or_inconclusive_with_seeds_needed():
     assert combine(["holds", "holds"]) == "holds"
     assert combine(["holds", "does not hold"]) == "does not hold"
     assert combine(["holds", "inconclusive (40 seeds would be needed)"]).startswith("incon")
+
+
+def _pair_rows(diff, base_mean=1.0, n=12, spread=0.02, seed=2):
+    rng = np.random.default_rng(seed)
+    base = rng.normal(base_mean, 0.3, n)
+    noise = spread * (-1.0) ** np.arange(n)
+    return [dict(label=lab, seed=s, status="ok",
+                 position_rmse=float(base[s] + (diff + noise[s] if lab == "a" else 0.0)))
+            for s in range(n) for lab in ("a", "b")]
+
+
+def test_equivalence_by_two_one_sided_tests():
+    from uhs_lab.experiments.definitions import equivalent
+
+    mean_b = np.mean([r["position_rmse"] for r in _pair_rows(0.0) if r["label"] == "b"])
+    assert equivalent(_pair_rows(0.01), "a", "b", 0.10)[1] == "holds"
+    assert equivalent(_pair_rows(0.5 * mean_b), "a", "b", 0.10)[1] == "does not hold"
+    # a small difference but a spread too wide to show it within the margin
+    verdict = equivalent(_pair_rows(0.02, spread=0.3), "a", "b", 0.10)[1]
+    assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
+
+
+def test_failed_or_nan_configurations_are_not_run():
+    from uhs_lab.experiments.definitions import combine, compare, equivalent
+
+    rows = _pair_rows(-0.5)
+    rows[0] = dict(rows[0], status="error", position_rmse=None)
+    assert compare(rows, "a", "b")[1] == "not run" and "failed" in compare(rows, "a", "b")[0]
+    nan = _pair_rows(-0.5)
+    nan[2] = dict(nan[2], position_rmse=float("nan"))
+    assert compare(nan, "a", "b")[1] == "not run"
+    assert equivalent(nan, "a", "b")[1] == "not run"
+    assert compare(_pair_rows(-0.5), "a", "missing")[1] == "not run"
+    assert combine(["holds", "not run"]) == "not run"

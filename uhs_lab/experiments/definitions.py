@@ -63,13 +63,7 @@ def paired_difference(rows: Rows, a: str, b: str,
                       key: str = "position_rmse") -> tuple[float, float]:
     """Mean and 95 % half-width of ``a - b`` over the seeds both labels ran (the same
     seed drives the same world noise, so the difference is paired)."""
-    def by_seed(label):
-        return {r["seed"]: r[key] for r in rows if r.get("label") == label
-                and r.get("status") == "ok" and r.get(key) is not None}
-
-    va, vb = by_seed(a), by_seed(b)
-    d = np.array([va[k] - vb[k] for k in va if k in vb], dtype=float)
-    return monte_carlo_summary(d)
+    return monte_carlo_summary(_paired(rows, a, b, key))
 
 
 def is_less(rows: Rows, a: str, b: str, key: str = "position_rmse") -> tuple[str, bool, bool]:
@@ -153,6 +147,9 @@ def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
     *holds* when it lies below zero, *does not hold* when it lies above zero, else
     *inconclusive* with the number of seeds at which an effect of the measured size
     would reach significance (``(1.96 sd / |mean|)^2``)."""
+    missing = _not_run(rows, (a, b), key)
+    if missing:
+        return missing, "not run"
     m, h = paired_difference(rows, a, b, key)
     text = _diff_text(a, b, m, h)
     if not math.isfinite(h):
@@ -168,9 +165,65 @@ def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
         else "inconclusive (no effect measured)"
 
 
+def _not_run(rows: Rows, labels, key: str) -> str:
+    """Why a verdict cannot be given: a label without runs, or with failed runs or
+    non-finite values of ``key`` ('' when every run is usable)."""
+    why = []
+    for lab in labels:
+        rr = [r for r in rows if r.get("label") == lab]
+        bad = [r for r in rr if r.get("status") != "ok" or r.get(key) is None
+               or not math.isfinite(float(r[key]))]
+        if not rr:
+            why.append(f"{lab}: no runs")
+        elif bad:
+            why.append(f"{lab}: {len(bad)} of {len(rr)} runs failed or gave no finite {key}")
+    return "not run — " + "; ".join(why) if why else ""
+
+
+def equivalent(rows: Rows, a: str, b: str, margin: float = 0.10,
+               key: str = "position_rmse") -> tuple[str, str]:
+    """Verdict on "``a`` matches ``b``" by two one-sided tests: *holds* when the paired
+    90 % interval of ``a - b`` lies inside ``±margin x mean(b)``, *does not hold* when the
+    95 % interval lies entirely outside it, else *inconclusive* with the seeds an
+    equivalence of the measured size would need; failed runs: *not run*."""
+    missing = _not_run(rows, (a, b), key)
+    if missing:
+        return missing, "not run"
+    d = _paired(rows, a, b, key)
+    ref = float(np.mean([r[key] for r in rows if r.get("label") == b]))
+    band = margin * ref
+    n = d.size
+    if n < 2:
+        return f"{a} vs {b}: {n} paired seeds", "inconclusive (too few paired seeds)"
+    m, sd = float(d.mean()), float(d.std(ddof=1))
+    se = sd / math.sqrt(n)
+    t90, t95 = float(student_t.ppf(0.95, n - 1)), float(student_t.ppf(0.975, n - 1))
+    text = (f"{a} − {b} = {m:+.3f} m, 90 % interval ±{t90 * se:.3f}, equivalence margin "
+            f"±{band:.3f} ({100 * margin:.0f} % of {b})")
+    if abs(m) + t90 * se < band:
+        return text, "holds"
+    if abs(m) - t95 * se > band:
+        return text, "does not hold"
+    if abs(m) >= band:
+        return text, "inconclusive (the measured difference is at the margin)"
+    need = math.ceil((1.645 * sd / (band - abs(m))) ** 2)
+    return text, f"inconclusive ({need} seeds would be needed)"
+
+
+def _paired(rows: Rows, a: str, b: str, key: str) -> np.ndarray:
+    def by_seed(label):
+        return {r["seed"]: r[key] for r in rows if r.get("label") == label
+                and r.get("status") == "ok" and r.get(key) is not None}
+
+    va, vb = by_seed(a), by_seed(b)
+    return np.array([va[k] - vb[k] for k in va if k in vb], dtype=float)
+
+
 def combine(verdicts: list[str]) -> str:
     """All of several :func:`compare` verdicts: *holds* when every one holds, *does not
     hold* when any does not, else the first *inconclusive* (with its seeds needed)."""
+    if any(v == "not run" for v in verdicts):
+        return "not run"
     if verdicts and all(v == "holds" for v in verdicts):
         return "holds"
     if any(v == "does not hold" for v in verdicts):
@@ -214,11 +267,11 @@ def _nearby_specs(runs, scale):
 
 
 def _judge_nearby(rows):
-    u, f1000 = _mean(rows, "uhs/100", "position_rmse"), _mean(rows, "fastslam2/1000",
-                                                              "position_rmse")
-    e = _mean(rows, "ekf/nn", "position_rmse")
-    return (f"RMSE UHS(100) {u:.3f} m, FastSLAM2(1000) {f1000:.3f} m, EKF unknown assoc "
-            f"{e:.3f} m", _verdict(u <= 1.2 * f1000 and e > 2 * u, partly=u <= 1.2 * f1000))
+    """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
+    tests); "EKF fails" is EKF's RMSE above UHS's (paired)."""
+    t1, v1 = equivalent(rows, "uhs/100", "fastslam2/1000", margin=0.10)
+    t2, v2 = compare(rows, "uhs/100", "ekf/nn")
+    return f"{t1} ({v1}); {t2} ({v2})", combine([v1, v2])
 
 
 # ------------------------------------------------------------------------------ 5.1.3

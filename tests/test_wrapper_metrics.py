@@ -178,3 +178,15 @@ def test_nees_is_never_negative_and_inf_for_singular_covariance():
     assert nees(np.array([1.0, 0.0]), np.diag([1.0, 0.0])) == math.inf
     assert nees(np.array([1.0, 1.0]), np.array([[1.0, 1.0], [1.0, 1.0 - 1e-18]])) == math.inf
     assert nees(np.array([0.3, -0.2, 0.1]), np.eye(3) * 0.01) == pytest.approx(14.0)
+
+
+def test_infinite_nees_steps_are_counted_not_hidden():
+    import numpy as np
+
+    from uhs_lab import make_slam_env, run_episode
+
+    rec = run_episode(make_slam_env("loop", filter="ekf"), seed=0, max_steps=200)
+    ne = rec.steps["nees"]
+    assert rec.summary["nees_nonfinite_share"] == np.mean(~np.isfinite(ne))
+    assert rec.summary["nees_nonfinite_share"] > 0  # the first step's rank-2 covariance
+    assert rec.summary["mean_nees"] == np.mean(ne[np.isfinite(ne)])

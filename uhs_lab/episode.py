@@ -216,7 +216,8 @@ def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,
     if not steps:
         return {"steps": 0, "sim_seconds": 0.0, "wall_seconds": wall, **dict.fromkeys(
             ("ms_per_step", "position_rmse", "final_position_error", "orientation_rmse",
-             "mean_nees", "final_nees", "mean_nis_per_dof"), math.nan)}
+             "mean_nees", "final_nees", "mean_nis_per_dof", "nees_nonfinite_share"),
+            math.nan)}
     pe, oe, ne = arrays["position_error"], arrays["orientation_error"], arrays["nees"]
     finite_nees = ne[np.isfinite(ne)]
     has_nis = arrays["nis_dof"] > 0
@@ -229,6 +230,9 @@ def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,
         "final_position_error": float(pe[-1]),
         "orientation_rmse": float(np.sqrt(np.mean(oe**2))),
         "mean_nees": float(np.mean(finite_nees)) if finite_nees.size else math.nan,
+        # steps whose pose covariance is singular (or whose NEES overflowed): counted, and
+        # reported beside the mean over the finite ones
+        "nees_nonfinite_share": float(np.mean(~np.isfinite(ne))),
         "final_nees": float(ne[-1]),
         "mean_nis_per_dof": float(np.sum(arrays["nis"][has_nis]) / np.sum(
             arrays["nis_dof"][has_nis])) if has_nis.any() else math.nan,

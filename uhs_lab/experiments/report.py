@@ -21,6 +21,15 @@ def _trace_file(out: Path, row: dict) -> Path:
     return out / "runs" / f"{row.get('entry') or row['key']}.npz"
 
 
+def _nonfinite(rows: list[dict]) -> str:
+    """`` (k % of steps not finite)`` when some steps' NEES was infinite (a singular
+    covariance): the mean is over the finite steps and says so."""
+    shares = [r.get("nees_nonfinite_share") for r in rows
+              if r.get("nees_nonfinite_share") is not None]
+    share = float(np.mean(shares)) if shares else 0.0
+    return f" ({100 * share:.1f} % of steps ∞)" if share > 0 else ""
+
+
 def _column(rows: list[dict], key: str) -> tuple[float, float]:
     """Monte Carlo mean and 95 % half-width of ``key`` over ``rows`` (missing: NaN)."""
     return monte_carlo_summary(np.array([r.get(key) if r.get(key) is not None else np.nan
@@ -155,6 +164,7 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     axes = axes[:, 0]
     a_pos, a_head = axes[0], axes[1] if head else None
     a_nees = axes[-1] if nees else None
+    clipped = False
     bounds = len(err) <= 8  # more dashed lines than that hide the errors
     for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
         n = min(len(s) for s in series)
@@ -171,12 +181,14 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
         if a_nees is not None and lab in nees:
             m = np.mean([s[:n] for s in nees[lab]], axis=0)
             a_nees.plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, color=line.get_color())
+            clipped = True
     if a_nees is not None:
         runs = max(len(v) for v in nees.values())
         lo, hi = chi2_band(3, runs)
         a_nees.axhline(lo, color="k", ls="--", lw=0.8)
         a_nees.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
-        a_nees.set_ylabel("pose NEES (3 dof)")
+        a_nees.set_ylabel("pose NEES (3 dof; drawn clipped to [0.1, 1e6])" if clipped
+                          else "pose NEES (3 dof)")
         a_nees.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
         a_nees.legend(fontsize=7)
     a_pos.set_ylabel("position error [m]")
@@ -368,7 +380,9 @@ def write_report(out: str | Path) -> Path:
              "Each number is a Monte Carlo mean ± the half-width of its 95 % confidence "
              "interval over the runs (seeds) of that configuration. *NEES in band*: the share "
              "of steps at which the pose NEES averaged over the runs lies inside its 95 % "
-             "chi-square band (3 dof; about 95 % for a consistent filter). *NIS/dof*: the "
+             "chi-square band (3 dof; about 95 % for a consistent filter). *mean NEES* is over "
+             "the steps with a finite NEES; the share of steps with an infinite one (a "
+             "singular pose covariance) is given beside it. *NIS/dof*: the "
              "normalised innovation squared per degree of freedom over the run (1 for a "
              "consistent filter; Gaussian filters only).", ""]
     verdicts = []
@@ -396,7 +410,7 @@ def write_report(out: str | Path) -> Path:
             band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
-                         f"| {_fmt(*col('mean_nees'), 2)} | {band} | "
+                         f"| {_fmt(*col('mean_nees'), 2)}{_nonfinite(ok)} | {band} | "
                          f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
                          f"{_fmt(*col('ms_per_step'), 2)} | "
                          f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")

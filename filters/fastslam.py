@@ -281,11 +281,9 @@ class FastSLAM(SLAMFilter):
                                       self.sensor_noise_cov).posterior()
         logodds = self.existence_model.hit_logodds(lm["logodds"])
         if is_new.any():
-            zr = np.broadcast_to(zb, is_new.shape + (2,))
-            _, gz = inverse_observe_jacobians(poses, zr)
-            init_cov = gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)
-            mu = np.where(is_new[..., None], inverse_observe(poses, zr), mu)
-            sig = np.where(is_new[..., None, None], sym(init_cov), sig)
+            init_mu, init_cov = self._new_landmarks(poses, zb, is_new.shape)
+            mu = np.where(is_new[..., None], init_mu, mu)
+            sig = np.where(is_new[..., None, None], init_cov, sig)
             logodds = np.where(is_new, 0.0, logodds)
         self.store.set_slots(slot_of, means=mu, covs=sig, logodds=logodds,
                              active=np.ones(is_new.shape, dtype=bool),
@@ -383,13 +381,18 @@ class FastSLAM(SLAMFilter):
                            logodds=self.existence_model.hit_logodds(lm["logodds"][old]))
         if is_new.any():
             r = rows[is_new]
-            pose = self.poses[r]
-            zr = np.broadcast_to(zi, (r.size, 2))
-            _, gz = inverse_observe_jacobians(pose, zr)
-            self.store.set(r, slots[is_new], means=inverse_observe(pose, zr),
-                           covs=sym(gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)),
-                           logodds=np.zeros(r.size), active=np.ones(r.size, dtype=bool),
-                           labels=labels[is_new])
+            mu, sig = self._new_landmarks(self.poses[r], zi, (r.size,))
+            self.store.set(r, slots[is_new], means=mu, covs=sig, logodds=np.zeros(r.size),
+                           active=np.ones(r.size, dtype=bool), labels=labels[is_new])
+
+    def _new_landmarks(self, poses: np.ndarray, z: np.ndarray, shape: tuple[int, ...]
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Landmarks started from observations ``z`` seen from ``poses`` (broadcast to
+        ``shape``): means ``h^-1(x, z)`` and covariances ``G_z R G_z^T``."""
+        zr = np.broadcast_to(z, shape + (2,))
+        _, gz = inverse_observe_jacobians(poses, zr)
+        return (inverse_observe(poses, zr),
+                sym(gz @ self.sensor_noise_cov @ np.swapaxes(gz, -1, -2)))
 
     def resample(self, idx: np.ndarray | None = None) -> None:
         """Resample now: particle ``k`` becomes a copy of particle ``idx[k]`` (default:

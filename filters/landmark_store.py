@@ -134,11 +134,6 @@ class DenseStore(LandmarkStore):
         return {k: v[slots, r] for k, v in self.data.items()}
 
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
-        if np.ndim(slots) == 0 and len(rows) == self.n:  # a whole row (rows are distinct)
-            s = int(slots)
-            for k, v in values.items():
-                self.data[k][s, rows] = v
-            return
         for k, v in values.items():
             self.data[k][slots, rows] = v
 
@@ -156,8 +151,7 @@ class DenseStore(LandmarkStore):
         return {k: v[:limit, row] for k, v in self.data.items()}
 
     def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
-        for k, v in values.items():
-            self.data[k][slots, rows] = v
+        self.set(rows, slots, **values)  # fancy assignment takes repeated rows as they are
 
     def resample(self, idx: np.ndarray) -> None:
         # a gather copies: afterwards no two particles share landmark storage
@@ -313,9 +307,7 @@ class TreeStore(LandmarkStore):
                     values)
 
     def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
-        rows = np.asarray(rows, dtype=np.int64)
-        self._write(rows, np.broadcast_to(np.asarray(slots, dtype=np.int64), rows.shape),
-                    values)
+        self.set(rows, slots, **values)  # one path-copying pass takes repeated rows too
 
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)

@@ -47,6 +47,12 @@ class RunSpec:
     max_steps: int | None = None
     params: dict = field(default_factory=dict)  # the swept parameters, for the table
 
+    def identity(self) -> dict[str, Any]:
+        """The columns that say which run a table row is."""
+        return {"key": self.key(), "experiment": self.experiment, "label": self.label,
+                "scenario": self.scenario, "filter": self.filter, "seed": self.seed,
+                "n_particles": self.n_particles, **self.params}
+
     def key(self) -> str:
         text = json.dumps(asdict(self), sort_keys=True, default=str)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
@@ -71,10 +77,7 @@ def execute(spec: RunSpec, data_dir: str | Path | None = None) -> Result:
     """Run ``spec``: ``(table row, per-step trace arrays)``. Exceptions become a row with
     ``status="error"`` (and no traces). ``data_dir``: where recorded datasets are (see
     :func:`uhs_gym.datasets.data_root`); it is not part of the result."""
-    row: dict[str, Any] = {"key": spec.key(), "experiment": spec.experiment,
-                           "label": spec.label, "scenario": spec.scenario,
-                           "filter": spec.filter, "seed": spec.seed,
-                           "n_particles": spec.n_particles, **spec.params}
+    row = spec.identity()
     t0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
     try:

@@ -79,11 +79,16 @@ class _Pool:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _lost(exc: Exception) -> Result:
+    """The result of a run its backend lost (a dead worker, an unpicklable result)."""
+    return {"status": "error", "error": f"{type(exc).__name__}: {exc}"}, {}
+
+
 def _future_result(fut: cf.Future) -> Result:
     try:
         return fut.result()
     except Exception as exc:  # the worker died (BrokenProcessPool, ...): a failed run
-        return {"status": "error", "error": f"{type(exc).__name__}: {exc}"}, {}
+        return _lost(exc)
 
 
 class _Ray:
@@ -116,8 +121,7 @@ class _Ray:
             try:
                 out.append((h, self.ray.get(h)))
             except Exception as exc:  # a worker crash, an unpicklable result, ...
-                out.append((h, ({"status": "error", "error": f"{type(exc).__name__}: {exc}"},
-                                {})))
+                out.append((h, _lost(exc)))
         return out
 
     def close(self) -> None:
@@ -200,7 +204,7 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
                                                        0.2 if deferred else None):
                     i, lock = inflight.pop(handle)
                     if "key" not in row:  # the backend lost the run: say which
-                        row = {**_identity(specs[i]), **row}
+                        row = {**specs[i].identity(), **row}
                     try:
                         row = store.save(keys[i], row, arrays)
                     finally:
@@ -219,12 +223,6 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
                               r.get("experiment", ""), r.get("label", ""), r.get("seed", 0)))
     write_table(table, Path(out))
     return [rows[i] for i in range(len(specs))]
-
-
-def _identity(spec: RunSpec) -> dict[str, Any]:
-    return {"key": spec.key(), "experiment": spec.experiment, "label": spec.label,
-            "scenario": spec.scenario, "filter": spec.filter, "seed": spec.seed,
-            "n_particles": spec.n_particles, **spec.params}
 
 
 def write_table(rows: list[dict[str, Any]], out: Path) -> Path:

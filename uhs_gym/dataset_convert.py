@@ -1,4 +1,7 @@
-"""Make the text files the ACFR car-park loader reads from the published ``.mat`` files.
+"""Make the text files the dataset loaders read from the published ``.mat`` files.
+
+ACFR car park
+-------------
 
 The ACFR car-park data (E. Nebot, University of Sydney) circulate as ``data_set.mat``
 (odometry, kinematic GPS, SICK laser scans with intensities) and ``beac_juan3.mat`` (the
@@ -19,8 +22,20 @@ The ACFR car-park data (E. Nebot, University of Sydney) circulate as ``data_set.
   derived pose (``gt_beacon_id``, -1 if none) — for evaluation and known-association runs
   only, never sensor input.
 
-The vehicle geometry is the car's (``L = 2.83, a = 3.78, b = 0.50`` m). The module needs
-only numpy and scipy (``scipy.io.loadmat``).
+The vehicle geometry is the car's (``L = 2.83, a = 3.78, b = 0.50`` m).
+
+Victoria Park
+-------------
+:func:`convert_victoria_park` reads ACFR's ``aa3_dr.mat`` (dead reckoning: ``time`` [ms],
+``speed``, ``steering``), ``aa3_gpsx.mat`` (``timeGps`` [ms], ``Lo_m``, ``La_m``) and the
+tree detections of every scan of ``aa3_lsr2.mat`` as ``VictoriaParkSinSincronizar.mat``
+carries them (``TLsr`` [s], ``zt``: per scan a 3xM array of range [m], laser bearing
+[rad, 0 = right, pi/2 = ahead] and diameter [m], the output of ACFR's
+``detectTreesI16.m``), and writes ``odometry.txt``, ``gps.txt``, ``laser_scans.txt`` and
+``tree_detections.txt`` (units and layout change, the values do not).
+
+The module needs only numpy and scipy (``scipy.io.loadmat``); ``python -m
+uhs_gym.dataset_convert {acfr,victoria} RAW_DIR OUT_DIR`` runs either conversion.
 """
 
 from __future__ import annotations
@@ -153,18 +168,103 @@ def convert_acfr_car_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str,
     return paths
 
 
+VICTORIA_FILES = ("aa3_dr.mat", "aa3_gpsx.mat", "VictoriaParkSinSincronizar.mat")
+
+
+def _column(d: dict, key: str, path: Path) -> np.ndarray:
+    if key not in d:
+        raise ValueError(f"{path}: variable {key!r} missing")
+    return np.asarray(d[key]).ravel()
+
+
+def convert_victoria_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str, Path]:
+    """Read the three Victoria Park originals (:data:`VICTORIA_FILES`) in ``raw_dir``;
+    write the four text files into ``out_dir`` (created). Returns ``{file name: path}``."""
+    from scipy.io import loadmat
+
+    raw, out = Path(raw_dir), Path(out_dir)
+    missing = [f for f in VICTORIA_FILES if not (raw / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{raw}: missing {', '.join(missing)} (the Victoria Park "
+                                "originals; see the README's Datasets section)")
+    dr_path, gps_path, det_path = (raw / f for f in VICTORIA_FILES)
+    dr, gps, det = loadmat(dr_path), loadmat(gps_path), loadmat(det_path)
+    t_odo = _column(dr, "time", dr_path).astype(float) / 1000.0
+    speed = _column(dr, "speed", dr_path).astype(float)
+    steer = _column(dr, "steering", dr_path).astype(float)
+    t_gps = _column(gps, "timeGps", gps_path).astype(float) / 1000.0
+    gx = _column(gps, "Lo_m", gps_path).astype(float)
+    gy = _column(gps, "La_m", gps_path).astype(float)
+    t_las = _column(det, "TLsr", det_path).astype(float)
+    zt = _column(det, "zt", det_path)
+    if not (t_odo.size == speed.size == steer.size and t_gps.size == gx.size == gy.size):
+        raise ValueError(f"{raw}: time, speed and steering (and timeGps, Lo_m, La_m) must "
+                         f"have equal lengths, got {t_odo.size}, {speed.size}, {steer.size} "
+                         f"({t_gps.size}, {gx.size}, {gy.size})")
+    if zt.size != t_las.size:
+        raise ValueError(f"{det_path}: zt has {zt.size} scans, TLsr {t_las.size}")
+    scans, dets = [], []
+    for k, (t, z) in enumerate(zip(t_las, zt, strict=True)):
+        z = np.asarray(z, dtype=float)
+        if z.size == 0:
+            z = np.zeros((3, 0))
+        if z.ndim != 2 or z.shape[0] != 3:
+            raise ValueError(f"{det_path}: zt[{k}] must be 3xM (range; bearing; diameter), "
+                             f"got shape {z.shape}")
+        scans.append((k, t, z.shape[1]))
+        for r, bl, diam in z.T:
+            dets.append((k, t, r, bl, bl - math.pi / 2.0, diam))
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+
+    def write(name, rows, fmt, header):
+        path = out / name
+        np.savetxt(path, np.asarray(rows, dtype=float).reshape(-1, len(fmt)), fmt=fmt,
+                   header=header)
+        paths[name] = path
+
+    write("odometry.txt", np.column_stack([t_odo, speed, steer]), ["%.3f", "%.7f", "%.9f"],
+          "Victoria Park (ACFR) dead reckoning, converted from aa3_dr.mat\n"
+          "columns: time_s  speed_mps  steering_rad\n"
+          "time_s = aa3_dr.time [ms] / 1000 (dataset clock); speed from rear-left wheel "
+          "encoder; steering = front wheel angle")
+    write("gps.txt", np.column_stack([t_gps, gx, gy]), ["%.3f", "%.6f", "%.6f"],
+          "Victoria Park (ACFR) GPS, converted from aa3_gpsx.mat (unreliable: jumps and "
+          "gaps, up to 58 s)\ncolumns: time_s  x_m (=Lo_m, east)  y_m (=La_m, north)")
+    write("laser_scans.txt", scans, ["%d", "%.3f", "%d"],
+          "Victoria Park laser scan times (from VictoriaParkSinSincronizar.mat: TLsr)\n"
+          "columns: scan_index(0-based)  time_s  n_trees_detected")
+    write("tree_detections.txt", dets, ["%d", "%.3f", "%.6f", "%.8f", "%.8f", "%.6f"],
+          "Victoria Park tree detections (from VictoriaParkSinSincronizar.mat: zt, output "
+          "of ACFR detectTreesI16 on aa3_lsr2.mat)\n"
+          "columns: scan_index(0-based)  time_s  range_m  bearing_laser_rad  bearing_rad  "
+          "diameter_m\n"
+          "bearing_laser_rad: laser beam angle in [0, pi], 0 = vehicle right, pi/2 = "
+          "straight ahead, counter-clockwise positive\n"
+          "bearing_rad = bearing_laser_rad - pi/2 (vehicle frame, 0 ahead, left positive); "
+          "range/bearing are from the laser, mounted a=3.78 m ahead of rear axle and b=0.5 m "
+          "left")
+    return paths
+
+
+CONVERTERS = {"acfr": convert_acfr_car_park, "victoria": convert_victoria_park}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m uhs_gym.dataset_convert RAW_DIR OUT_DIR``: the ACFR conversion."""
+    """``python -m uhs_gym.dataset_convert {acfr,victoria} RAW_DIR OUT_DIR``."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m uhs_gym.dataset_convert",
-                                 description="write the ACFR car-park text files from "
-                                 "data_set.mat and beac_juan3.mat")
-    ap.add_argument("raw_dir", help="folder with data_set.mat and beac_juan3.mat")
+                                 description="write a dataset's text files from its "
+                                 "published .mat files")
+    ap.add_argument("dataset", choices=sorted(CONVERTERS),
+                    help="acfr: data_set.mat + beac_juan3.mat; victoria: "
+                         + " + ".join(VICTORIA_FILES))
+    ap.add_argument("raw_dir", help="folder with the original .mat files")
     ap.add_argument("out_dir", help="folder for the text files (e.g. DATA/acfr_car_park)")
     args = ap.parse_args(argv)
     try:
-        paths = convert_acfr_car_park(args.raw_dir, args.out_dir)
+        paths = CONVERTERS[args.dataset](args.raw_dir, args.out_dir)
     except (FileNotFoundError, ValueError) as exc:
         ap.exit(2, f"error: {exc}\n")
     for path in paths.values():

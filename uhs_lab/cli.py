@@ -3,7 +3,7 @@
 Commands: ``scenarios`` (list the presets), ``demo`` (a SLAM run on a route: PNG and
 summary), ``experiment`` (the thesis' Monte Carlo experiments, cached), ``report``
 (figures and REPORT.md of a results folder), ``bench`` (benchmarks), ``train``,
-``evaluate`` and ``record`` (active-SLAM policies; the ``rl`` and ``video`` extras).
+``tune``, ``evaluate`` and ``record`` (active-SLAM policies; the ``rl`` and ``video`` extras).
 """
 
 from __future__ import annotations
@@ -119,6 +119,12 @@ def _cmd_train(rest: list[str]) -> int:
     return train.main(rest, prog=f"{_prog()} train")
 
 
+def _cmd_tune(rest: list[str]) -> int:
+    from agents import tune
+
+    return tune.main(rest, prog=f"{_prog()} tune")
+
+
 def _cmd_record(rest: list[str]) -> int:
     from agents import record
 
@@ -132,8 +138,8 @@ def _cmd_evaluate(rest: list[str]) -> int:
 
 
 #: commands with a parser of their own: everything after the name goes to it
-PASSTHROUGH = {"bench": _cmd_bench, "train": _cmd_train, "evaluate": _cmd_evaluate,
-               "record": _cmd_record}
+PASSTHROUGH = {"bench": _cmd_bench, "train": _cmd_train, "tune": _cmd_tune,
+               "evaluate": _cmd_evaluate, "record": _cmd_record}
 
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
@@ -183,6 +189,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     for name, text in (
             ("bench", "benchmarks: env, filters, rl (see 'bench --help')"),
             ("train", "train an active-SLAM policy with SB3 (see 'train --help')"),
+            ("tune", "search a policy's hyperparameters with Optuna (see 'tune --help')"),
             ("evaluate", "evaluate policies and baselines on a task (see 'evaluate --help')"),
             ("record", "GIF of a policy's episode with the belief drawn (see 'record --help')")):
         p = sub.add_parser(name, help=text, add_help=False)

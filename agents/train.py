@@ -110,11 +110,19 @@ def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = Non
     return _make
 
 
-def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
+VEC_ENVS = ("auto", "dummy", "subproc")
+
+
+def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | None = None,
+             vec_env: str = "auto"):
+    """``n_envs`` envs seeded ``seed, seed + 1, ...``: ``SubprocVecEnv`` (a worker process
+    each) or ``DummyVecEnv`` (in this process); ``auto``: subprocesses when ``n_envs > 1``."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
     fns = [make_env_fn(task, filter, seed + k, env_kwargs) for k in range(n_envs)]
-    if n_envs > 1:
+    if vec_env == "subproc" or (vec_env == "auto" and n_envs > 1):
         return SubprocVecEnv(fns, start_method="fork" if sys.platform != "win32" else "spawn")
     return DummyVecEnv(fns)
 
@@ -197,15 +205,16 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
           eval_freq: int = 10_000, eval_episodes: int = 5, algo_kwargs: dict | None = None,
           verbose: int = 0, threads: int | None = 1, normalize: bool | None = None,
           resume: str | Path | None = None, progress_bar: bool = False,
-          use_defaults: bool = False):
+          use_defaults: bool = False, vec_env: str = "auto"):
     """Train and save; returns the SB3 model.
 
     ``algo_kwargs`` go to the SB3 algorithm, on top of the shipped hyperparameters of
     ``algo`` on ``task`` with ``use_defaults`` (the CLI's default); ``timesteps``, ``n_envs``,
     ``normalize`` and ``env_kwargs`` override theirs. ``resume``: continue from a saved
     model (and its ``vecnormalize.pkl``). ``threads``: torch and BLAS threads of the
-    learner (``None``: the libraries' defaults); env workers always run one. Everything
-    is validated before ``out`` is created.
+    learner (``None``: the libraries' defaults); env workers always run one. ``vec_env``:
+    see :func:`make_vec` (the same episodes either way). Everything is validated before
+    ``out`` is created.
     """
     sb3 = _sb3()
     if algo not in ALGOS:
@@ -225,12 +234,14 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
     kwargs = {k: v for k, v in hp.items() if k not in SPECIAL}
     if timesteps < 1 or n_envs < 1:
         raise ValueError(f"timesteps and n_envs must be >= 1, got {timesteps}, {n_envs}")
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
     pin_threads(threads)
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(out)
-    venv = make_vec(task, filter, n_envs, seed, env_kwargs)
+    venv = make_vec(task, filter, n_envs, seed, env_kwargs, vec_env)
     eval_env = make_vec(task, filter, 1, seed + 10_000, env_kwargs)
     cls = sb3.PPO if algo == "ppo" else sb3.SAC
     try:
@@ -272,10 +283,11 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
     config = dict(algo=algo, task=task, timesteps=timesteps, filter=filter, n_envs=n_envs,
                   seed=seed, env_kwargs=env_kwargs, algo_kwargs=kwargs, normalize=normalize,
                   resume=None if resume is None else str(resume), threads=threads,
+                  vec_env=vec_env,
                   wall_seconds=wall, fps=timesteps / wall, versions=versions(),
                   git_commit=commit,
                   command=_command(algo, task, timesteps, filter, n_envs, seed, out,
-                                   env_kwargs, kwargs, normalize, resume))
+                                   env_kwargs, kwargs, normalize, resume, vec_env))
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     venv.close()
     eval_env.close()
@@ -283,7 +295,7 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
 
 
 def _command(algo, task, timesteps, filter, n_envs, seed, out, env_kwargs, kwargs,
-             normalize, resume) -> str:
+             normalize, resume, vec_env="auto") -> str:
     """A command that reruns this training as written (resolved values, no defaults)."""
     args = ["python", "-m", "agents.train", "--algo", algo, "--task", task, "--timesteps",
             str(timesteps), "--filter", filter, "--n-envs", str(n_envs), "--seed", str(seed),
@@ -292,6 +304,7 @@ def _command(algo, task, timesteps, filter, n_envs, seed, out, env_kwargs, kwarg
         args += ["--hyperparams", *(f"{k}={json.dumps(v)}" for k, v in kwargs.items())]
     args += ["--normalize"] if normalize else []
     args += ["--resume", str(resume)] if resume is not None else []
+    args += ["--vec-env", vec_env] if vec_env != "auto" else []
     return shlex.join(args)
 
 
@@ -356,6 +369,9 @@ def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParse
     p.add_argument("--normalize", action="store_true", default=None,
                    help="VecNormalize observations and rewards (default: the file's)")
     p.add_argument("--resume", default=None, help="continue training this saved model")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto",
+                   help="envs in worker processes (subproc) or in the learner's (dummy); "
+                   "auto: subproc when n_envs > 1")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--threads", type=int, default=1,
                    help="torch/BLAS threads of the learner (0: the libraries' defaults)")
@@ -373,7 +389,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m agents.train") ->
         train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed,
               args.out, env_kwargs, args.eval_freq, verbose=1, threads=args.threads or None,
               algo_kwargs=hp, normalize=args.normalize, resume=args.resume,
-              progress_bar=args.progress, use_defaults=not args.no_defaults)
+              progress_bar=args.progress, use_defaults=not args.no_defaults,
+              vec_env=args.vec_env)
     except json.JSONDecodeError as exc:
         parser.exit(2, f"{prog}: error: --env-kwargs is not JSON: {exc}\n")
     except (ValueError, ImportError) as exc:

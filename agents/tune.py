@@ -40,7 +40,7 @@ from agents.train import (
     HelpFormatter,
     default_hyperparams,
     git_commit,
-    make_env_fn,
+    make_vec,
     versions,
 )
 
@@ -101,7 +101,7 @@ def objective(trial, algo: str, task: str, timesteps: int, seed: int, eval_seed:
     import optuna
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
 
     hp = default_hyperparams(algo, task)
     sampled = SAMPLERS[algo](trial)
@@ -110,9 +110,8 @@ def objective(trial, algo: str, task: str, timesteps: int, seed: int, eval_seed:
     env_kwargs = dict(hp.get("env_kwargs", {}))
     kwargs = {**{k: v for k, v in hp.items() if k not in SPECIAL}, **sampled}
     # in-process envs: a trial is one process on one core
-    venv = DummyVecEnv([make_env_fn(task, filter, seed + k, env_kwargs)
-                        for k in range(n_envs)])
-    eval_env = DummyVecEnv([make_env_fn(task, filter, eval_seed, env_kwargs)])
+    venv = make_vec(task, filter, n_envs, seed, env_kwargs, vec_env="dummy")
+    eval_env = make_vec(task, filter, 1, eval_seed, env_kwargs, vec_env="dummy")
     if normalize:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True)
         eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)

@@ -92,3 +92,23 @@ def test_progress_bar_and_resume(tmp_path):
           resume=tmp_path / "a" / "model.zip", env_kwargs={"max_steps": 200})
     cfg = load_config(tmp_path / "b" / "model.zip")
     assert cfg["resume"].endswith("model.zip") and "--resume" in cfg["command"]
+
+
+def test_dummy_and_subprocess_vector_envs_train_the_same_model(tmp_path):
+    """``--vec-env dummy`` (the tuner's, one core per trial) and ``subproc`` see the same
+    episodes, so the same seed gives the same weights."""
+    import torch
+
+    from agents.train import train
+
+    weights = {}
+    for mode in ("dummy", "subproc"):
+        model = train("ppo", "CarLikeSLAM-Explore-v0", timesteps=256, n_envs=2, seed=3,
+                      out=tmp_path / mode, eval_freq=10_000, vec_env=mode,
+                      algo_kwargs=dict(n_steps=64, batch_size=64, n_epochs=1))
+        weights[mode] = [p.detach().clone() for p in model.policy.parameters()]
+        assert json.loads((tmp_path / mode / "config.json").read_text())["vec_env"] == mode
+    assert all(torch.equal(a, b) for a, b in zip(*weights.values(), strict=True))
+    with pytest.raises(ValueError, match="vec_env must be one of"):
+        train("ppo", "CarLikeSLAM-Explore-v0", timesteps=8, out=tmp_path / "x", vec_env="ray")
+    assert not (tmp_path / "x").exists()

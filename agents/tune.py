@@ -81,6 +81,27 @@ def sample_sac(trial) -> dict[str, Any]:
 
 
 SAMPLERS = {"ppo": sample_ppo, "sac": sample_sac}
+#: SB3's defaults of the searched parameters the shipped file may leave out
+SB3_DEFAULTS = {"ppo": {"clip_range": 0.2, "ent_coef": 0.0, "gae_lambda": 0.95, "n_epochs": 10,
+                        "gamma": 0.99},
+                "sac": {"tau": 0.005, "train_freq": 1, "learning_starts": 100, "gamma": 0.99}}
+
+
+def shipped_params(algo: str, task: str) -> dict[str, Any]:
+    """The shipped ``hyperparams.yml`` entry as values of the search's parameters (so the
+    study scores it like any trial: the search has to beat it)."""
+    hp = {**SB3_DEFAULTS[algo], **default_hyperparams(algo, task)}
+    arch = hp.get("policy_kwargs", {}).get("net_arch", [64, 64])
+    names = [k for k, v in NET_ARCH.items() if v == list(arch)]
+    keys = (("n_steps", "batch_size", "learning_rate", "n_epochs", "gamma", "gae_lambda",
+             "clip_range", "ent_coef") if algo == "ppo" else
+            ("learning_rate", "batch_size", "gamma", "tau", "train_freq", "learning_starts"))
+    out = {k: hp[k] for k in keys if k in hp}
+    if algo == "ppo":
+        out["ent_coef"] = max(float(out.get("ent_coef", 0.0)), 1e-8)  # the log range's floor
+    if names:
+        out["net_arch"] = names[0]
+    return out
 
 
 def _evaluate(model, eval_env, train_env, normalize: bool, seed: int, episodes: int) -> float:
@@ -176,16 +197,21 @@ def _worker(study_name: str, out: str, n_trials: int, worker: int, args: dict) -
 def tune(algo: str, task: str, trials: int, timesteps: int, out: str | Path,
          jobs: int = 1, seed: int = 0, eval_seed: int = 20_000, eval_episodes: int = 10,
          n_evaluations: int = 4, startup: int = 4, filter: str = "ekf",
-         command: str | None = None) -> dict:
-    """Run (or continue) the study and write its tables; returns ``tune.json``'s dict."""
+         command: str | None = None, confirm: int = 0, confirm_seeds: int = 2) -> dict:
+    """Run (or continue) the study by ``trials`` trials and write its tables; with
+    ``confirm``, retrain the ``confirm`` best trials and the shipped values with
+    ``confirm_seeds`` more training seeds and pick by the mean over all seeds (one
+    training seed's return is noisy: the search's pick may be luck). Returns
+    ``tune.json``'s dict."""
     import optuna
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     if task not in TASKS:
         raise ValueError(f"task must be one of {sorted(TASKS)}, got {task!r}")
-    for name, v, low in (("trials", trials, 1), ("timesteps", timesteps, 1), ("jobs", jobs, 1),
-                         ("eval_episodes", eval_episodes, 1),
+    for name, v, low in (("trials", trials, 0), ("timesteps", timesteps, 1), ("jobs", jobs, 1),
+                         ("eval_episodes", eval_episodes, 1), ("confirm", confirm, 0),
+                         ("confirm_seeds", confirm_seeds, 1),
                          ("n_evaluations", n_evaluations, 1), ("startup", startup, 0)):
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
@@ -196,14 +222,25 @@ def tune(algo: str, task: str, trials: int, timesteps: int, out: str | Path,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     name = f"{algo}-{task}"
-    optuna.create_study(study_name=name, storage=_storage(out), direction="maximize",
-                        load_if_exists=True)
+    study = optuna.create_study(study_name=name, storage=_storage(out), direction="maximize",
+                                load_if_exists=True)
     args = dict(algo=algo, task=task, timesteps=timesteps, seed=seed, eval_seed=eval_seed,
                 eval_episodes=eval_episodes, n_evaluations=n_evaluations, startup=startup,
                 filter=filter)
+    scored = {k: v for k, v in args.items() if k != "startup"}  # what a trial's value means
+    known = study.user_attrs.get("settings")
+    if known is None:
+        study.set_user_attr("settings", scored)
+    elif known != scored:
+        raise ValueError(f"{out} holds a study scored with {known}; these arguments give "
+                         f"{scored} (use another --out)")
+    if not any(t.user_attrs.get("shipped") for t in study.trials):  # score the shipped values
+        study.enqueue_trial(shipped_params(algo, task), user_attrs={"shipped": True})
     shares = [trials // jobs + (k < trials % jobs) for k in range(jobs)]
     t0 = time.perf_counter()
-    if jobs == 1:
+    if trials == 0:
+        pass
+    elif jobs == 1:
         _worker(name, str(out), trials, 0, args)
     else:
         ctx = mp.get_context("spawn")  # fresh interpreters: no inherited thread pools
@@ -215,10 +252,16 @@ def tune(algo: str, task: str, trials: int, timesteps: int, out: str | Path,
             p.join()
     study = optuna.load_study(study_name=name, storage=_storage(out))
     summary = write_tables(study, out, algo, task)
-    summary.update(command=command, wall_seconds=time.perf_counter() - t0,
-                   settings=args, trials_run=trials, jobs=jobs, versions=versions(),
-                   git_commit=git_commit())
-    (out / "tune.json").write_text(json.dumps(summary, indent=2, default=str))
+    if confirm:
+        summary["confirmed"] = confirm_best(study, out, algo, task, confirm, confirm_seeds,
+                                            jobs, args)
+    log = out / "tune.json"
+    runs = json.loads(log.read_text()).get("invocations", []) if log.exists() else []
+    runs.append(dict(command=command, trials=trials, confirm=confirm,
+                     confirm_seeds=confirm_seeds, jobs=jobs,
+                     wall_seconds=time.perf_counter() - t0, git_commit=git_commit()))
+    summary.update(settings=scored, invocations=runs, versions=versions())
+    log.write_text(json.dumps(summary, indent=2, default=str))
     return summary
 
 
@@ -230,6 +273,7 @@ def write_tables(study, out: Path, algo: str, task: str) -> dict:
     rows = []
     for t in study.trials:
         rows.append(dict(number=t.number, state=t.state.name,
+                         shipped=bool(t.user_attrs.get("shipped", False)),
                          value="" if t.value is None else f"{t.value:.3f}",
                          evaluations=" ".join(f"{v:.2f}" for v in
                                               t.user_attrs.get("evaluations", [])),
@@ -259,12 +303,59 @@ def write_tables(study, out: Path, algo: str, task: str) -> dict:
                     max=float(values.max())))
 
 
+def _confirm_one(job: tuple) -> float:
+    """One confirmation training (a worker process): the last evaluation's mean return."""
+    import optuna
+
+    params, seed, a = job
+    pin_threads(1)
+    return objective(optuna.trial.FixedTrial(params), a["algo"], a["task"], a["timesteps"],
+                     seed, a["eval_seed"], a["eval_episodes"], a["n_evaluations"], a["filter"])
+
+
+def confirm_best(study, out: Path, algo: str, task: str, k: int, seeds: int, jobs: int,
+                 args: dict) -> dict:
+    """Retrain the ``k`` best completed trials and the shipped one with the training
+    seeds ``seed + 1 .. seed + seeds``; write ``confirm.csv`` and ``best.yml`` (the
+    highest mean over all seeds). Returns the pick and every candidate's scores."""
+    import optuna
+    import yaml
+
+    done = sorted((t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE),
+                  key=lambda t: t.value, reverse=True)
+    cands = done[:k] + [t for t in done[k:] if t.user_attrs.get("shipped")]
+    if not cands:
+        return {}
+    jobs_list = [(t.params, args["seed"] + s, args) for t in cands for s in range(1, seeds + 1)]
+    if jobs == 1:
+        values = [_confirm_one(j) for j in jobs_list]
+    else:
+        with mp.get_context("spawn").Pool(min(jobs, len(jobs_list))) as pool:
+            values = pool.map(_confirm_one, jobs_list, chunksize=1)
+    rows = []
+    for i, t in enumerate(cands):
+        v = [t.value, *values[i * seeds:(i + 1) * seeds]]
+        rows.append(dict(number=t.number, shipped=bool(t.user_attrs.get("shipped", False)),
+                         values=" ".join(f"{x:.2f}" for x in v), mean=float(np.mean(v)),
+                         sd=float(np.std(v, ddof=1)), hyperparams=t.user_attrs["hyperparams"]))
+    with open(out / "confirm.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    pick = max(rows, key=lambda r: r["mean"])
+    entry = {**default_hyperparams(algo, task), **json.loads(pick["hyperparams"])}
+    (out / "best.yml").write_text(yaml.safe_dump({algo: {task: entry}}, sort_keys=False))
+    return dict(pick=pick["number"], seeds=[args["seed"] + s for s in range(seeds + 1)],
+                candidates=rows)
+
+
 def build_parser(prog: str = "python -m agents.tune") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
     p.add_argument("--task", default="CarLikeSLAM-Explore-v0", choices=sorted(TASKS),
                    help="task id")
-    p.add_argument("--trials", type=int, default=16, help="trials to add to the study")
+    p.add_argument("--trials", type=int, default=16,
+                   help="trials to add to the study (0: only --confirm)")
     p.add_argument("--timesteps", type=int, default=50_000, help="agent decisions per trial")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (one core each)")
     p.add_argument("--seed", type=int, default=0, help="training seed of every trial")
@@ -273,6 +364,11 @@ def build_parser(prog: str = "python -m agents.tune") -> argparse.ArgumentParser
     p.add_argument("--n-evaluations", type=int, default=4, help="evaluations per trial")
     p.add_argument("--startup", type=int, default=4,
                    help="random trials before TPE, and trials before pruning")
+    p.add_argument("--confirm", type=int, default=0,
+                   help="retrain this many best trials (and the shipped values) with more "
+                   "seeds and pick by the mean")
+    p.add_argument("--confirm-seeds", type=int, default=2,
+                   help="extra training seeds per confirmed trial")
     p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
     p.add_argument("--out", default="runs/tune", help="output folder (the study lives here)")
     return p
@@ -291,10 +387,12 @@ def main(argv: list[str] | None = None, prog: str = "python -m agents.tune") -> 
     try:
         s = tune(args.algo, args.task, args.trials, args.timesteps, args.out, args.jobs,
                  args.seed, args.eval_seed, args.eval_episodes, args.n_evaluations,
-                 args.startup, args.filter, command=command)
+                 args.startup, args.filter, command=command, confirm=args.confirm,
+                 confirm_seeds=args.confirm_seeds)
     except ValueError as exc:
         parser.exit(2, f"{prog}: error: {exc}\n")
-    print(json.dumps({k: s[k] for k in ("best", "states")}, indent=2))
+    print(json.dumps({k: s[k] for k in ("best", "states", "confirmed") if k in s}, indent=2,
+                     default=str))
     print(f"wrote {Path(args.out) / 'best.yml'}")
     return 0
 

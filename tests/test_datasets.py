@@ -228,3 +228,25 @@ def test_acfr_replay_exports_tum_and_evo_agrees_with_the_replay_rmse(tmp_path):
     # quantity, sampled at the estimate's steps vs at the GPS times
     assert e["ape_rmse"] == pytest.approx(res.position_rmse, rel=0.15)
     assert np.isfinite(e["rpe_trans_rmse"]) and np.isfinite(e["rpe_rot_rmse"])
+
+
+@needs_acfr
+def test_hybrids_on_acfr_known_ids_within_5_percent_of_ukf_slam():
+    """#14's target on the shared ACFR data: with the one shared odometry calibration
+    (the same model for every filter) UHS and HybridSLAM end within 1.05x UKF-SLAM's
+    RMSE against the reference, and no true identity constraint is rejected. With the raw
+    odometry and a white Q the hybrids reject loop closures and lose (0.9-1.0 m)."""
+    from filters import HybridSLAM, UnscentedHybridSLAM
+    from uhs_gym.calibration import calibrate_odometry
+
+    d = load_acfr_car_park(ACFR)
+    cal = calibrate_odometry(d)
+    run = cal.apply(d)
+    common = dict(vehicle=run.vehicle, motion_noise_cov=cal.motion_noise_cov,
+                  sensor_noise_cov=R)
+    ukf = replay(run, UKFSLAM(**common)).position_rmse
+    for cls in (UnscentedHybridSLAM, HybridSLAM):
+        filt = cls(n_particles=100, fov_deg=180.0, **common)
+        rmse = replay(run, filt).position_rmse
+        assert rmse <= 1.05 * ukf, (cls.__name__, rmse, ukf)
+        assert filt.counters["fusion_rejected"] == 0

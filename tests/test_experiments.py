@@ -71,8 +71,18 @@ def test_every_experiment_definition_builds_its_filters(name):
     assert specs and {s.experiment for s in specs} == {name}
     keys = [(s.label, s.seed) for s in specs]
     assert len(keys) == len(set(keys))
-    # Monte Carlo experiments run every seed; a recorded dataset is replayed once
-    assert {s.seed for s in specs} == ({0} if name.startswith("real_") else {0, 1})
+    # Monte Carlo experiments run every seed; on a recorded dataset the deterministic
+    # Gaussian filters run once and the particle filters REAL_SEEDS seeds
+    from uhs_lab.experiments.definitions import REAL_SEEDS
+
+    for label in {s.label for s in specs}:
+        seeds = {s.seed for s in specs if s.label == label}
+        if not name.startswith("real_"):
+            assert seeds == {0, 1}
+        elif label.split("/")[0] in ("ekf", "ukf"):
+            assert seeds == {0}
+        else:
+            assert seeds == set(range(REAL_SEEDS)), label
     for s in {s.label: s for s in specs}.values():
         options = dict(s.filter_options)
         if s.n_particles is not None:
@@ -248,3 +258,24 @@ def test_failed_or_nan_configurations_are_not_run():
     assert equivalent(nan, "a", "b")[1] == "not run"
     assert compare(_pair_rows(-0.5), "a", "missing")[1] == "not run"
     assert combine(["holds", "not run"]) == "not run"
+
+
+def test_within_factor_judges_each_hybrid_by_its_interval():
+    from uhs_lab.experiments.definitions import _within_factor
+
+    rng = np.random.default_rng(1)
+
+    def table(mean, sd, n=10, status="ok"):
+        rows = [dict(label="ekf", seed=0, status="ok", position_rmse=1.0),
+                dict(label="ukf", seed=0, status="ok", position_rmse=1.2)]
+        rows += [dict(label="hs", seed=k, status=status,
+                      position_rmse=float(mean + sd * rng.standard_normal()))
+                 for k in range(n)]
+        return rows
+
+    judge = _within_factor(("hs",), ("ekf", "ukf"), 1.05)
+    assert judge(table(0.98, 0.01))[1] == "holds"            # the best Gaussian is ekf
+    assert judge(table(1.15, 0.01))[1] == "does not hold"
+    assert judge(table(1.05, 0.20))[1].startswith("inconclusive")
+    assert judge(table(1.0, 0.01, status="failed"))[1] == "not run"
+    assert "limit 1.05 x ekf 1.000 m" in judge(table(0.98, 0.01))[0]

@@ -22,6 +22,11 @@ def test_a_tiny_study_writes_its_tables_and_continues(tmp_path):
     assert s["states"]["COMPLETE"] == 2
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert [r["state"] for r in rows] == ["COMPLETE", "COMPLETE"]
+    # trial 0 scores the shipped entry: the search has to beat it
+    assert [r["shipped"] for r in rows] == ["True", "False"]
+    shipped = json.loads(rows[0]["hyperparams"])
+    assert {k: shipped[k] for k in ("learning_rate", "batch_size", "gamma")} == {
+        k: default_hyperparams("sac", TASK)[k] for k in ("learning_rate", "batch_size", "gamma")}
     assert all(len(r["evaluations"].split()) == 2 for r in rows)
     best = yaml.safe_load((out / "best.yml").read_text())["sac"][TASK]
     sampled = json.loads(rows[s["best"]["number"]]["hyperparams"])
@@ -31,16 +36,26 @@ def test_a_tiny_study_writes_its_tables_and_continues(tmp_path):
     assert float(rows[s["best"]["number"]]["value"]) == pytest.approx(
         max(float(r["value"]) for r in rows), abs=1e-3)
     info = json.loads((out / "tune.json").read_text())
-    assert info["command"] == "python -m agents.tune ..." and info["git_commit"] is not False
-    # the journal keeps the study: a rerun adds trials to it
+    assert info["invocations"][0]["command"] == "python -m agents.tune ..."
+    # the journal keeps the study: a rerun adds trials to it, and confirms the best
     s2 = tune("sac", TASK, trials=1, timesteps=120, out=out, eval_episodes=1,
-              n_evaluations=1, startup=1)
+              n_evaluations=2, startup=1, confirm=1, confirm_seeds=1)
     assert s2["states"]["COMPLETE"] == 3
     assert len(list(csv.DictReader(open(out / "trials.csv")))) == 3
+    conf = list(csv.DictReader(open(out / "confirm.csv")))
+    assert "True" in [r["shipped"] for r in conf] and 1 <= len(conf) <= 2
+    assert all(len(r["values"].split()) == 2 for r in conf)  # seed 0 and one more
+    pick = max(conf, key=lambda r: float(r["mean"]))
+    best = yaml.safe_load((out / "best.yml").read_text())["sac"][TASK]
+    assert best == {**default_hyperparams("sac", TASK), **json.loads(pick["hyperparams"])}
+    assert len(json.loads((out / "tune.json").read_text())["invocations"]) == 2
+    # a study is scored one way: other evaluation settings go elsewhere
+    with pytest.raises(ValueError, match="use another --out"):
+        tune("sac", TASK, trials=1, timesteps=999, out=out, eval_episodes=1)
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--trials", "0"], "trials must be an integer >= 1, got 0"),
+    (["--trials", "-1"], "trials must be an integer >= 0, got -1"),
     (["--jobs", "0"], "jobs must be an integer >= 1, got 0"),
     (["--filter", "kalman"], "filter must be one of"),
 ])

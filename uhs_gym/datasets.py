@@ -324,14 +324,15 @@ def _landmark_rmse(run: RecordedRun, belief, association: str) -> float:
 
 def replay(run: RecordedRun, filt=None, association: str = "known", update: bool = True,
            t_end: float | None = None, max_range: float | None = None,
-           min_range: float = 0.0) -> ReplayResult:
+           min_range: float = 0.0, seed: int = 0) -> ReplayResult:
     """Replay a recorded run through ``filt`` (``None`` or ``update=False``: dead
     reckoning with the run's motion model). Odometry drives ``predict`` with a zero-order
     hold; each scan's detections drive ``update`` (with the dataset's ids under
     ``association="known"``, detections without an id ignored). Detections outside
     ``[min_range, max_range]`` [m] are not used (a far tree is seen too rarely to be
     re-associated and would start a new landmark each time). Positions are interpolated
-    to the reference times from the start on (until ``t_end``, on the dataset's clock)."""
+    to the reference times from the start on (until ``t_end``, on the dataset's clock).
+    ``seed``: the filter's generator seed (its particles' draws)."""
     if association not in ("known", "unknown"):
         raise ValueError(f"association must be 'known' or 'unknown', got {association!r}")
     if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
@@ -344,7 +345,7 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     start = int(np.searchsorted(odo[:, 0], t0))
     pose = run.start_pose.copy()
     if filt is not None:
-        filt.reset(pose, seed=0)
+        filt.reset(pose, seed=seed)
     det = run.detections
     if np.any(det[:, 2] < 0):
         raise ValueError(f"run.detections holds negative ranges (row "

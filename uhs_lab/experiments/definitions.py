@@ -47,6 +47,8 @@ class Experiment:
     description: str
     specs: Callable[[int, str], list[RunSpec]]
     claims: tuple[Claim, ...] = field(default_factory=tuple)
+    #: markdown printed under the experiment's heading in REPORT.md (set-up, diagnosis)
+    notes: str = ""
 
 
 def _mean(rows: Rows, label: str, key: str) -> float:
@@ -468,24 +470,73 @@ LASER_FOV = 180.0
 PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 
+#: seeds of the particle filters on real data (the Gaussian filters are deterministic)
+REAL_SEEDS = 10
+
+
 def _real_acfr_specs(runs, scale):
-    entries = []
-    for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
-        for assoc in ("known", "unknown"):
-            opts = {"motion_noise_cov": ACFR_Q, "sensor_noise_cov": ACFR_R}
-            if f in PARTICLE_FILTERS:
-                opts["fov_deg"] = LASER_FOV
-            if assoc == "unknown":
-                opts["association"] = UNKNOWN[f]
-                opts["max_range"] = 30.0
-                if f in ("ekf", "ukf"):
-                    opts.update(CLASSIC)
-            entries.append((f"{f}/{assoc}", dict(
-                scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
-                n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
-                params={"association": assoc,
-                        "duration": 40.0 if scale == "small" else None})))
-    return _specs("real_acfr", 1, entries)
+    """Every filter, known ids and unknown association, with the odometry model of one
+    shared calibration (:func:`uhs_gym.calibration.calibrate_odometry`: correction and
+    white noise by maximum likelihood against the reference, dead-reckoning windows of
+    1-8 s pooled) and, as the diagnosis' baseline, with the raw odometry and the shared
+    white ``ACFR_Q``. Particle filters run ``max(runs, REAL_SEEDS)`` seeds."""
+    specs = []
+    for odometry, suffix in (("calibrated", ""), ("raw", "/raw")):
+        for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
+            for assoc in ("known", "unknown"):
+                opts = {"motion_noise_cov": ACFR_Q, "sensor_noise_cov": ACFR_R}
+                if f in PARTICLE_FILTERS:
+                    opts["fov_deg"] = LASER_FOV
+                if assoc == "unknown":
+                    opts["association"] = UNKNOWN[f]
+                    opts["max_range"] = 30.0
+                    if f in ("ekf", "ukf"):
+                        opts.update(CLASSIC)
+                seeds = 1 if f in ("ekf", "ukf") else (
+                    runs if scale == "small" else max(runs, REAL_SEEDS))
+                specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
+                    scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
+                    n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
+                    params={"association": assoc, "odometry": odometry,
+                            "duration": 40.0 if scale == "small" else None}))])
+    return specs
+
+
+def _within_factor(hybrids: tuple[str, ...], gaussians: tuple[str, ...], factor: float):
+    """Judge: each of ``hybrids`` has a mean RMSE at most ``factor`` times the best of
+    ``gaussians`` (deterministic: one run each). Per hybrid, over its seeds: *holds*
+    when the 95 % interval's upper end is within, *does not hold* when its lower end is
+    above, else *inconclusive* with the seeds the measured spread would need."""
+
+    def judge(rows):
+        missing = _not_run(rows, hybrids + gaussians, "position_rmse")
+        if missing:
+            return missing, "not run"
+        best_label = min(gaussians, key=lambda g: _mean(rows, g, "position_rmse"))
+        limit = factor * _mean(rows, best_label, "position_rmse")
+        texts, verdicts = [], []
+        for h in hybrids:
+            v = np.array([r["position_rmse"] for r in rows if r.get("label") == h
+                          and r.get("status") == "ok"], dtype=float)
+            m, hw = monte_carlo_summary(v)
+            texts.append(f"{h} {m:.3f} ± {hw:.3f} m ({v.size} seeds)")
+            if not math.isfinite(hw):
+                verdicts.append("inconclusive (too few seeds)")
+            elif m + hw <= limit:
+                verdicts.append("holds")
+            elif m - hw > limit:
+                verdicts.append("does not hold")
+            else:
+                sd = hw * math.sqrt(v.size) / float(student_t.ppf(0.975, v.size - 1))
+                gap = abs(limit - m)
+                need = math.ceil((1.96 * sd / gap) ** 2) if gap else math.inf
+                verdicts.append(f"inconclusive ({need} seeds would be needed)"
+                                if math.isfinite(need) else "inconclusive (at the limit)")
+        return (f"{'; '.join(texts)}; limit {factor:g} x {best_label} "
+                f"{_mean(rows, best_label, 'position_rmse'):.3f} m = {limit:.3f} m",
+                combine(verdicts))
+
+    return judge
 
 
 def _against_dead_reckoning(label: str, name: str, factor: float, limit: float = math.inf):
@@ -502,7 +553,6 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
 
 
 def _real_vp_specs(runs, scale):
-    entries = []
     common = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R, "max_range": VP_MAX_RANGE}
     configs = [(f"{f}/{a}", f, dict(association=a, **CLASSIC, **(
         {"gate_accept": GATE_99} if a == "nn" else {})))
@@ -516,14 +566,17 @@ def _real_vp_specs(runs, scale):
     configs.append(("uhs/nn/100/fastslam1-local", "uhs", dict(
         association="nn", fov_deg=LASER_FOV, local="fastslam1",
         global_options={"gate_accept": GATE_99})))
+    specs = []
     for label, f, opts in configs:
-        entries.append((label, dict(
+        seeds = 1 if f in ("ekf", "ukf") else (
+            runs if scale == "small" else max(runs, REAL_SEEDS))
+        specs += _specs("real_victoria_park", seeds, [(label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
             n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
             params={"association": "unknown",
                     "max_range": VP_MAX_RANGE,
-                    "duration": 60.0 if scale == "small" else None})))
-    return _specs("real_victoria_park", 1, entries)
+                    "duration": 60.0 if scale == "small" else None}))])
+    return specs
 
 
 
@@ -565,9 +618,24 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
                (Claim("SLAM on real car data stays within a metre of GPS, far below dead "
-                      "reckoning", _against_dead_reckoning("ukf/known", "UKF-SLAM", 0.5, 1.0)),)),
+                      "reckoning", _against_dead_reckoning("ukf/known", "UKF-SLAM", 0.5, 1.0)),
+                Claim("known ids: HybridSLAM and UHS at most 1.05x the better of EKF/UKF-SLAM "
+                      "(#14's target)", _within_factor(("hybrid/known", "uhs/known"),
+                                                       ("ekf/known", "ukf/known"), 1.05)),
+                Claim("unknown association: HybridSLAM and UHS at most 1.05x the better of "
+                      "EKF/UKF-SLAM (#14's target)",
+                      _within_factor(("hybrid/unknown", "uhs/unknown"),
+                                     ("ekf/unknown", "ukf/unknown"), 1.05)),
+                Claim("raw odometry and the shared white Q (the diagnosis' baseline): known "
+                      "ids, HybridSLAM and UHS at most 1.05x the better of EKF/UKF-SLAM",
+                      _within_factor(("hybrid/known/raw", "uhs/known/raw"),
+                                     ("ekf/known/raw", "ukf/known/raw"), 1.05)))),
     Experiment("real_victoria_park", "—", "Victoria Park, unknown association, RMSE against "
                "GPS at GPS times (dropouts and jumps skipped) and NIS", _real_vp_specs,
                (Claim("SLAM keeps the Victoria Park track far below dead reckoning",
-                      _against_dead_reckoning("ekf/nn", "EKF-SLAM", 0.2)),)),
+                      _against_dead_reckoning("ekf/nn", "EKF-SLAM", 0.2)),
+                Claim("HybridSLAM and UHS at most 1.1x EKF-SLAM's RMSE (#14's target)",
+                      _within_factor(("hybrid/nn/100", "uhs/nn/100"), ("ekf/nn",), 1.1)),
+                Claim("FastSLAM 2.0 with 100 particles under 2x EKF-SLAM's RMSE (#14's "
+                      "target)", _within_factor(("fastslam2/ml/100",), ("ekf/nn",), 2.0)))),
 )}

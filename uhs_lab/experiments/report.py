@@ -360,6 +360,37 @@ def smoother_reference(rows) -> dict[tuple, float]:
     return {w: float(np.mean(v)) for w, v in acc.items()}
 
 
+def _dataset_summary(sub: list[dict]) -> list[str]:
+    """Dead reckoning per odometry model, mean landmarks mapped per configuration and the
+    shared odometry calibration of a real-data experiment (empty for simulations)."""
+    lines: list[str] = []
+    dead = [r for r in sub if r.get("dead_reckoning_rmse") is not None]
+    if not dead:
+        return lines
+    by_label: dict[str, list[float]] = {}
+    for r in sorted(sub, key=lambda r: _natural(r["label"])):
+        if r.get("mapped") is not None:
+            by_label.setdefault(r["label"], []).append(float(r["mapped"]))
+    mapped = ", ".join(f"{lab} {np.mean(v):.0f}" for lab, v in by_label.items())
+    odo = {}
+    for r in dead:  # calibrated runs record their odometry correction
+        key = "calibrated odometry" if r.get("odo_speed_scale") is not None else \
+            "raw odometry"
+        odo.setdefault(key, []).append(float(r["dead_reckoning_rmse"]))
+    dr = ", ".join(f"{k} {np.mean(v):.3f} m" for k, v in sorted(odo.items()))
+    lines += ["", f"Dead reckoning (odometry alone) over the same span, RMSE against "
+              f"the reference: {dr}. Landmarks in the final map (mean over seeds): "
+              f"{mapped}."]
+    cal = next((r for r in dead if r.get("odo_speed_scale") is not None), None)
+    if cal is not None:
+        lines += ["", f"Odometry calibration (shared by every filter): speed x "
+                  f"{cal['odo_speed_scale']:.4f}, steering x {cal['odo_steer_scale']:.4f} "
+                  f"+ {math.degrees(cal['odo_steer_offset']):.3f}°, white noise "
+                  f"σ_v {cal['odo_sigma_v']:.3f} m/s, σ_steer "
+                  f"{math.degrees(cal['odo_sigma_steer']):.2f}°."]
+    return lines
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
@@ -392,7 +423,12 @@ def write_report(out: str | Path) -> Path:
         exp = EXPERIMENTS.get(name)
         sub = [r for r in rows if r["experiment"] == name]
         head = f"## {name}" + (f" (thesis §{exp.section}): {exp.description}" if exp else "")
-        lines += [head, "", "| configuration | runs | failed | position RMSE [m] | final error [m] "
+        if exp and exp.section == "—":
+            head = f"## {name} (real data, the project's own claims): {exp.description}"
+        lines += [head, ""]
+        if exp and exp.notes:
+            lines += [exp.notes, ""]
+        lines += [ "| configuration | runs | failed | position RMSE [m] | final error [m] "
                   "| mean NEES | NEES in band | NIS/dof | map RMSE [m] | ms/step | "
                   "RMSE / smoother |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -415,21 +451,15 @@ def write_report(out: str | Path) -> Path:
                          f"{_fmt(*col('ms_per_step'), 2)} | "
                          f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
         lines += _trajectory_table(sub)
-        dead = [r["dead_reckoning_rmse"] for r in sub if r.get("dead_reckoning_rmse") is not None]
-        if dead:
-            mapped = ", ".join(f"{r['label']} {int(r['mapped'])}" for r in
-                               sorted(sub, key=lambda r: _natural(r["label"]))
-                               if r.get("mapped") is not None)
-            lines += ["", f"Dead reckoning (odometry alone) over the same span: "
-                      f"{float(np.mean(dead)):.3f} m RMSE against the reference. "
-                      f"Landmarks in the final map: {mapped}."]
+        lines += _dataset_summary(sub)
         errors = [r for r in sub if r.get("status") == "error"]
         if errors:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]
         if plt is not None and any(r.get("status") == "ok" for r in sub):
             lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt)]
         if exp:
-            lines += ["", "| thesis claim | measured | verdict |", "|---|---|---|"]
+            kind = "claim" if exp.section == "—" else "thesis claim"
+            lines += ["", f"| {kind} | measured | verdict |", "|---|---|---|"]
             for claim in exp.claims:
                 try:
                     measured, verdict = claim.judge(sub)

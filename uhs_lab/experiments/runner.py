@@ -10,6 +10,7 @@ raises is a result too: ``status="error"`` with the error and a short traceback.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import time
@@ -119,6 +120,15 @@ def _run_simulated(spec: RunSpec, row: dict[str, Any]) -> dict[str, np.ndarray]:
 DATASET_LOADERS = {"acfr_car_park": "load_acfr_car_park", "victoria_park": "load_victoria_park"}
 
 
+@functools.lru_cache(maxsize=4)
+def _odometry_calibration(name: str, root: str):
+    """:func:`uhs_gym.calibration.calibrate_odometry` of a dataset (once per process:
+    deterministic, about 10 s)."""
+    from uhs_gym.calibration import calibrate_odometry
+
+    return calibrate_odometry(getattr(datasets, DATASET_LOADERS[name])(root))
+
+
 def _run_dataset(spec: RunSpec, row: dict[str, Any],
                  data_dir: str | Path | None) -> dict[str, np.ndarray]:
     """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``); traces:
@@ -127,8 +137,19 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any],
     name = spec.scenario.split(":", 1)[1]
     if name not in DATASET_LOADERS:
         raise ValueError(f"dataset must be one of {sorted(DATASET_LOADERS)}, got {name!r}")
-    run = getattr(datasets, DATASET_LOADERS[name])(datasets.data_root(name, data_dir))
+    root = datasets.data_root(name, data_dir)
+    run = getattr(datasets, DATASET_LOADERS[name])(root)
     options = dict(spec.filter_options)
+    odometry = spec.params.get("odometry", "raw")
+    if odometry == "calibrated":  # one shared calibration: every filter gets the same
+        cal = _odometry_calibration(name, str(root))
+        run = cal.apply(run)
+        options["motion_noise_cov"] = cal.motion_noise_cov
+        row.update(odo_speed_scale=cal.speed_scale, odo_steer_scale=cal.steer_scale,
+                   odo_steer_offset=cal.steer_offset, odo_sigma_v=cal.sigma_v,
+                   odo_sigma_steer=cal.sigma_steer)
+    elif odometry != "raw":
+        raise ValueError(f"params['odometry'] must be 'raw' or 'calibrated', got {odometry!r}")
     if spec.n_particles is not None:
         options["n_particles"] = spec.n_particles
     filt = filters.make(spec.filter, vehicle=run.vehicle, **options)
@@ -139,7 +160,7 @@ def _run_dataset(spec: RunSpec, row: dict[str, Any],
         run.extras.get("start_time", float(run.odometry[0, 0])) + float(duration))
     t0 = time.perf_counter()
     res = datasets.replay(run, filt, association=spec.params.get("association", "known"),
-                          t_end=t_end, **ranges)
+                          t_end=t_end, seed=spec.seed, **ranges)
     wall = time.perf_counter() - t0
     dr = datasets.replay(run, None, t_end=t_end)
     steps = max(filt.counters["predicts"], 1)

@@ -3,10 +3,12 @@
 For every submap fusion it records, against the ground truth, the consistency of each
 identity constraint (its chi-square value), of the submap's landmarks and pose, and of
 the global map; then it calibrates the odometry noise over windows of 1-8 s
-(``uhs_gym.calibration``). Run from the project root (needs the ACFR data, see the
-README's Datasets section)::
+(``uhs_gym.calibration``). ``--calibrated``: the same with the odometry model of
+``calibrate_odometry`` (the fix; Q from it). Run from the project root (needs the ACFR
+data, see the README's Datasets section)::
 
     python examples/04_diagnose_hybrids_acfr.py [--sigma-v 0.3 --sigma-steer-deg 2.0]
+    python examples/04_diagnose_hybrids_acfr.py --calibrated
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from filters import HybridSLAM, UnscentedHybridSLAM
 from uhs_gym import datasets
-from uhs_gym.calibration import calibrate_motion_noise
+from uhs_gym.calibration import calibrate_motion_noise, calibrate_odometry
 from uhs_gym.geometry import (
     compose_point,
     compose_point_jacobians,
@@ -79,11 +81,21 @@ def main() -> None:
     ap.add_argument("--sigma-v", type=float, default=0.3, help="speed noise [m/s]")
     ap.add_argument("--sigma-steer-deg", type=float, default=2.0, help="steering noise [deg]")
     ap.add_argument("--data-dir", default=None, help="folder holding acfr_car_park/")
+    ap.add_argument("--calibrated", action="store_true",
+                    help="correct the odometry and take Q from calibrate_odometry")
     args = ap.parse_args()
     run = datasets.load_acfr_car_park(datasets.data_root("acfr_car_park", args.data_dir))
     q = [[args.sigma_v**2, 0.0], [0.0, math.radians(args.sigma_steer_deg) ** 2]]
+    if args.calibrated:
+        cal = calibrate_odometry(run)
+        run, q = cal.apply(run), cal.motion_noise_cov
+        args.sigma_v, args.sigma_steer_deg = cal.sigma_v, math.degrees(cal.sigma_steer)
+        print(f"calibrated odometry: speed x {cal.speed_scale:.4f}, steering x "
+              f"{cal.steer_scale:.4f} + {math.degrees(cal.steer_offset):.3f} deg; window NEES "
+              + ", ".join(f"{w:g} s {n:.1f}" for w, n in zip(cal.windows, cal.mean_nees,
+                                                            strict=True)))
     r = [[0.1**2, 0.0], [0.0, math.radians(1.0) ** 2]]
-    print(f"Q: sigma_v {args.sigma_v} m/s, sigma_steer {args.sigma_steer_deg} deg; "
+    print(f"Q: sigma_v {args.sigma_v:.3f} m/s, sigma_steer {args.sigma_steer_deg:.2f} deg; "
           "R: 0.1 m, 1 deg; known ids; 100 particles, 180 deg field of view")
     for cls in (HybridSLAM, UnscentedHybridSLAM):
         records: list[dict] = []

@@ -68,18 +68,31 @@ class Existence:
 
     def negative_evidence(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
                           used: np.ndarray, max_range: float | None,
-                          half_fov: float) -> None:
+                          half_fov: float, z: np.ndarray | None = None,
+                          occlusion_radius: float = 0.0) -> None:
         """Log-odds down for landmarks in the footprint (``max_range`` [m], ``half_fov``
         [rad]) that were not seen this scan (``used (N, >= n_slots)``); the ones that fall
-        below ``minimum`` are removed."""
+        below ``minimum`` are removed. With ``occlusion_radius`` [m] > 0 and the scan's
+        detections ``z (K, 2)`` (range, bearing), a landmark behind a detection — farther
+        than it, within ``atan(occlusion_radius / range)`` of its bearing — is in the
+        detected object's shadow and gets no negative evidence (a laser beam stops at the
+        first thing it hits)."""
         lm = store.get_all(n_slots)
         dx = lm["means"][..., 0] - poses[:, None, 0]
         dy = lm["means"][..., 1] - poses[:, None, 1]
         inside = lm["active"] & ~used[:, :n_slots]
+        d2 = dx * dx + dy * dy
         if max_range is not None:
-            inside &= dx * dx + dy * dy <= max_range**2
+            inside &= d2 <= max_range**2
+        bearing = wrap_angle(np.arctan2(dy, dx) - poses[:, None, 2])
         if half_fov < math.pi:
-            inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - poses[:, None, 2])) <= half_fov
+            inside &= np.abs(bearing) <= half_fov
+        if occlusion_radius > 0 and z is not None and len(z):
+            z = np.asarray(z, dtype=float)
+            width = np.arctan2(occlusion_radius, z[:, 0])  # (K,) angular half-widths
+            off = np.abs(wrap_angle(bearing[..., None] - z[:, 1]))  # (N, M, K)
+            shadow = (off <= width) & (np.sqrt(d2)[..., None] > z[:, 0])
+            inside &= ~shadow.any(axis=-1)
         r, s = np.nonzero(inside)
         if r.size == 0:
             return

@@ -94,6 +94,10 @@ class FastSLAM(SLAMFilter):
             apart are one landmark.
         max_range, fov_deg: the sensor footprint for association candidates and
             negative evidence [m], [deg] (default: unlimited range, 360 deg).
+        occlusion_radius: with existence on, a landmark behind one of the scan's
+            detections within this radius [m] of its line of sight (the occluder's and
+            its own extent) is shadowed and gets no negative evidence (default 0: off;
+            [0, 100]).
         belief_map: landmarks in :meth:`belief`: ``"best"`` particle's map or the
             weighted ``"mean"`` per label.
         spread_correction: scale the pose block of the particle spread in the reported
@@ -119,6 +123,7 @@ class FastSLAM(SLAMFilter):
                  logodds_max: float = 4.0, logodds_confirm: float = 0.5,
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
+                 occlusion_radius: float = 0.0,
                  belief_map: str = "best", spread_correction: bool = False) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
@@ -135,6 +140,7 @@ class FastSLAM(SLAMFilter):
         if max_range is not None:
             check_positive("max_range", max_range, maximum=1e4)
         check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
+        self.occlusion_radius = check_range("occlusion_radius", occlusion_radius, 0.0, 100.0)
         if belief_map not in ("best", "mean"):
             raise ValueError(f"belief_map must be one of ['best', 'mean'], got {belief_map!r}")
         self.n_particles = int(n_particles)
@@ -229,7 +235,7 @@ class FastSLAM(SLAMFilter):
         if self.existence and self.n_slots:
             ex = self.existence_model
             ex.negative_evidence(self.store, self.n_slots, self.poses, used, self.max_range,
-                                 self.half_fov)
+                                 self.half_fov, z, self.occlusion_radius)
             if ex.merge_nis > 0 and n_obs:
                 ex.merge_duplicates(self.store, self.n_slots, self.poses, slots_per_obs,
                                     self.sensor_noise_cov)

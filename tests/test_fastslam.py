@@ -323,3 +323,28 @@ def test_spread_factor_counts_independent_ancestors():
     np.testing.assert_allclose(p1[:3, :3] - p0[:3, :3], (c - 1) * spread, atol=1e-12)
     np.testing.assert_array_equal(p1[3:], p0[3:])
     np.testing.assert_array_equal(p1[:3, 3:], p0[:3, 3:])
+
+
+@pytest.mark.parametrize("radius, survives", [(0.0, False), (0.5, True)])
+def test_a_landmark_in_a_detections_shadow_gets_no_negative_evidence(radius, survives):
+    """Two landmarks straight ahead, 10 m and 20 m away: once the near one hides the far
+    one, the far one is removed by negative evidence unless the occlusion model knows
+    that a laser beam stops at the first hit."""
+    f = FastSLAM2(n_particles=20, motion_noise_cov=np.diag([1e-6, 1e-8]),
+                  sensor_noise_cov=np.diag([0.01, 1e-4]), association="known",
+                  existence=True, fov_deg=180.0, occlusion_radius=radius)
+    f.reset(np.zeros(3), seed=0)
+    both = np.array([[10.0, 0.0], [20.0, 0.0]])
+    for _ in range(3):
+        f.update(both, ids=[0, 1])
+    for _ in range(6):  # only the near one is seen: the far one is behind it
+        f.update(both[:1], ids=[0])
+    assert (1 in f.belief().landmark_ids.tolist()) is survives
+    # a landmark off the line of sight is not shadowed, whatever the radius
+    f.reset(np.zeros(3), seed=0)
+    apart = np.array([[10.0, 0.0], [20.0, 0.5]])
+    for _ in range(3):
+        f.update(apart, ids=[0, 1])
+    for _ in range(6):
+        f.update(apart[:1], ids=[0])
+    assert 1 not in f.belief().landmark_ids.tolist()

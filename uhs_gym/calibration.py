@@ -233,7 +233,7 @@ def calibrate_odometry(run: RecordedRun, windows: tuple[float, ...] = (1.0, 2.0,
     def nll_q(log_q, parts):
         qv, qa = np.exp(log_q)
         total = 0.0
-        for (e, pv, pa), n in zip(parts, nees(parts, qv, qa), strict=True):
+        for (_e, pv, pa), n in zip(parts, nees(parts, qv, qa), strict=True):
             total += float(np.sum(np.linalg.slogdet(qv * pv + qa * pa + floor)[1] + n))
         return 0.5 * total
 

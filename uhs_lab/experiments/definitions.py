@@ -474,6 +474,37 @@ PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 REAL_SEEDS = 10
 
 
+ACFR_NOTES = """\
+Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
+R = diag(0.1 m, 1°)² for every filter; unknown association: JCBB (EKF/UKF, no track
+management), ML (FastSLAM), NN fusion (hybrids), detections within 30 m. Gaussian filters
+are deterministic (one run); particle filters run 10 seeds (mean ± 95 % interval).
+
+Two odometry models, each shared by every filter. *Raw* (labels `/raw`, the earlier
+report's setting): the recorded odometry with white Q = diag(0.3 m/s, 2°)². *Calibrated*
+(no suffix): `uhs_gym.calibration.calibrate_odometry` — a speed scale, a steering scale
+and offset and the white noise left after them, by maximum likelihood of dead reckoning
+against the GPS-derived reference over windows of 1, 2, 4 and 8 s pooled. It uses the
+reference only, never a filter's estimate, and was chosen (rule stated before any filter
+ran with it) after the raw setting's hybrid results were seen: a correction added after
+seeing results, named as such.
+
+Diagnosis (docs/real_data_diagnosis.md): with raw odometry the error of dead reckoning
+grows faster than white noise allows — mean 3-dof NEES 3.3 / 6.4 / 17.1 / 26.2 over
+1 / 2 / 4 / 8-s windows — so every filter's heading is over-confident at loop-closure
+time scales. EKF/UKF-SLAM with known ids apply every observation and recover; the hybrids
+gate each identity constraint between submap and global map and reject the true loop
+closures after the hard turns at t ≈ 90-100 s (HybridSLAM 18-26, UHS 25-43 of them per
+run), and the unclosed global map drifts. Most of the excess is a steering-scale/offset
+error (x 1.02, +0.26°): after the correction the window NEES is 2.5 / 4.1 / 6.0 / 5.8,
+no constraint is rejected, and the hybrids are where their parts are. The correction
+also improves every filter's trajectory shape (evo APE after SE(2) alignment, table
+below) while the unaligned RMSE of EKF/UKF-SLAM rises (0.40 → 0.49 m): a near-rigid
+frame offset set in the first seconds, when the car is slow and the heading is
+unobserved, dominates the unaligned error.
+"""
+
+
 def _real_acfr_specs(runs, scale):
     """Every filter, known ids and unknown association, with the odometry model of one
     shared calibration (:func:`uhs_gym.calibration.calibrate_odometry`: correction and
@@ -617,7 +648,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                (Claim("UHS handles a double loop at least as well as FastSLAM", _judge_double),)),
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
-               (Claim("SLAM on real car data stays within a metre of GPS, far below dead "
+               notes=ACFR_NOTES, claims=(
+                   Claim("SLAM on real car data stays within a metre of GPS, far below dead "
                       "reckoning", _against_dead_reckoning("ukf/known", "UKF-SLAM", 0.5, 1.0)),
                 Claim("known ids: HybridSLAM and UHS at most 1.05x the better of EKF/UKF-SLAM "
                       "(#14's target)", _within_factor(("hybrid/known", "uhs/known"),

@@ -140,6 +140,7 @@ def objective(trial, algo: str, task: str, timesteps: int, seed: int, eval_seed:
     model = cls("MultiInputPolicy", venv, seed=seed, device="cpu", verbose=0, **kwargs)
     every = max(timesteps // n_evaluations, 1)
     values: list[float] = []
+    prunable = not trial.user_attrs.get("shipped", False)  # the baseline runs in full
 
     class Report(BaseCallback):
         def _on_step(self) -> bool:
@@ -148,13 +149,13 @@ def objective(trial, algo: str, task: str, timesteps: int, seed: int, eval_seed:
                                         eval_episodes))
                 trial.report(values[-1], len(values))
                 trial.set_user_attr("evaluations", values)
-                if trial.should_prune():
+                if prunable and trial.should_prune():
                     return False
             return True
 
     try:
         model.learn(total_timesteps=timesteps, callback=Report())
-        if trial.should_prune() and len(values) < n_evaluations:
+        if prunable and trial.should_prune() and len(values) < n_evaluations:
             raise optuna.TrialPruned()
         if not values:
             values.append(_evaluate(model, eval_env, venv, normalize, eval_seed,
@@ -321,20 +322,32 @@ def confirm_best(study, out: Path, algo: str, task: str, k: int, seeds: int, job
     import optuna
     import yaml
 
-    done = sorted((t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE),
+    complete = optuna.trial.TrialState.COMPLETE
+    done = sorted((t for t in study.trials if t.state == complete),
                   key=lambda t: t.value, reverse=True)
-    cands = done[:k] + [t for t in done[k:] if t.user_attrs.get("shipped")]
+    # the shipped values are always a candidate, pruned or not (then seed 0 is rerun too)
+    cands = done[:k] + [t for t in study.trials if t.user_attrs.get("shipped")
+                        and t not in done[:k]]
     if not cands:
         return {}
-    jobs_list = [(t.params, args["seed"] + s, args) for t in cands for s in range(1, seeds + 1)]
-    if jobs == 1:
+    seed_list = [args["seed"] + s for s in range(seeds + 1)]
+    cached = study.user_attrs  # confirmation values of earlier calls: "confirm:N:SEED"
+    todo = [(t, sd) for t in cands for sd in seed_list
+            if not (sd == args["seed"] and t.state == complete)
+            and f"confirm:{t.number}:{sd}" not in cached]
+    jobs_list = [(t.params, sd, args) for t, sd in todo]
+    if jobs == 1 or len(jobs_list) <= 1:
         values = [_confirm_one(j) for j in jobs_list]
     else:
         with mp.get_context("spawn").Pool(min(jobs, len(jobs_list))) as pool:
             values = pool.map(_confirm_one, jobs_list, chunksize=1)
+    for (t, sd), v in zip(todo, values, strict=True):
+        study.set_user_attr(f"confirm:{t.number}:{sd}", v)
+    cached = study.user_attrs
     rows = []
-    for i, t in enumerate(cands):
-        v = [t.value, *values[i * seeds:(i + 1) * seeds]]
+    for t in cands:
+        v = [t.value if sd == args["seed"] and t.state == complete
+             else cached[f"confirm:{t.number}:{sd}"] for sd in seed_list]
         rows.append(dict(number=t.number, shipped=bool(t.user_attrs.get("shipped", False)),
                          values=" ".join(f"{x:.2f}" for x in v), mean=float(np.mean(v)),
                          sd=float(np.std(v, ddof=1)), hyperparams=t.user_attrs["hyperparams"]))
@@ -345,8 +358,7 @@ def confirm_best(study, out: Path, algo: str, task: str, k: int, seeds: int, job
     pick = max(rows, key=lambda r: r["mean"])
     entry = {**default_hyperparams(algo, task), **json.loads(pick["hyperparams"])}
     (out / "best.yml").write_text(yaml.safe_dump({algo: {task: entry}}, sort_keys=False))
-    return dict(pick=pick["number"], seeds=[args["seed"] + s for s in range(seeds + 1)],
-                candidates=rows)
+    return dict(pick=pick["number"], seeds=seed_list, candidates=rows)
 
 
 def build_parser(prog: str = "python -m agents.tune") -> argparse.ArgumentParser:

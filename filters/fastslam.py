@@ -224,6 +224,7 @@ class FastSLAM(SLAMFilter):
     # ------------------------------------------------------------------ update
 
     def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        self.last_innovation = None
         n = self.n_particles
         # at most len(z) new slots this scan: size ``used`` once
         used = np.zeros((n, self.n_slots + len(z)), dtype=bool)
@@ -269,12 +270,55 @@ class FastSLAM(SLAMFilter):
             self.store.ensure(int(slot_of.max()))
         lm = self.store.get_slots(slot_of)  # (K, N, ...)
         is_new = ~lm["active"]
+        old = ~is_new.any(axis=1)
+        if old.any():  # NIS inputs, before weighting and proposal; computed when asked
+            pc = self._proposal_pose_cov()
+            sel = slice(None) if old.all() else old  # get_slots returned copies
+            self._innov_inputs = (z[sel], self.poses.copy(), None if pc is None else pc.copy(),
+                                  lm["means"][sel], lm["covs"][sel], self.logw.copy())
         self._weigh_known(z, lm, is_new)
         self._finish_proposal()
         self._update_known_landmarks(z, lids, slot_of, lm, is_new)
         used[:, slot_of] = True
         self.last_association = lids.astype(np.int64)
         return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
+
+    @property
+    def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The last scan's innovation under the particle mixture (known association),
+        for NIS: per observation of a landmark every particle has, ``nu = sum_i w_i
+        nu_i`` and ``S = sum_i w_i (S_i + (nu_i - nu)(nu_i - nu)^T)`` with the prior
+        weights (each particle's ``S_i`` includes its proposal pose covariance in
+        FastSLAM 2.0), stacked block-diagonally; ``None`` when there is none (ML
+        association, or only new landmarks). Observations are treated as independent
+        given the mixture (their correlation through the shared pose is left out).
+        Computed on first access, so filtering does not pay for it."""
+        if self._innov is None and self._innov_inputs is not None:
+            self._innov = self._mixture_innovation(*self._innov_inputs)
+        return self._innov
+
+    @last_innovation.setter
+    def last_innovation(self, value) -> None:
+        self._innov, self._innov_inputs = value, None
+
+    def _mixture_innovation(self, z, poses, pose_cov, means, covs, logw):
+        w = normalise_log_weights(logw)[1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ekf = RangeBearingEKF(poses[None], means, covs, z[:, None, :],
+                                  self.sensor_noise_cov, pose_cov=pose_cov)
+        nu_i = np.stack([ekf.nu0, ekf.nu1], axis=-1)  # (K, N, 2)
+        nu = np.einsum("n,kni->ki", w, nu_i)
+        d = nu_i - nu[:, None, :]
+        s_k = np.einsum("n,knij->kij", w, ekf.s()) + np.einsum("n,kni,knj->kij", w, d, d)
+        k = len(nu)
+        s_full = np.zeros((2 * k, 2 * k))
+        for j in range(k):  # block diagonal: K <= the scan's detections
+            s_full[2 * j:2 * j + 2, 2 * j:2 * j + 2] = s_k[j]
+        return nu.ravel(), s_full
+
+    def _proposal_pose_cov(self) -> np.ndarray | None:
+        """The pose covariance each particle's prediction carries (FS1: none)."""
+        return None
 
     def _update_known_landmarks(self, z, lids, slot_of, lm, is_new) -> None:
         """Landmark EKF updates (associated) and initialisations (new), ``(K, N)``."""
@@ -641,3 +685,6 @@ class FastSLAM2(FastSLAM):
 
     def _pose_spread_cov(self) -> np.ndarray:
         return self.pose_covs
+
+    def _proposal_pose_cov(self) -> np.ndarray:
+        return self.pose_covs[None]

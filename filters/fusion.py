@@ -23,7 +23,7 @@ origin heading) both reproduce the exact Kalman solution.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,6 +51,11 @@ class FusionResult:
     new: int
     matched_ids: np.ndarray  # global ids that received a constraint
     rejected_local: np.ndarray  # local indices that failed the gate
+    #: each paired constraint's chi-square (2 dof) in pairing order, accepted or not
+    constraint_chi2: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the fusion's innovation: ``c^T S^-1 c`` of the accepted constraints together
+    #: (``2 x fused`` dof; 0 when none) — the NIS of the map-joining update
+    nis: float = 0.0
 
 
 def _kalman_noise_free(z_mean, z_cov, nu, s, p_zy, jitter=1e-12):
@@ -260,21 +265,25 @@ def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarr
 
 
 def _gate_and_condition(form: FusionForm, st: _Stack, pairs: list[tuple[int, int]],
-                        gate: float) -> tuple[list, list]:
+                        gate: float) -> tuple[list, list, np.ndarray, float]:
     """Chi-square gate per pair, then one batch noise-free update of the stack with the
-    accepted constraints; returns ``(accepted, rejected)`` pairs."""
-    accepted, rejected = [], []
+    accepted constraints; returns ``(accepted, rejected)`` pairs, each pair's chi-square
+    and the accepted constraints' joint NIS ``c^T S^-1 c``."""
+    accepted, rejected, chi2 = [], [], []
     for i, j in pairs:
         c, s = form.gate_terms(st.z, st.P, st.o, [(st.mcols(i), st.lcols(j))])
         d2 = float(c @ np.linalg.solve(s + 1e-12 * np.eye(2), c))
+        chi2.append(d2)
         (accepted if d2 < gate else rejected).append((i, j))
+    nis = 0.0
     if accepted:
         cols = [(st.mcols(i), st.lcols(j)) for i, j in accepted]
         c, s, p_zy = form.update_terms(st.z, st.P, st.o, cols)
+        nis = float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
         st.z, st.P = _kalman_noise_free(st.z, st.P, -c, s, p_zy)
         st.z[2] = wrap_angle(st.z[2])
         st.z[st.ng + 2] = wrap_angle(st.z[st.ng + 2])
-    return accepted, rejected
+    return accepted, rejected, np.array(chi2), nis
 
 
 def _compose_and_marginalise(form: FusionForm, st: _Stack,
@@ -324,7 +333,7 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
     P[:ng, :ng] = P_g
     P[ng:, ng:] = P_l
     st = _Stack(np.concatenate([x_g, x_l]), P, ng)
-    accepted, rejected = _gate_and_condition(strategy, st, pairs, gate)
+    accepted, rejected, chi2, nis = _gate_and_condition(strategy, st, pairs, gate)
     x_out, P_out = _compose_and_marginalise(strategy, st, unmatched)
     u = len(unmatched)
     if association == "ids":
@@ -335,4 +344,5 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         x=x_out, P=P_out, ids=np.concatenate([ids_g.astype(np.int64), new_ids]),
         fused=len(accepted), rejected=len(rejected), new=u,
         matched_ids=ids_g[[i for i, _ in accepted]].astype(np.int64),
-        rejected_local=np.array([j for _, j in rejected], dtype=np.int64))
+        rejected_local=np.array([j for _, j in rejected], dtype=np.int64),
+        constraint_chi2=chi2, nis=nis)

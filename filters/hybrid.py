@@ -145,8 +145,10 @@ class HybridSLAM(SLAMFilter):
         self._last_seen: dict[int, float] = {}
         self.fusion_positions: list[np.ndarray] = []
         self.last_fusion: dict | None = None
-        for key in ("fusions", "fused", "fusion_rejected", "fusion_new", "loop_closures"):
+        for key in ("fusions", "fused", "fusion_rejected", "fusion_new", "loop_closures",
+                    "fusion_nis_dof"):
             self.counters[key] = 0
+        self.counters["fusion_nis"] = 0.0
         self._start_submap()
 
     def _start_submap(self) -> None:
@@ -163,6 +165,9 @@ class HybridSLAM(SLAMFilter):
     def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
         self.local.update(z, ids)
         self.last_association = self.local.last_association
+        # range and bearing do not depend on the frame: the local innovation is the
+        # submap's own (its origin certain); counters["fusion_nis"] scores the joining
+        self.last_innovation = self.local.last_innovation
         if ids is not None:
             self.counters["rejected"] += int(np.sum(ids < 0))
         if self._submap_done():
@@ -208,8 +213,11 @@ class HybridSLAM(SLAMFilter):
         c["new_landmarks"] += res.new
         c["associated"] += res.fused
         c["loop_closures"] += closures
+        c["fusion_nis"] += res.nis
+        c["fusion_nis_dof"] += 2 * res.fused
         self.last_fusion = dict(index=c["fusions"], time=self.time, fused=res.fused,
-                                rejected=res.rejected, new=res.new, loop_closures=closures)
+                                rejected=res.rejected, new=res.new, loop_closures=closures,
+                                nis=res.nis, nis_dof=2 * res.fused)
         self.fusion_positions.append(res.x[:2].copy())
         self._start_submap()
         return res

@@ -348,3 +348,31 @@ def test_a_landmark_in_a_detections_shadow_gets_no_negative_evidence(radius, sur
     for _ in range(6):
         f.update(apart[:1], ids=[0])
     assert 1 not in f.belief().landmark_ids.tolist()
+
+
+@pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
+def test_mixture_nis_of_a_static_robot_is_chi_square(cls):
+    """A robot that does not move (no motion noise) sees one landmark 300 times: every
+    particle holds the same landmark EKF, so the mixture innovation is that EKF's and its
+    NIS averages to 1 per dof inside the two-sided 99 % band."""
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(0)
+    R = np.diag([0.1**2, math.radians(1.0) ** 2])
+    f = cls(n_particles=10, motion_noise_cov=np.zeros((2, 2)), sensor_noise_cov=R,
+            association="known")
+    f.reset(np.zeros(3), seed=0)
+    lm = np.array([8.0, 3.0])
+    z0 = np.array([np.hypot(*lm), math.atan2(lm[1], lm[0])])
+    total, dof = 0.0, 0
+    for k in range(300):
+        f.predict([0.0, 0.0], 0.025)
+        f.update((z0 + rng.multivariate_normal(np.zeros(2), R))[None], ids=[3])
+        if k == 0:
+            assert f.last_innovation is None  # a new landmark: nothing predicted
+            continue
+        nu, s = f.last_innovation
+        total += float(nu @ np.linalg.solve(s, nu))
+        dof += len(nu)
+    lo, hi = chi2.ppf([0.005, 0.995], dof) / dof
+    assert lo < total / dof < hi

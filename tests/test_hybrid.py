@@ -222,3 +222,45 @@ def test_determinism_and_bad_input():
             HybridSLAM(**bad)
     with pytest.raises(ValueError, match="submap"):
         make_slam_env("loop", filter="ekf", submap={"submap_steps": 10})
+
+
+def test_fusion_nis_is_the_constraints_joint_innovation():
+    """One accepted identity constraint: the fusion's joint NIS is that constraint's
+    gate chi-square (two code paths: the gate's per-pair terms and the batch update's)."""
+    from filters.fusion import fuse_submap
+
+    rng = np.random.default_rng(4)
+    x_g = np.array([1.0, 2.0, 0.3, 6.0, 4.0])
+    a = rng.normal(size=(5, 5))
+    P_g = 0.01 * a @ a.T + 1e-3 * np.eye(5)
+    x_l = np.array([0.5, 0.1, 0.05, 4.1, 1.0])
+    b = rng.normal(size=(5, 5))
+    P_l = 0.01 * b @ b.T + 1e-3 * np.eye(5)
+    for form in ("linear", "unscented"):
+        res = fuse_submap(x_g, P_g, np.array([7]), x_l, P_l, np.array([7]), form=form,
+                          rule=MerweScaled(), gate=1e6)
+        assert res.fused == 1 and res.constraint_chi2.shape == (1,)
+        assert res.nis == pytest.approx(res.constraint_chi2[0], rel=1e-6)
+        none = fuse_submap(x_g, P_g, np.array([7]), x_l, P_l, np.array([7]), form=form,
+                           rule=MerweScaled(), gate=1e-9)
+        assert none.fused == 0 and none.nis == 0.0 and none.constraint_chi2[0] > 1e-9
+
+
+@pytest.mark.parametrize("name", ["hybrid", "uhs"])
+def test_hybrid_local_and_fusion_nis_are_consistent_on_the_loop(name):
+    """Thesis Figs 5.18-5.19: the local filter's NIS and the fusion's NIS per degree of
+    freedom lie inside their two-sided 99 % chi-square bands over a loop with closure."""
+    from scipy.stats import chi2
+
+    from uhs_lab.episode import run_episode
+    from uhs_lab.slam_env import make_slam_env
+
+    rec = run_episode(make_slam_env("loop", filter=name, n_particles=100), seed=0,
+                      max_steps=1500)
+    s, steps = rec.summary, rec.steps
+    dof = int(np.sum(steps["nis_dof"]))
+    lo, hi = chi2.ppf([0.005, 0.995], dof) / dof
+    assert lo < s["mean_nis_per_dof"] < hi
+    fdof = int(s["counter_fusion_nis_dof"])
+    lo, hi = chi2.ppf([0.005, 0.995], fdof) / fdof
+    assert fdof > 200 and lo < s["mean_fusion_nis_per_dof"] < hi

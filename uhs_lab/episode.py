@@ -202,6 +202,9 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
            if isinstance(v, (int, float))},
         **{f"term_{k}": v for k, v in terms.items()},
     }
+    if final.counters.get("fusion_nis_dof"):  # the hybrids' map joining (2 dof a constraint)
+        summary["mean_fusion_nis_per_dof"] = float(final.counters["fusion_nis"]
+                                                   / final.counters["fusion_nis_dof"])
     config = {"filter": type(filt).__name__, "association": filt.association, "seed": seed,
               "scenario": getattr(base.scenario, "name", "?")}
     final_map = {"landmark_means": np.asarray(final.landmark_means, float).reshape(-1, 2),

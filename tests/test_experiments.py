@@ -279,3 +279,18 @@ def test_within_factor_judges_each_hybrid_by_its_interval():
     assert judge(table(1.05, 0.20))[1].startswith("inconclusive")
     assert judge(table(1.0, 0.01, status="failed"))[1] == "not run"
     assert "limit 1.05 x ekf 1.000 m" in judge(table(0.98, 0.01))[0]
+
+
+def test_consistency_is_the_nees_band_share():
+    from uhs_lab.experiments.definitions import consistent
+
+    def rows(share, status="ok", mean=3.1):
+        return [dict(label="uhs", seed=k, status=status, mean_nees=mean, nees_in_band=share)
+                for k in range(10)]
+
+    assert consistent(rows(0.95), "uhs")[1] == "holds"
+    assert consistent(rows(0.85), "uhs")[1] == "does not hold"  # a mean near 3 is not enough
+    assert consistent(rows(0.95, status="failed"), "uhs")[1] == "not run"
+    assert consistent(rows(None), "uhs")[1] == "not run"
+    assert consistent(rows(0.95, mean=float("nan")), "uhs")[1] == "not run"
+    assert "10-run band on 95.0 %" in consistent(rows(0.95), "uhs")[0]

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 import filters
-from uhs_gym.metrics import chi2_band, monte_carlo_summary
+from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.experiments.runner import RunSpec
 
 Rows = list[dict]
@@ -346,29 +346,57 @@ def _loop_specs(runs, scale):
     entries = [
         ("uhs/200", dict(scenario="loop", filter="uhs", n_particles=n,
                          max_steps=_steps(scale, None, 600))),
+        # the small-sample factor was tuned after seeing NEES: reported off too
+        ("uhs/200/nospread", dict(scenario="loop", filter="uhs", n_particles=n,
+                                  filter_options={"spread_correction": False},
+                                  max_steps=_steps(scale, None, 600))),
         ("ukf", dict(scenario="loop", filter="ukf", max_steps=_steps(scale, None, 600))),
     ]
     _with_smoother(entries, "isam2", scenario="loop", max_steps=_steps(scale, None, 600))
     return _specs("loop_closing", runs, entries)
 
 
+#: "consistent": the runs' average pose NEES inside its two-sided 95 % N-run chi-square
+#: band on at least this share of the steps (the report's "NEES in band")
+CONSISTENT_SHARE = 0.9
+
+
+def consistent(rows: Rows, label: str) -> tuple[str, str]:
+    """Verdict on "``label`` is consistent": *holds* when the Monte Carlo average pose
+    NEES lies inside its two-sided 95 % chi-square band (3 dof, N runs) on at least
+    :data:`CONSISTENT_SHARE` of the steps — the share the report computes from the traces
+    (``nees_in_band``; infinite NEES steps are outside) — else *does not hold*; *not run*
+    without usable runs or traces."""
+    missing = _not_run(rows, (label,), "mean_nees")
+    if missing:
+        return missing, "not run"
+    share = next((r.get("nees_in_band") for r in rows if r.get("label") == label), None)
+    runs = sum(1 for r in rows if r.get("label") == label)
+    if share is None:
+        return f"{label}: no NEES traces", "not run"
+    return (f"{label}: average NEES in its {runs}-run band on {100 * share:.1f} % of steps "
+            f"(mean NEES {_mean(rows, label, 'mean_nees'):.2f})",
+            "holds" if share >= CONSISTENT_SHARE else "does not hold")
+
+
 def _judge_loop(rows):
-    u = _mean(rows, "uhs/200", "mean_nees")
-    runs = sum(1 for r in rows if r.get("label") == "uhs/200")
-    lo, hi = chi2_band(3, 1)
-    return (f"UHS mean pose NEES {u:.2f} over {runs} runs (3 dof)",
-            _verdict(u < 3 * 1.5, partly=u < hi))
+    text, verdict = consistent(rows, "uhs/200")
+    off, _ = consistent(rows, "uhs/200/nospread")
+    return f"{text}; without the small-sample factor: {off}", verdict
 
 
 def _loop_size_specs(runs, scale):
     sides = (60.0, 100.0, 200.0) if scale == "full" else (60.0, 100.0)
     entries = []
-    for f in ("fastslam2", "hybrid", "uhs"):
+    variants = [("fastslam2", "", {}), ("hybrid", "", {}), ("uhs", "", {}),
+                ("hybrid", "/nospread", {"spread_correction": False}),
+                ("uhs", "/nospread", {"spread_correction": False})]
+    for f, suffix, opts in variants:
         for s in sides:
-            entries.append((f"{f}/{int(s)}", dict(
+            entries.append((f"{f}/{int(s)}{suffix}", dict(
                 scenario="loop_size", scenario_kwargs={"side": s}, filter=f,
-                n_particles=_particles(scale, 100), max_steps=_steps(scale, None, 500),
-                params={"side": s})))
+                filter_options=dict(opts), n_particles=_particles(scale, 100),
+                max_steps=_steps(scale, None, 500), params={"side": s})))
     for s in sides:
         _with_smoother(entries, f"isam2/{int(s)}", scenario="loop_size",
                        scenario_kwargs={"side": s}, max_steps=_steps(scale, None, 500),
@@ -377,19 +405,22 @@ def _loop_size_specs(runs, scale):
 
 
 def _judge_loop_size(rows):
-    """Thesis §5.2.2 / Fig. 5.21: RMS error grows with the loop for every filter, and
-    UHS stays consistent up to larger loops than HS and FastSLAM. *Consistent* here:
-    Monte Carlo mean of the runs' mean pose NEES at most 1.5 x 3 (as in loop_closing)."""
+    """Thesis §5.2.2 / Fig. 5.21: UHS stays consistent up to larger loops than HS and
+    FastSLAM. *Consistent* at a side: :func:`consistent` (the N-run NEES band rule); the
+    hybrids are also reported without the small-sample factor."""
     sides = sorted({int(r["side"]) for r in rows if r.get("side")})
     largest = {}
-    for f in ("fastslam2", "hybrid", "uhs"):
+    for f in ("fastslam2", "hybrid", "uhs", "hybrid/nospread", "uhs/nospread"):
+        name, _, suffix = f.partition("/")
         largest[f] = 0  # consistent at every side up to this one
         for s_ in sides:
-            if not _mean(rows, f"{f}/{s_}", "mean_nees") <= 4.5:
+            if consistent(rows, f"{name}/{s_}" + (f"/{suffix}" if suffix else ""))[1] \
+                    != "holds":
                 break
             largest[f] = s_
     txt = ", ".join(f"{f} {largest[f] or 'none'}" for f in largest)
-    return (f"consistent (mean NEES <= 4.5) at every side up to [m]: {txt} (sides {sides})",
+    return (f"consistent (average NEES in its band on >= {100 * CONSISTENT_SHARE:.0f} % of "
+            f"steps) at every side up to [m]: {txt} (sides {sides})",
             _verdict(largest["uhs"] > max(largest["hybrid"], largest["fastslam2"]),
                      partly=largest["uhs"] >= max(largest["hybrid"], largest["fastslam2"])
                      and largest["uhs"] > 0))

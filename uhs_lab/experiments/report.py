@@ -462,7 +462,9 @@ def write_report(out: str | Path) -> Path:
             lines += ["", f"| {kind} | measured | verdict |", "|---|---|---|"]
             for claim in exp.claims:
                 try:
-                    measured, verdict = claim.judge(sub)
+                    # the NEES band share is a property of the label's runs together
+                    measured, verdict = claim.judge(
+                        [dict(r, nees_in_band=in_band.get(r["label"])) for r in sub])
                 except Exception as exc:  # missing configurations in a partial run
                     measured, verdict = f"not judged ({type(exc).__name__}: {exc})", "—"
                 lines.append(f"| {claim.text} | {measured} | **{verdict}** |")

@@ -238,7 +238,7 @@ def tune(algo: str, task: str, trials: int, timesteps: int, out: str | Path,
     if not any(t.user_attrs.get("shipped") for t in study.trials):  # score the shipped values
         study.enqueue_trial(shipped_params(algo, task), user_attrs={"shipped": True})
     shares = [trials // jobs + (k < trials % jobs) for k in range(jobs)]
-    t0 = time.perf_counter()
+    t0, commit = time.perf_counter(), git_commit()  # the code that runs, not the end's
     if trials == 0:
         pass
     elif jobs == 1:
@@ -260,7 +260,7 @@ def tune(algo: str, task: str, trials: int, timesteps: int, out: str | Path,
     runs = json.loads(log.read_text()).get("invocations", []) if log.exists() else []
     runs.append(dict(command=command, trials=trials, confirm=confirm,
                      confirm_seeds=confirm_seeds, jobs=jobs,
-                     wall_seconds=time.perf_counter() - t0, git_commit=git_commit()))
+                     wall_seconds=time.perf_counter() - t0, git_commit=commit))
     summary.update(settings=scored, invocations=runs, versions=versions())
     log.write_text(json.dumps(summary, indent=2, default=str))
     return summary

@@ -8,29 +8,39 @@
 #   env_kwargs    task keyword arguments (decision_period: control steps per decision)
 #   policy_kwargs passed to the policy (net_arch, ...)
 #
-# How they were found: the PPO values are the ones of the committed Explore run
-# (examples/results/ppo_explore: n_steps 1024, batch 256, lr 3e-4, 5 epochs), moved to
-# one decision per laser scan (decision_period 8), which makes an update cover 8x the
-# driving; gamma 0.99 at 5 decisions/s is a 4-s horizon for the shaping terms, whose
-# potential-based information term telescopes. The SAC values are SB3's usual ones with a
-# 128-unit net; one run each was made (seed 0), no search on the evaluation metric:
-# Explore PPO 71.1 and SAC 56.7 landmarks vs the best baseline's 42.1 (examples/results).
+# How they were found (`python -m agents.tune`, Optuna; studies, tables and commands in
+# examples/results/tune_<algo>_<task>/): a TPE search with a median pruner, every trial
+# one training seed (0) at a fraction of the final budget (PPO 40k, SAC 20k decisions),
+# scored by the mean return of the deterministic policy over 10 tuning episodes (seeds
+# 20000-20009, disjoint from training and from the final evaluation's 10000-10029); the
+# values shipped before the search were scored as a trial of each study. Then the two
+# best trials and the shipped values were retrained with more seeds (PPO 0-2, SAC 0-1)
+# and the highest mean return was kept:
+#   PPO Explore    13 trials; trial 9 601.6 (690, 479, 636) vs shipped 596.9 (506, 549,
+#                  736): adopted, but not distinguishable from the shipped values
+#   PPO LoopClose  13 trials; shipped 582.1 (627, 645, 474) vs trial 7 500.4: kept
+#   SAC Explore     8 trials; trial 4 515.5 (481, 550) vs shipped 472.5 (453, 492)
+#   SAC LoopClose   8 trials; trial 2 507.3 (529, 486) vs shipped 435.6 (492, 379)
+# The seed-to-seed spread at these budgets (sd 30-125) is as large as the differences,
+# so these are the best of a small search, not optima. n_timesteps: the final trainings'
+# budgets (examples/results/*_tuned).
 ppo:
   CarLikeSLAM-Explore-v0:
-    n_timesteps: 200000
+    n_timesteps: 400000
     n_envs: 2
     normalize: true
     env_kwargs: {decision_period: 8}
-    n_steps: 1024
-    batch_size: 256
-    learning_rate: 3.0e-4
+    n_steps: 256
+    batch_size: 64
+    learning_rate: 4.3142007849475726e-4
     n_epochs: 5
     gamma: 0.99
-    gae_lambda: 0.95
-    ent_coef: 0.0
+    gae_lambda: 0.9
+    clip_range: 0.1
+    ent_coef: 6.1969432223780064e-6
     policy_kwargs: {net_arch: [128, 128]}
   CarLikeSLAM-LoopClose-v0:
-    n_timesteps: 200000
+    n_timesteps: 300000
     n_envs: 2
     normalize: true
     env_kwargs: {decision_period: 8}
@@ -40,7 +50,8 @@ ppo:
     n_epochs: 5
     gamma: 0.995
     gae_lambda: 0.95
-    ent_coef: 0.0
+    clip_range: 0.2
+    ent_coef: 1.0e-8  # the search's floor for "0"
     policy_kwargs: {net_arch: [128, 128]}
 sac:
   CarLikeSLAM-Explore-v0:
@@ -48,20 +59,26 @@ sac:
     n_envs: 1
     normalize: false
     env_kwargs: {decision_period: 8}
-    learning_rate: 3.0e-4
+    learning_rate: 7.956690948773534e-4
     buffer_size: 100000
     batch_size: 256
-    learning_starts: 1000
-    gamma: 0.99
-    policy_kwargs: {net_arch: [128, 128]}
+    learning_starts: 500
+    gamma: 0.995
+    tau: 0.01
+    train_freq: 4
+    gradient_steps: 4
+    policy_kwargs: {net_arch: [64, 64]}
   CarLikeSLAM-LoopClose-v0:
     n_timesteps: 100000
     n_envs: 1
     normalize: false
     env_kwargs: {decision_period: 8}
-    learning_rate: 3.0e-4
+    learning_rate: 2.473681298101768e-4
     buffer_size: 100000
-    batch_size: 256
+    batch_size: 512
     learning_starts: 1000
     gamma: 0.995
-    policy_kwargs: {net_arch: [128, 128]}
+    tau: 0.02
+    train_freq: 4
+    gradient_steps: 4
+    policy_kwargs: {net_arch: [64, 64]}

@@ -6,7 +6,7 @@ baseline is paired; the verdict needs its 95 % interval to exclude zero. Writes
 ``evaluation.md`` (table, paired difference, verdict), ``episodes.json`` (every episode),
 ``learning_curve.png`` (from the training's evaluation callback) and ``episode.gif``.
 
-    python examples/03_evaluate_policies.py examples/results/ppo_explore_scan --episodes 30
+    python examples/03_evaluate_policies.py examples/results/ppo_explore_tuned --episodes 30
 """
 
 from __future__ import annotations

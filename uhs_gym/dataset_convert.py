@@ -93,6 +93,20 @@ def derived_pose(t_gps: np.ndarray, x: np.ndarray, y: np.ndarray, t_odo: np.ndar
     return np.column_stack([t_gps, x, y, phi, xr, yr, speed, valid.astype(float)])
 
 
+def _writer(out: Path, paths: dict[str, Path]):
+    """``write(name, rows, fmt, header)``: one text table into ``out`` (created), its
+    path recorded in ``paths``."""
+    out.mkdir(parents=True, exist_ok=True)
+
+    def write(name: str, rows, fmt: list[str], header: str) -> None:
+        path = out / name
+        np.savetxt(path, np.asarray(rows, dtype=float).reshape(-1, len(fmt)), fmt=fmt,
+                   header=header)
+        paths[name] = path
+
+    return write
+
+
 def convert_acfr_car_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str, Path]:
     """Read ``raw_dir/data_set.mat`` and ``raw_dir/beac_juan3.mat``; write the six text
     files into ``out_dir`` (created). Returns ``{file name: path}``."""
@@ -120,14 +134,8 @@ def convert_acfr_car_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str,
     if laser.shape != (t_las.size, BEAMS) or inten.shape != laser.shape:
         raise ValueError(f"Laser and Intensity must be ({t_las.size}, {BEAMS}), got "
                          f"{laser.shape} and {inten.shape}")
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {}
-
-    def write(name, rows, fmt, header):
-        path = out / name
-        np.savetxt(path, np.asarray(rows, dtype=float).reshape(-1, len(fmt)), fmt=fmt,
-                   header=header)
-        paths[name] = path
+    paths: dict[str, Path] = {}
+    write = _writer(out, paths)
 
     write("odometry.txt", np.column_stack([t_odo, vel, steer]), ["%.3f", "%.7f", "%.8f"],
           "ACFR car park odometry from data_set.mat (Time_VS, Velocity, Steering)\n"
@@ -214,14 +222,8 @@ def convert_victoria_park(raw_dir: str | Path, out_dir: str | Path) -> dict[str,
         scans.append((k, t, z.shape[1]))
         for r, bl, diam in z.T:
             dets.append((k, t, r, bl, bl - math.pi / 2.0, diam))
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {}
-
-    def write(name, rows, fmt, header):
-        path = out / name
-        np.savetxt(path, np.asarray(rows, dtype=float).reshape(-1, len(fmt)), fmt=fmt,
-                   header=header)
-        paths[name] = path
+    paths: dict[str, Path] = {}
+    write = _writer(out, paths)
 
     write("odometry.txt", np.column_stack([t_odo, speed, steer]), ["%.3f", "%.7f", "%.9f"],
           "Victoria Park (ACFR) dead reckoning, converted from aa3_dr.mat\n"

@@ -614,6 +614,22 @@ def _against_dead_reckoning(label: str, name: str, factor: float, limit: float =
     return judge
 
 
+VP_NOTES = """\
+Set-up: the whole 1,549-s run, unknown association, trees within 30 m, 180° field of
+view, Q = diag(0.5 m/s, 3°)², R = diag(0.2 m, 1.5°)² for every filter (chosen in an
+earlier session by EKF-SLAM's RMSE over the run — a setting tuned on the metric, named
+here; this run has no reference heading, so `calibrate_odometry` cannot replace it);
+EKF/UKF-SLAM with a 99 % NN gate or JCBB and no track management; FastSLAM 2.0 with ML
+association and existence (negative evidence); the hybrids with NN fusion. RMSE against
+GPS at GPS times, dropouts and jumps skipped. Particle filters 10 seeds.
+
+Diagnosis so far (docs/real_data_diagnosis.md): FastSLAM's negative evidence deletes
+real trees that the detector misses (first 600 s, seed 0: 10.85 m with it, 4.99 m
+without, EKF 1.85 m; no negative evidence in a detection's shadow, `occlusion_radius`:
+8.70 m), and the rest of FastSLAM 2.0's gap is not explained yet. Not fixed.
+"""
+
+
 def _real_vp_specs(runs, scale):
     common = {"motion_noise_cov": VP_Q, "sensor_noise_cov": VP_R, "max_range": VP_MAX_RANGE}
     configs = [(f"{f}/{a}", f, dict(association=a, **CLASSIC, **(
@@ -695,7 +711,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                                      ("ekf/known/raw", "ukf/known/raw"), 1.05)))),
     Experiment("real_victoria_park", "—", "Victoria Park, unknown association, RMSE against "
                "GPS at GPS times (dropouts and jumps skipped) and NIS", _real_vp_specs,
-               (Claim("SLAM keeps the Victoria Park track far below dead reckoning",
+               notes=VP_NOTES, claims=(
+                   Claim("SLAM keeps the Victoria Park track far below dead reckoning",
                       _against_dead_reckoning("ekf/nn", "EKF-SLAM", 0.2)),
                 Claim("HybridSLAM and UHS at most 1.1x EKF-SLAM's RMSE (#14's target)",
                       _within_factor(("hybrid/nn/100", "uhs/nn/100"), ("ekf/nn",), 1.1)),

@@ -119,6 +119,21 @@ def test_other_code_versions_are_not_reused_unless_asked(tmp_path, monkeypatch):
     assert {r["code_version"] for r in read_table(tmp_path)} == {code_version()}
 
 
+def test_stale_runs_taken_by_one_call_stay_in_the_table_of_the_next(tmp_path, monkeypatch):
+    """Two experiments run one after the other with reuse_stale (as the CLI does for
+    several names): the second call's table keeps the stale rows the first one took."""
+    monkeypatch.setattr(store_mod, "code_version", lambda: "0ld0ld0ld0ld")
+    first = run_specs(_specs(2), tmp_path, progress=False)
+    monkeypatch.undo()
+    run_specs(_specs(2), tmp_path, progress=False, reuse_stale=True)
+    second = [RunSpec(experiment="other", label="ekf", scenario="loop", filter="ekf",
+                      seed=0, max_steps=30)]
+    run_specs(second, tmp_path, progress=False, reuse_stale=True)
+    table = read_table(tmp_path)
+    assert {r["entry"] for r in first} <= {r["entry"] for r in table}
+    assert {r["experiment"] for r in table} == {first[0]["experiment"], "other"}
+
+
 def test_code_version_hashes_the_result_sources():
     root = Path(store_mod.__file__).resolve().parents[2]
     for rel in store_mod.RESULT_SOURCES:

@@ -216,9 +216,14 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
             if not pending and deferred:
                 pending.extend(deferred)
                 deferred.clear()
-    # the table covers every run of this code stored in ``out`` (all experiments so far)
+    # the table covers every run of this code stored in ``out`` (all experiments so far);
+    # with reuse_stale also the other-code entries taken deliberately, by this call or
+    # by earlier ones (their rows are in the previous table)
     order = {r["key"]: i for i, r in rows.items()}
-    table = store.rows(extra=tuple(r["entry"] for r in rows.values() if "entry" in r))
+    extra = {r["entry"] for r in rows.values() if "entry" in r}
+    if reuse_stale and (Path(out) / "results.csv").exists():
+        extra |= {r["entry"] for r in read_table(Path(out)) if r.get("entry")}
+    table = store.rows(extra=tuple(sorted(extra)))
     table.sort(key=lambda r: (r["key"] not in order, order.get(r["key"], 0),
                               r.get("experiment", ""), r.get("label", ""), r.get("seed", 0)))
     write_table(table, Path(out))

@@ -66,6 +66,41 @@ def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
     return -0.5 * (d2 + np.log(det)) - LOG_2PI
 
 
+class _Rows:
+    """Observations' EKF terms over the ``N`` particles: a single observation's ``ekf``
+    (``rows`` None) or rows ``rows`` of a ``(K, N)`` batch."""
+
+    __slots__ = ("ekf", "rows")
+
+    def __init__(self, ekf: RangeBearingEKF, rows: np.ndarray | None) -> None:
+        self.ekf, self.rows = ekf, rows
+
+    def components(self) -> list[np.ndarray]:
+        """``nu_0, nu_1, S_00, S_01, S_11``, each ``(k, N)``."""
+        e = self.ekf
+        parts = [e.nu0, e.nu1, e.s00, e.s01, e.s11]
+        if self.rows is None:
+            return [np.reshape(a, (1, -1)) for a in parts]
+        return [a[self.rows] for a in parts]
+
+
+def _mixture_innovation(terms: list[_Rows], logw: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked mixture innovation ``(2K,)`` and block-diagonal ``S (2K, 2K)``."""
+    w = normalise_log_weights(logw)[1]
+    nu0, nu1, s00, s01, s11 = (np.concatenate(c) for c in
+                               zip(*(t.components() for t in terms), strict=True))
+    m0, m1 = nu0 @ w, nu1 @ w
+    d0, d1 = nu0 - m0[:, None], nu1 - m1[:, None]
+    b00, b01, b11 = (s00 + d0 * d0) @ w, (s01 + d0 * d1) @ w, (s11 + d1 * d1) @ w
+    k = len(m0)
+    s_full = np.zeros((2 * k, 2 * k))
+    j = np.arange(k)
+    s_full[2 * j, 2 * j], s_full[2 * j + 1, 2 * j + 1] = b00, b11
+    s_full[2 * j, 2 * j + 1] = s_full[2 * j + 1, 2 * j] = b01
+    return np.column_stack([m0, m1]).ravel(), s_full
+
+
 class FastSLAM(SLAMFilter):
     """Base of :class:`FastSLAM1` and :class:`FastSLAM2` (same options).
 
@@ -270,12 +305,6 @@ class FastSLAM(SLAMFilter):
             self.store.ensure(int(slot_of.max()))
         lm = self.store.get_slots(slot_of)  # (K, N, ...)
         is_new = ~lm["active"]
-        old = ~is_new.any(axis=1)
-        if old.any():  # NIS inputs, before weighting and proposal; computed when asked
-            pc = self._proposal_pose_cov()
-            sel = slice(None) if old.all() else old  # get_slots returned copies
-            self._innov_inputs = (z[sel], self.poses.copy(), None if pc is None else pc.copy(),
-                                  lm["means"][sel], lm["covs"][sel], self.logw.copy())
         self._weigh_known(z, lm, is_new)
         self._finish_proposal()
         self._update_known_landmarks(z, lids, slot_of, lm, is_new)
@@ -287,38 +316,25 @@ class FastSLAM(SLAMFilter):
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The last scan's innovation under the particle mixture (known association),
         for NIS: per observation of a landmark every particle has, ``nu = sum_i w_i
-        nu_i`` and ``S = sum_i w_i (S_i + (nu_i - nu)(nu_i - nu)^T)`` with the prior
-        weights (each particle's ``S_i`` includes its proposal pose covariance in
-        FastSLAM 2.0), stacked block-diagonally; ``None`` when there is none (ML
-        association, or only new landmarks). Observations are treated as independent
-        given the mixture (their correlation through the shared pose is left out).
-        Computed on first access, so filtering does not pay for it."""
-        if self._innov is None and self._innov_inputs is not None:
-            self._innov = self._mixture_innovation(*self._innov_inputs)
-        return self._innov
+        nu_i`` and ``S = sum_i w_i (S_i + (nu_i - nu)(nu_i - nu)^T)`` with the weights
+        before the scan, stacked block-diagonally; ``None`` when there is none (ML
+        association, or only new landmarks). FastSLAM 1.0: every observation at the
+        particles' poses; FastSLAM 2.0: each at its proposal, conditioned on the scan's
+        earlier observations (the innovations form of the scan's joint likelihood).
+        Made on first access from the terms the weighting computed, so filtering does
+        not pay for it."""
+        if getattr(self, "_innov_terms", None) is not None and self._innov is None:
+            self._innov = _mixture_innovation(*self._innov_terms)
+        return getattr(self, "_innov", None)  # None before the first reset
 
     @last_innovation.setter
     def last_innovation(self, value) -> None:
-        self._innov, self._innov_inputs = value, None
+        self._innov, self._innov_terms = value, None
 
-    def _mixture_innovation(self, z, poses, pose_cov, means, covs, logw):
-        w = normalise_log_weights(logw)[1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ekf = RangeBearingEKF(poses[None], means, covs, z[:, None, :],
-                                  self.sensor_noise_cov, pose_cov=pose_cov)
-        nu_i = np.stack([ekf.nu0, ekf.nu1], axis=-1)  # (K, N, 2)
-        nu = np.einsum("n,kni->ki", w, nu_i)
-        d = nu_i - nu[:, None, :]
-        s_k = np.einsum("n,knij->kij", w, ekf.s()) + np.einsum("n,kni,knj->kij", w, d, d)
-        k = len(nu)
-        s_full = np.zeros((2 * k, 2 * k))
-        for j in range(k):  # block diagonal: K <= the scan's detections
-            s_full[2 * j:2 * j + 2, 2 * j:2 * j + 2] = s_k[j]
-        return nu.ravel(), s_full
-
-    def _proposal_pose_cov(self) -> np.ndarray | None:
-        """The pose covariance each particle's prediction carries (FS1: none)."""
-        return None
+    def _keep_innovation_terms(self, ekfs: list, logw: np.ndarray) -> None:
+        """The weighting's EKF terms of the observations every particle has mapped
+        (``RangeBearingEKF`` over the ``N`` particles each) and the prior log-weights."""
+        self._innov, self._innov_terms = None, (ekfs, logw) if ekfs else None
 
     def _update_known_landmarks(self, z, lids, slot_of, lm, is_new) -> None:
         """Landmark EKF updates (associated) and initialisations (new), ``(K, N)``."""
@@ -597,11 +613,11 @@ class FastSLAM1(FastSLAM):
 
     def _weigh_known(self, z, lm, is_new) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
-            if self._weigh_sensor_model:
-                ll = self._true_density_loglik(z, lm)
-            else:
-                ll = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"],
-                                     z[:, None, :], self.sensor_noise_cov).loglik()
+            ekf = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"],
+                                  z[:, None, :], self.sensor_noise_cov)
+            ll = self._true_density_loglik(z, lm) if self._weigh_sensor_model else ekf.loglik()
+        old = np.flatnonzero(~is_new.any(axis=1))
+        self._keep_innovation_terms([_Rows(ekf, old)] if old.size else [], self.logw.copy())
         self.logw += np.where(is_new, self.log_p0, ll).sum(axis=0)
 
 
@@ -650,6 +666,7 @@ class FastSLAM2(FastSLAM):
     def _weigh_known(self, z, lm, is_new) -> None:
         # sequential: each observation conditions the proposal the next one sees
         add = np.zeros(self.n_particles)
+        terms = []
         for k in range(len(z)):
             old = ~is_new[k]
             add[~old] += self.log_p0
@@ -660,7 +677,10 @@ class FastSLAM2(FastSLAM):
             ekf = RangeBearingEKF(self.poses[r], lm["means"][k, r], lm["covs"][k, r], z[k],
                                   self.sensor_noise_cov, pose_cov=self.pose_covs[r])
             add[r] += ekf.loglik()
+            if every:
+                terms.append(_Rows(ekf, None))
             self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
+        self._keep_innovation_terms(terms, self.logw.copy())
         self.logw += add
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
@@ -686,5 +706,3 @@ class FastSLAM2(FastSLAM):
     def _pose_spread_cov(self) -> np.ndarray:
         return self.pose_covs
 
-    def _proposal_pose_cov(self) -> np.ndarray:
-        return self.pose_covs[None]

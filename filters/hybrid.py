@@ -152,6 +152,8 @@ class HybridSLAM(SLAMFilter):
         self._start_submap()
 
     def _start_submap(self) -> None:
+        # a fusion ends the scan's update: keep that scan's local innovation
+        self._fused_innovation = self.local.last_innovation
         self.local.reset(np.zeros(3), seed=int(self.rng.integers(2**31 - 1)))
         self._steps = 0
         self._distance = 0.0
@@ -163,15 +165,26 @@ class HybridSLAM(SLAMFilter):
         self.time += dt
 
     def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
+        self._fused_innovation = None
         self.local.update(z, ids)
         self.last_association = self.local.last_association
-        # range and bearing do not depend on the frame: the local innovation is the
-        # submap's own (its origin certain); counters["fusion_nis"] scores the joining
-        self.last_innovation = self.local.last_innovation
         if ids is not None:
             self.counters["rejected"] += int(np.sum(ids < 0))
         if self._submap_done():
             self.fuse()
+
+    @property
+    def last_innovation(self):
+        """The local filter's last innovation (range and bearing do not depend on the
+        frame: the submap's own, its origin certain); ``counters["fusion_nis"]`` scores
+        the joining. Read through, so an update does not compute it."""
+        local = getattr(self, "local", None)
+        inn = None if local is None else local.last_innovation
+        return inn if inn is not None else getattr(self, "_fused_innovation", None)
+
+    @last_innovation.setter
+    def last_innovation(self, value) -> None:
+        pass  # the base class resets it; the local filter holds it
 
     def _submap_done(self) -> bool:
         if self._steps >= self.submap_steps:

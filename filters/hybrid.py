@@ -153,7 +153,7 @@ class HybridSLAM(SLAMFilter):
 
     def _start_submap(self) -> None:
         # a fusion ends the scan's update: keep that scan's local innovation
-        self._fused_innovation = self.local.last_innovation
+        self.last_innovation = self.local.last_innovation
         self.local.reset(np.zeros(3), seed=int(self.rng.integers(2**31 - 1)))
         self._steps = 0
         self._distance = 0.0
@@ -165,7 +165,7 @@ class HybridSLAM(SLAMFilter):
         self.time += dt
 
     def _update(self, z: np.ndarray, ids: np.ndarray | None) -> None:
-        self._fused_innovation = None
+        self.last_innovation = None
         self.local.update(z, ids)
         self.last_association = self.local.last_association
         if ids is not None:
@@ -184,7 +184,9 @@ class HybridSLAM(SLAMFilter):
 
     @last_innovation.setter
     def last_innovation(self, value) -> None:
-        pass  # the base class resets it; the local filter holds it
+        # the innovation the hybrid holds itself: a fusing scan's (the local filter
+        # restarts); the base class's reset clears it
+        self._fused_innovation = value
 
     def _submap_done(self) -> bool:
         if self._steps >= self.submap_steps:

@@ -110,9 +110,19 @@ class FastSLAM(SLAMFilter):
         resampling: ``"systematic"`` (default), ``"stratified"`` or ``"multinomial"``.
         resample_threshold: resample when ESS < this fraction of N (default 0.75).
         store: ``"dense"`` or ``"tree"`` (shared persistent landmark tree, §3.7).
-        new_landmark_nis: ``p0`` as the likelihood of an innovation at this squared
-            Mahalanobis distance under ``S = 2 R`` (default 9.21, chi-square 99 %, 2 dof;
-            in (0, 1e6]).
+        new_landmark_nis: the new-landmark threshold, a squared Mahalanobis distance
+            (default 9.21, chi-square 99 %, 2 dof; in (0, 1e6]); how it is used is
+            ``new_landmark``'s.
+        new_landmark: ``"likelihood"`` (default; Montemerlo's rule): a new landmark when
+            every candidate's likelihood is below ``p0``, the likelihood of an
+            innovation at ``new_landmark_nis`` under ``S = 2 R``; ``"gate"``: a new
+            landmark when no candidate lies within ``new_landmark_nis`` of the
+            observation under the candidate's own innovation covariance ``S`` (the
+            Gaussian filters' nearest-neighbour gate), the most likely gated candidate
+            otherwise. The two differ when ``S`` is far from ``2 R``: FastSLAM 2.0's
+            ``S`` holds the proposal's pose covariance, and a landmark seen few times
+            has a wide ``Sigma``, so under ``"likelihood"`` a revisited landmark at a
+            small normalised distance can lose to ``p0`` and be mapped again.
         ml_sample: draw associations in proportion to likelihood.
         existence: use log-odds existence with negative evidence (default: on for
             ``"ml"``, off for ``"known"``).
@@ -152,7 +162,8 @@ class FastSLAM(SLAMFilter):
                  motion_noise=None, sensor_noise=None,
                  n_particles: int = 100, association: str = "known",
                  resampling: str = "systematic", resample_threshold: float = 0.75,
-                 store: str = "dense", new_landmark_nis: float = 9.21, ml_sample: bool = False,
+                 store: str = "dense", new_landmark_nis: float = 9.21,
+                 new_landmark: str = "likelihood", ml_sample: bool = False,
                  existence: bool | None = None, logodds_hit: float = 1.0,
                  logodds_miss: float = 0.6, logodds_min: float = -1.5,
                  logodds_max: float = 4.0, logodds_confirm: float = 0.5,
@@ -170,6 +181,11 @@ class FastSLAM(SLAMFilter):
         if store not in ("dense", "tree"):
             raise ValueError(f"store must be one of ['dense', 'tree'], got {store!r}")
         check_positive("new_landmark_nis", new_landmark_nis, maximum=1e6)
+        if new_landmark not in ("likelihood", "gate"):
+            raise ValueError(f"new_landmark must be one of ['likelihood', 'gate'], "
+                             f"got {new_landmark!r}")
+        self.new_landmark = new_landmark
+        self.new_landmark_nis = float(new_landmark_nis)
         self.existence_model = Existence(logodds_hit, logodds_miss, logodds_min, logodds_max,
                                          logodds_confirm, merge_nis)
         if max_range is not None:
@@ -386,12 +402,20 @@ class FastSLAM(SLAMFilter):
             lm = self.store.get_all(c)
             # empty slots hold zeros: their (discarded) likelihood may divide by zero
             with np.errstate(divide="ignore", invalid="ignore"):
-                ll = self._loglik_all(zi, lm)
+                ekf = self._association_ekf(zi, lm)
+                ll = ekf.loglik()
+                if self.new_landmark == "gate":
+                    ll[~(ekf.mahalanobis2() <= self.new_landmark_nis)] = -np.inf
             ll[~lm["active"] | used[:, :c] | ~np.isfinite(ll)] = -np.inf
             if self.max_range is not None:
                 ll[beyond_reach(lm["means"], self._association_pose(), self.max_range)] = -np.inf
-            choice, logw_add = max_likelihood(ll, self.log_p0,
-                                              self.rng if self.ml_sample else None)
+            rng = self.rng if self.ml_sample else None
+            if self.new_landmark == "gate":
+                choice, logw_add = max_likelihood(ll, -np.inf, rng)
+                none = ~np.isfinite(ll).any(axis=1)  # no candidate in the gate: new
+                choice[none], logw_add[none] = c, self.log_p0
+            else:
+                choice, logw_add = max_likelihood(ll, self.log_p0, rng)
             is_new = choice == c
             slots = np.where(is_new, -1, choice)
             old = ~is_new
@@ -487,8 +511,9 @@ class FastSLAM(SLAMFilter):
         return self.poses
 
     @abstractmethod
-    def _loglik_all(self, zi, lm) -> np.ndarray:
-        """Association log-likelihoods ``(N, C)`` of one observation."""
+    def _association_ekf(self, zi, lm) -> RangeBearingEKF:
+        """The EKF terms ``(N, C)`` of one observation under every slot of every
+        particle (its association likelihoods and distances)."""
 
     @abstractmethod
     def _weigh_known(self, z, lm, is_new) -> None:
@@ -607,9 +632,9 @@ class FastSLAM1(FastSLAM):
     def _predict(self, u: np.ndarray, dt: float) -> None:
         self.poses = motion(self.poses, self._sample_controls(u), dt, self.vehicle)
 
-    def _loglik_all(self, zi, lm):
+    def _association_ekf(self, zi, lm):
         return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
-                               self.sensor_noise_cov).loglik()
+                               self.sensor_noise_cov)
 
     def _weigh_known(self, z, lm, is_new) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
@@ -658,10 +683,9 @@ class FastSLAM2(FastSLAM):
         ekf = RangeBearingEKF(pose, mu, sig, zi, self.sensor_noise_cov, pose_cov=pcov)
         return ekf.nu, ekf.s(), ekf.hx()
 
-    def _loglik_all(self, zi, lm):
+    def _association_ekf(self, zi, lm):
         return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
-                               self.sensor_noise_cov,
-                               pose_cov=self.pose_covs[:, None, :, :]).loglik()
+                               self.sensor_noise_cov, pose_cov=self.pose_covs[:, None, :, :])
 
     def _weigh_known(self, z, lm, is_new) -> None:
         # sequential: each observation conditions the proposal the next one sees

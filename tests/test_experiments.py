@@ -97,9 +97,17 @@ def test_one_experiment_runs_small_and_reports(tmp_path):
     assert rows and all(r["status"] == "ok" for r in rows)
     report = write_report(tmp_path).read_text()
     assert "## loop_closing" in report and (tmp_path / "loop_closing_rmse.png").exists()
+    assert "**Smoke test**" in report and "smoke test, no verdict" in report
+    # the same table read as a full-size one gets a verdict per claim
+    from uhs_lab.experiments.sweep import read_table, write_table
+
+    write_table([{k: v for k, v in r.items() if k != "scale"} for r in read_table(tmp_path)],
+                tmp_path)
+    report = write_report(tmp_path).read_text()
+    assert "**Smoke test**" not in report
     for claim in EXPERIMENTS["loop_closing"].claims:
         line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
-        assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
+        assert any(v in line for v in ("**holds**", "**does not hold**",
                                             "**inconclusive", "**not run**"))
 
 
@@ -107,19 +115,25 @@ def test_one_experiment_runs_small_and_reports(tmp_path):
 def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # datasets are found from the project, not the cwd
     names = [n for n in EXPERIMENTS if not n.startswith("real_") or DATA.is_dir()]
+    rows_of = {}
     for name in names:
-        rows = run_experiment(name, runs=1, out=str(tmp_path), scale="small", progress=False)
+        rows = run_experiment(name, runs=2, out=str(tmp_path), scale="small", progress=False)
         assert rows and all(r["status"] == "ok" for r in rows), name
+        rows_of[name] = rows
     report = write_report(tmp_path).read_text()
     for name in names:
         exp = EXPERIMENTS[name]
         assert f"## {name}" in report
         assert (tmp_path / f"{name}_rmse.png").exists()
+        # a smoke test gives no verdicts; its judges still run on the small table
+        assert f"* {name}: {exp.claims[0].text} — **smoke test, no verdict**" in report
         for claim in exp.claims:
-            line = next(line for line in report.splitlines() if line.startswith(f"| {claim.text}"))
-            assert any(v in line for v in ("**holds**", "**partly**", "**does not hold**",
-                                            "**inconclusive", "**not run**"))
+            measured, verdict = claim.judge(rows_of[name])
+            assert measured and verdict.split(" (")[0] in (
+                "holds", "does not hold", "inconclusive", "not run"), (name, verdict)
+    assert "partly" not in report
     assert (tmp_path / "particle_sweep_particles.png").exists()
+    assert (tmp_path / "loop_size_vs_area.png").exists()
     assert "Machine:" in report
     table = read_table(tmp_path)
     for name in (n for n in names if n.startswith("real_")):
@@ -294,3 +308,92 @@ def test_consistency_is_the_nees_band_share():
     assert consistent(rows(None), "uhs")[1] == "not run"
     assert consistent(rows(0.95, mean=float("nan")), "uhs")[1] == "not run"
     assert "10-run band on 95.0 %" in consistent(rows(0.95), "uhs")[0]
+
+
+def test_matches_value_is_a_one_sample_equivalence_test():
+    from uhs_lab.experiments.definitions import matches_value
+
+    def rows(mean, sd, n=12, key="position_rmse"):
+        rng = np.random.default_rng(3)
+        return [dict(label="u", seed=k, status="ok", **{key: float(mean + sd * z)})
+                for k, z in enumerate(rng.standard_normal(n))]
+
+    assert matches_value(rows(0.31, 0.01), "u", 0.30)[1] == "holds"
+    assert matches_value(rows(0.60, 0.01), "u", 0.30)[1] == "does not hold"
+    assert matches_value(rows(0.15, 0.01), "u", 0.30)[1] == "does not hold"
+    verdict = matches_value(rows(0.32, 0.2), "u", 0.30)[1]
+    assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
+    assert matches_value(rows(0.02, 0.001, key="orientation_rmse"), "u", 0.02,
+                         key="orientation_rmse", unit="rad")[1] == "holds"
+    bad = rows(0.31, 0.01)
+    bad[0] = dict(bad[0], status="error")
+    assert matches_value(bad, "u", 0.30)[1] == "not run"
+
+
+def _sweep_rows(knee_at, n_seeds=10, sd=0.01, label="f", seed=0):
+    """RMSE 1 m from ``knee_at`` particles up, growing tenfold per decade below it."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in (1, 10, 100, 1000, 5000):
+        for s in range(n_seeds):
+            grow = (knee_at / n) if n < knee_at else 1.0
+            out.append(dict(label=f"{label}/{n}", seed=s, status="ok", n_particles=n,
+                            position_rmse=float(grow + sd * rng.standard_normal())))
+    return out
+
+
+def test_knee_is_the_smallest_count_within_ten_percent_from_there_on():
+    from uhs_lab.experiments.definitions import knee, knee_interval
+
+    labels = {n: f"f/{n}" for n in (1, 10, 100, 1000, 5000)}
+    assert knee(_sweep_rows(100), labels) == 100
+    assert knee(_sweep_rows(1000), labels) == 1000
+    assert knee(_sweep_rows(1), labels) == 1
+    k, lo, hi = knee_interval(_sweep_rows(100), labels)
+    assert (k, lo, hi) == (100, 100, 100)
+    # a count whose RMSE dips inside the band but rises above it at a larger count is no
+    # knee: the band must hold from the knee on
+    rows = _sweep_rows(10)
+    for r in rows:
+        if r["n_particles"] == 100:
+            r["position_rmse"] += 0.5
+    assert knee(rows, labels) == 1000
+
+
+def test_knee_below_is_paired_and_says_each_verdict():
+    from uhs_lab.experiments.definitions import knee_below
+
+    counts = (1, 10, 100, 1000, 5000)
+    a = {n: f"a/{n}" for n in counts}
+    b = {n: f"b/{n}" for n in counts}
+    rows = _sweep_rows(10, label="a") + _sweep_rows(1000, label="b", seed=1)
+    assert knee_below(rows, a, b)[1] == "holds"
+    assert knee_below(rows, b, a)[1] == "does not hold"
+    same = _sweep_rows(100, label="a") + _sweep_rows(100, label="b", seed=1)
+    assert knee_below(same, a, b)[1] == "does not hold"  # equal knees: not below
+    # at 10 particles half the seeds are 30 % off: the full sample's knee ties with b's,
+    # but about one bootstrap sample in six puts it at 10, so "below" is neither shown
+    # nor refuted
+    split = _sweep_rows(100, label="a", sd=0.0) + _sweep_rows(100, label="b", sd=0.0)
+    for r in split:
+        if r["label"] == "a/10":
+            r["position_rmse"] = 1.0 if r["seed"] < 5 else 1.3
+    assert knee_below(split, a, b)[1].startswith("inconclusive")
+    broken = [dict(r, status="error") if r["label"] == "a/10" else r for r in rows]
+    assert knee_below(broken, a, b)[1] == "not run"
+
+
+def test_smoother_ratio_is_per_seed_within_the_same_world():
+    from uhs_lab.experiments.report import smoother_ratio
+
+    rows = []
+    for s, (f_rmse, s_rmse) in enumerate([(2.0, 1.0), (3.0, 1.0), (1.0, 1.0)]):
+        rows += [dict(label="uhs", filter="uhs", scenario="loop", seed=s, status="ok",
+                      position_rmse=f_rmse),
+                 dict(label="isam2", filter="isam2", scenario="loop", seed=s, status="ok",
+                      position_rmse=s_rmse),
+                 dict(label="isam2", filter="isam2", scenario="other", seed=s, status="ok",
+                      position_rmse=100.0)]
+    m, h = smoother_ratio(rows, "uhs")
+    assert m == pytest.approx(2.0) and np.isfinite(h)  # mean of 2, 3, 1; the other world unused
+    assert np.isnan(smoother_ratio(rows, "missing")[0])

@@ -46,6 +46,11 @@ def test_dense_road():
     assert np.all(s.motion_noise.sigma == 0) and s.sensor_noise.sigma[0] == pytest.approx(0.1)
     rev = make_scenario("dense_road", noise="zero_sensor")
     assert np.all(rev.sensor_noise.sigma == 0) and np.all(rev.motion_noise.sigma > 0)
+    both = make_scenario("dense_road", noise="default")
+    assert np.all(both.sensor_noise.sigma > 0) and np.all(both.motion_noise.sigma > 0)
+    assert np.array_equal(both.landmarks, s.landmarks)
+    with pytest.raises(ValueError, match="noise"):
+        make_scenario("dense_road", noise="loud")
     w = s.waypoints
     assert np.ptp(np.vstack([w, s.start_pose[None, :2]]), axis=0).max() <= 500
 

@@ -295,11 +295,14 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
     """Road through a 500 x 500 m area sided by clumps of landmarks as close as 0.10 m
     (about 12 per metre where they stand), 200 m laser (§5.1.3). ``noise="zero_motion"``
     (default): motion noise 0, laser 0.1 m / 1 deg; ``noise="zero_sensor"``: the reverse —
-    default motion noise and a noise-free laser, the sample-impoverishment setting."""
+    default motion noise and a noise-free laser, the sample-impoverishment setting;
+    ``noise="default"``: the default motion and laser noise (the particle-count sweep,
+    §5.1.4)."""
     check_int("n_clumps", n_clumps, minimum=1, maximum=10_000)
     check_int("per_clump", per_clump, minimum=1, maximum=1000)
-    if noise not in ("zero_motion", "zero_sensor"):
-        raise ValueError(f"noise must be one of ['zero_motion', 'zero_sensor'], got {noise!r}")
+    if noise not in ("zero_motion", "zero_sensor", "default"):
+        raise ValueError(f"noise must be one of ['zero_motion', 'zero_sensor', 'default'], "
+                         f"got {noise!r}")
     rng = np.random.default_rng(seed)
     wps = np.array([[20, 20], [150, 60], [260, 40], [400, 120], [460, 260], [380, 400],
                     [230, 460], [90, 400], [40, 250]], dtype=float)
@@ -313,6 +316,8 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
     lms = pts + (np.repeat(side, per_clump) * lateral)[:, None] * normal
     if noise == "zero_motion":
         motion, sensor = Gaussian(np.zeros(2)), default_sensor_noise()
+    elif noise == "default":
+        motion, sensor = default_motion_noise(), default_sensor_noise()
     else:
         motion, sensor = default_motion_noise(), Gaussian(np.zeros(2))
     return Scenario(
@@ -362,6 +367,42 @@ def loop_size(seed: int = 0, side: float = 100.0, density: float = 0.25) -> Scen
     n = max(1, int(round(density * perimeter)))
     return _loop_scenario("loop_size", seed, side, side, n,
                           description=f"square loop of side {side:g} m, {n} landmarks")
+
+
+@_preset
+def loop_area(seed: int = 0, area: float = 1000.0, per_m2: float = 1.0,
+              max_range: float = 4.0, clearance: float = 2.5) -> Scenario:
+    """The thesis' loop-size field (§5.2.2, Fig. 5.21): ``area`` m² square with
+    ``per_m2`` landmarks per m² at random points of it (the thesis: 100 in 100 m², +100
+    per +100 m²; none within ``clearance`` [m] of the road) and a square loop 2 m inside
+    its edge. The car's turning circle needs a
+    loop side of 20 m, so ``area`` >= 576 m² (a 24-m field). The thesis does not state
+    the laser; at 1 landmark per m² a 4-m, 180° one sees about 25 at a time."""
+    check_positive("area", area, maximum=1e8)
+    check_positive("per_m2", per_m2, maximum=100.0)
+    side = math.sqrt(area)
+    if side - 4.0 < 20.0:
+        raise ValueError(f"area must be >= 576 m² (a loop side of 20 m, the car's turning "
+                         f"circle), got {area!r}")
+    n = max(1, int(round(per_m2 * area)))
+    rng = np.random.default_rng(seed)
+    route = side - 4.0
+    wps = _rounded_rect(0.0, 0.0, route, route, min(10.0, route / 5))
+    # at random points of the field, but clear of the road (the car would hit them)
+    length = _polyline_length(wps, True)
+    road, _ = _arc_frame(wps, True, np.arange(0.0, length, 0.25))
+    lms = np.empty((0, 2))
+    while len(lms) < n:
+        cand = rng.uniform(-side / 2, side / 2, (2 * n, 2))
+        d2 = ((cand[:, None, :] - road[None, :, :]) ** 2).sum(-1).min(axis=1)
+        lms = np.vstack([lms, cand[d2 >= clearance**2]])
+    lms = lms[:n]
+    return Scenario(
+        name="loop_area", landmarks=lms, waypoints=wps, closed=True, n_loops=1,
+        start_pose=np.array([wps[0, 0], wps[0, 1], 0.0]), cruise_speed=2.0,
+        sensor=SensorParams(max_range=max_range, fov_deg=180.0), max_detections=48,
+        switch_distance=2.0,
+        description=f"{area:g} m² field, {n} landmarks at random, {max_range:g} m / 180° laser")
 
 
 @_preset

@@ -6,6 +6,7 @@ sweep, report.
     python -m uhs_lab report results/
 """
 
+from dataclasses import replace
 from pathlib import Path
 
 from uhs_lab.experiments.definitions import EXPERIMENTS, Claim, Experiment
@@ -26,7 +27,10 @@ def run_experiment(name: str, runs: int = 10, jobs: int = 1, out: str | Path = "
         raise ValueError(f"scale must be 'small' or 'full', got {scale!r}")
     if runs < 1 or jobs < 1:
         raise ValueError(f"runs and jobs must be >= 1, got {runs}, {jobs}")
-    return run_specs(EXPERIMENTS[name].specs(runs, scale), out, jobs, progress,
+    specs = EXPERIMENTS[name].specs(runs, scale)
+    if scale == "small":  # the report gives a smoke test's tables no verdicts
+        specs = [replace(s, params={**s.params, "scale": "small"}) for s in specs]
+    return run_specs(specs, out, jobs, progress,
                      backend=backend, address=address, retry=retry, reuse_stale=reuse_stale,
                      data_dir=data_dir)
 

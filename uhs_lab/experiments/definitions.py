@@ -5,8 +5,10 @@ tests; a claim is judged from the tidy results table and says its verdict with t
 measured numbers. A comparison "A beats B" holds only when the paired 95 % interval of
 the per-seed difference excludes zero. Claims judged by :func:`compare` say *holds*,
 *does not hold* (the interval excludes zero the other way) or *inconclusive (n seeds
-would be needed)*; the older judges say *partly* for a point estimate in the claimed
-direction without significance. ``scale="small"`` shortens horizons and
+would be needed)*; "A matches B" and "about X" are two one-sided tests
+(:func:`equivalent`, :func:`matches_value`); "consistent" is the N-run NEES band rule
+(:func:`consistent`); failed runs give *not run*. No verdict comes from a point
+estimate. ``scale="small"`` shortens horizons and
 particle counts for the test suite; ``"full"`` is the CLI default.
 """
 
@@ -57,8 +59,8 @@ def _mean(rows: Rows, label: str, key: str) -> float:
     return monte_carlo_summary(vals)[0]
 
 
-def _verdict(ok: bool, partly: bool = False) -> str:
-    return "holds" if ok else ("partly" if partly else "does not hold")
+def _verdict(ok: bool) -> str:
+    return "holds" if ok else "does not hold"
 
 
 def paired_difference(rows: Rows, a: str, b: str,
@@ -162,7 +164,8 @@ def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
         return text, "does not hold"
     n = len({r["seed"] for r in rows if r.get("label") == a and r.get("status") == "ok"})
     sd = h * math.sqrt(n) / float(student_t.ppf(0.975, n - 1))  # the t interval's sd
-    need = math.ceil((1.96 * sd / abs(m)) ** 2) if m else math.inf
+    # at least one more than we have: the t interval with n seeds was not enough
+    need = max(n + 1, math.ceil((1.96 * sd / abs(m)) ** 2)) if m else math.inf
     return text, f"inconclusive ({need} seeds would be needed)" if math.isfinite(need) \
         else "inconclusive (no effect measured)"
 
@@ -208,8 +211,101 @@ def equivalent(rows: Rows, a: str, b: str, margin: float = 0.10,
         return text, "does not hold"
     if abs(m) >= band:
         return text, "inconclusive (the measured difference is at the margin)"
-    need = math.ceil((1.645 * sd / (band - abs(m))) ** 2)
+    need = max(n + 1, math.ceil((1.645 * sd / (band - abs(m))) ** 2))
     return text, f"inconclusive ({need} seeds would be needed)"
+
+
+#: "approximately X" in a thesis claim: the measured mean within this share of X
+APPROX = 0.25
+
+
+def matches_value(rows: Rows, label: str, value: float, key: str = "position_rmse",
+                  margin: float = APPROX, unit: str = "m") -> tuple[str, str]:
+    """Verdict on "``label``'s mean ``key`` is about ``value``" (a figure the thesis
+    quotes) by two one-sided tests: *holds* when the 90 % interval of the mean over seeds
+    lies inside ``value (1 ± margin)``, *does not hold* when the 95 % interval lies
+    entirely outside it, else *inconclusive* (with the seeds an equivalence of the
+    measured size would need); failed runs: *not run*."""
+    missing = _not_run(rows, (label,), key)
+    if missing:
+        return missing, "not run"
+    v = np.array([r[key] for r in rows if r.get("label") == label], dtype=float)
+    band = margin * abs(value)
+    text = (f"{label}: {key} {v.mean():.3f} {unit} vs the thesis' ≈{value:g} {unit} "
+            f"(margin ±{band:.3g} {unit}, {100 * margin:.0f} %)")
+    if v.size < 2:
+        return text, "inconclusive (too few seeds)"
+    d, sd = float(v.mean() - value), float(v.std(ddof=1))
+    se = sd / math.sqrt(v.size)
+    t90, t95 = (float(student_t.ppf(q, v.size - 1)) for q in (0.95, 0.975))
+    text += f", 90 % interval ±{t90 * se:.3f}"
+    if abs(d) + t90 * se < band:
+        return text, "holds"
+    if abs(d) - t95 * se > band:
+        return text, "does not hold"
+    if abs(d) >= band:
+        return text, "inconclusive (the measured mean is at the margin)"
+    need = max(v.size + 1, math.ceil((1.645 * sd / (band - abs(d))) ** 2))
+    return text, f"inconclusive ({need} seeds would be needed)"
+
+
+def knee(rows: Rows, labels: dict[int, str], within: float = 0.10,
+         key: str = "position_rmse", seeds=None) -> float:
+    """The smallest particle count from which on every larger count's mean ``key`` is
+    within ``within`` of the largest count's (``labels``: particles -> label; ``seeds``:
+    the seeds to average, default all; repeated seeds count repeatedly)."""
+    ns = sorted(labels)
+    by = {n: {r["seed"]: float(r[key]) for r in rows if r.get("label") == labels[n]
+              and r.get("status") == "ok"} for n in ns}
+    use = list(by[ns[-1]]) if seeds is None else list(seeds)
+    means = [float(np.mean([by[n][s] for s in use if s in by[n]] or [math.nan])) for n in ns]
+    ref = means[-1]
+    k = ns[-1]
+    for n, m in zip(reversed(ns), reversed(means), strict=True):
+        if not m <= (1.0 + within) * ref:
+            break
+        k = n
+    return float(k)
+
+
+def knee_interval(rows: Rows, labels: dict[int, str], within: float = 0.10,
+                  boot: int = 2000) -> tuple[float, float, float]:
+    """:func:`knee` and its 95 % bootstrap interval over seeds (resampled with
+    replacement; the generator is seeded, so the interval is reproducible)."""
+    seeds = sorted({r["seed"] for r in rows if r.get("label") in labels.values()})
+    rng = np.random.default_rng(0)
+    ks = [knee(rows, labels, within, seeds=rng.choice(seeds, len(seeds))) for _ in range(boot)]
+    lo, hi = np.percentile(ks, [2.5, 97.5])
+    return knee(rows, labels, within), float(lo), float(hi)
+
+
+def knee_below(rows: Rows, a: dict[int, str], b: dict[int, str], within: float = 0.10,
+               boot: int = 2000) -> tuple[str, str]:
+    """Verdict on "``a``'s knee lies below ``b``'s" from the paired bootstrap (the same
+    resampled seeds for both) of ``log(knee_a / knee_b)``: *holds* when its 95 % interval
+    lies below zero, *does not hold* when above zero or at zero throughout (equal knees),
+    else *inconclusive*."""
+    missing = _not_run(rows, list(a.values()) + list(b.values()), "position_rmse")
+    if missing:
+        return missing, "not run"
+    seeds = sorted({r["seed"] for r in rows if r.get("label") in a.values()}
+                   & {r["seed"] for r in rows if r.get("label") in b.values()})
+    if len(seeds) < 2:
+        return "too few paired seeds", "inconclusive (too few paired seeds)"
+    rng = np.random.default_rng(0)
+    d = []
+    for _ in range(boot):
+        s = rng.choice(seeds, len(seeds))
+        d.append(math.log(knee(rows, a, within, seeds=s) / knee(rows, b, within, seeds=s)))
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    ka, kb = knee(rows, a, within), knee(rows, b, within)
+    text = (f"knee {ka:g} vs {kb:g} particles, log ratio 95 % interval "
+            f"[{lo:+.2f}, {hi:+.2f}]")
+    if hi < 0:
+        return text, "holds"
+    if lo >= 0:
+        return text, "does not hold"
+    return text, "inconclusive (more seeds would be needed)"
 
 
 def _paired(rows: Rows, a: str, b: str, key: str) -> np.ndarray:
@@ -254,89 +350,146 @@ def _judge_gauss_equal(model: str):
 # ------------------------------------------------------------------------------ 5.1.2
 
 def _nearby_specs(runs, scale):
+    """The thesis' corridor (1,800 landmarks, ~4.5 km) under its non-Gaussian noise,
+    every filter told the true noise models, the thesis' particle counts; the whole set
+    twice: unknown association for every filter (ML for the particle filters, NN for the
+    hybrids' fusion, NN for EKF-SLAM) and known ids for every filter."""
     kw = dict(scenario="corridor", scenario_kwargs={"n_landmarks": 1800 if scale == "full"
                                                     else 200},
-              max_steps=_steps(scale, 12000, 500))
-    n = _particles(scale, 100)
-    return _specs("nearby_landmarks", runs, [
-        ("uhs/100", dict(filter="uhs", n_particles=n, **kw)),
-        ("hybrid/100", dict(filter="hybrid", n_particles=n, **kw)),
-        ("fastslam2/100", dict(filter="fastslam2", n_particles=n, **kw)),
-        ("fastslam2/1000", dict(filter="fastslam2", n_particles=_particles(scale, 1000), **kw)),
-        ("ekf/nn", dict(filter="ekf", filter_options={"association": "nn", **CLASSIC},
-                        env_kwargs={"expose_ids": False}, **kw)),
-    ])
+              env_kwargs={"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R},
+              max_steps=_steps(scale, None, 500))
+    entries = []
+    for assoc in ("unknown", "known"):
+        env = dict(kw["env_kwargs"], **({"expose_ids": False} if assoc == "unknown" else {}))
+        common = dict(kw, env_kwargs=env, params={"association": assoc})
+        runs_ = [("fastslam1", 100), ("fastslam1", 1000), ("fastslam2", 100),
+                 ("fastslam2", 1000), ("hybrid", 100), ("uhs", 100), ("ekf", None)]
+        for f, n in runs_:
+            opts = {"matched": "true"}
+            if assoc == "unknown":
+                opts["association"] = {"ekf": "nn", "fastslam1": "ml", "fastslam2": "ml",
+                                       "hybrid": "nn", "uhs": "nn"}[f]
+                if f == "ekf":
+                    opts.update(CLASSIC)
+            label = f"{assoc}/{f}" + (f"/{n}" if n else "")
+            entries.append((label, dict(filter=f, filter_options=opts,
+                                        n_particles=_particles(scale, n) if n else None,
+                                        **common)))
+    return _specs("nearby_landmarks", runs, entries)
 
 
-def _judge_nearby(rows):
+def _judge_nearby(assoc: str):
     """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
-    tests); "EKF fails" is EKF's RMSE above UHS's (paired)."""
-    t1, v1 = equivalent(rows, "uhs/100", "fastslam2/1000", margin=0.10)
-    t2, v2 = compare(rows, "uhs/100", "ekf/nn")
-    return f"{t1} ({v1}); {t2} ({v2})", combine([v1, v2])
+    tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
+    RMSE above UHS's (paired)."""
+
+    def judge(rows):
+        parts, verdicts = [], []
+        for f in ("fastslam1", "fastslam2"):
+            t, v = equivalent(rows, f"{assoc}/uhs/100", f"{assoc}/{f}/1000", margin=0.10)
+            parts.append(f"{t} ({v})")
+            verdicts.append(v)
+        t, v = compare(rows, f"{assoc}/uhs/100", f"{assoc}/ekf")
+        parts.append(f"{t} ({v})")
+        verdicts.append(v)
+        return "; ".join(parts), combine(verdicts)
+
+    return judge
 
 
 # ------------------------------------------------------------------------------ 5.1.3
 
 def _mismatch_specs(runs, scale):
+    """The whole dense road (432 landmarks), each noise extreme; FastSLAM 1.0 (the
+    motion-proposal FastSLAM the sample-impoverishment claim is about) with 200 and 5000
+    particles, FastSLAM 2.0 beside it, HybridSLAM and UHS with 200."""
     entries = []
     for variant in ("zero_motion", "zero_sensor"):
         kw = dict(scenario="dense_road", scenario_kwargs={"noise": variant},
-                  env_kwargs={"max_detections": 32}, max_steps=_steps(scale, 8000, 400),
+                  env_kwargs={"max_detections": 32}, max_steps=_steps(scale, None, 400),
                   params={"variant": variant})
-        entries += [(f"{variant}/fastslam2/200", dict(filter="fastslam2",
-                                                      n_particles=_particles(scale, 200), **kw)),
-                    (f"{variant}/fastslam2/5000", dict(filter="fastslam2",
-                                                       n_particles=_particles(scale, 5000), **kw)),
-                    (f"{variant}/hybrid/200", dict(filter="hybrid",
-                                                   n_particles=_particles(scale, 200), **kw)),
-                    (f"{variant}/uhs/200", dict(filter="uhs", n_particles=_particles(scale, 200),
-                                                **kw))]
+        for f, n in (("fastslam1", 200), ("fastslam1", 5000), ("fastslam2", 200),
+                     ("fastslam2", 5000), ("hybrid", 200), ("uhs", 200)):
+            entries.append((f"{variant}/{f}/{n}", dict(filter=f, n_particles=_particles(scale, n),
+                                                       **kw)))
     return _specs("noise_mismatch", runs, entries)
 
 
 def _judge_mismatch(rows):
+    """UHS(200) below FastSLAM 1.0(200) in both extremes (paired), FastSLAM 2.0 beside."""
     out, verdicts = [], []
     for v in ("zero_motion", "zero_sensor"):
-        u, f = _mean(rows, f"{v}/uhs/200", "position_rmse"), _mean(rows, f"{v}/fastslam2/200",
-                                                                   "position_rmse")
-        diff, verdict = compare(rows, f"{v}/uhs/200", f"{v}/fastslam2/200")
-        out.append(f"{v}: UHS {u:.4f} m vs FastSLAM2(200) {f:.4f} m ({diff}: {verdict})")
+        for f in ("fastslam1", "fastslam2"):
+            diff, verdict = compare(rows, f"{v}/uhs/200", f"{v}/{f}/200")
+            out.append(f"{v}: {diff} ({verdict})")
+            verdicts.append(verdict)
+    return "; ".join(out), combine(verdicts)
+
+
+def _judge_mismatch_large(rows):
+    """UHS(200) matches FastSLAM 1.0 with 5000 (within 10 %, two one-sided tests)."""
+    out, verdicts = [], []
+    for v in ("zero_motion", "zero_sensor"):
+        t, verdict = equivalent(rows, f"{v}/uhs/200", f"{v}/fastslam1/5000", margin=0.10)
+        out.append(f"{v}: {t} ({verdict})")
         verdicts.append(verdict)
     return "; ".join(out), combine(verdicts)
 
 
 # ------------------------------------------------------------------------------ 5.1.4
 
-SWEEP = (10, 30, 100, 300, 1000)
+#: particle counts of the sweep, log-spaced from 1 to 5000 (the thesis: 20 counts from 1
+#: to 5000 in steps of about 100+; log spacing resolves the knees at 350-1000 as well)
+SWEEP = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)
+SWEEP_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
+#: the thesis' knees (§5.1.4, Fig. 5.13): where the RMSE starts growing as N falls
+THESIS_KNEE = {"fastslam1": 1000, "hybrid": 700, "uhs": 350}
+KNEE_WITHIN = 0.10
 
 
 def _sweep_specs(runs, scale):
-    ns = SWEEP if scale == "full" else (10, 30)
+    """The thesis' road of §5.1.3 (432 landmarks) with the default motion and laser noise
+    (the thesis does not state this run's noise), particle counts 1..5000."""
+    ns = SWEEP if scale == "full" else (1, 10, 30)
+    kw = dict(scenario="dense_road", scenario_kwargs={"noise": "default"},
+              env_kwargs={"max_detections": 32}, max_steps=_steps(scale, None, 300))
     entries = []
-    for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
+    for f in SWEEP_FILTERS:
         for n in ns:
-            entries.append((f"{f}/{n}", dict(scenario="loop", filter=f, n_particles=n,
-                                             max_steps=_steps(scale, None, 400),
-                                             params={"particles": n})))
-    _with_smoother(entries, "isam2", scenario="loop", max_steps=_steps(scale, None, 400))
+            entries.append((f"{f}/{n}", dict(filter=f, n_particles=n,
+                                             params={"particles": n}, **kw)))
+    _with_smoother(entries, "isam2", **kw)
     return _specs("particle_sweep", runs, entries)
 
 
+def _sweep_labels(rows, f) -> dict[int, str]:
+    return {int(r["n_particles"]): r["label"] for r in rows if r.get("filter") == f
+            and r.get("n_particles")}
+
+
 def _judge_sweep(rows):
-    """At the fewest particles, UHS against the thesis' FastSLAM (1.0, Appendix B) and
-    against FastSLAM 2.0: both must hold."""
-    ns = sorted({int(r["n_particles"]) for r in rows if r.get("n_particles")})
-    lo, hi = ns[0], ns[-1]
-    u_lo = _mean(rows, f"uhs/{lo}", "position_rmse")
+    """UHS's knee below HybridSLAM's and FastSLAM 1.0's (paired bootstrap over seeds);
+    each knee with its interval beside the thesis'."""
+    knees = []
+    for f in SWEEP_FILTERS:
+        k, lo, hi = knee_interval(rows, _sweep_labels(rows, f), KNEE_WITHIN)
+        thesis = THESIS_KNEE.get(f)
+        knees.append(f"{f} {k:g} [{lo:g}, {hi:g}]" + (f" (thesis ≈{thesis})" if thesis else ""))
     parts, verdicts = [], []
-    for f in ("fastslam1", "fastslam2"):
-        diff, verdict = compare(rows, f"uhs/{lo}", f"{f}/{lo}")
-        parts.append(f"{diff} ({verdict})")
-        verdicts.append(verdict)
-    f_hi = _mean(rows, f"fastslam1/{hi}", "position_rmse")
-    return (f"with N={lo}: UHS {u_lo:.3f} m; " + "; ".join(parts)
-            + f"; FastSLAM1 at N={hi} {f_hi:.3f} m", combine(verdicts))
+    for other in ("hybrid", "fastslam1"):
+        t, v = knee_below(rows, _sweep_labels(rows, "uhs"), _sweep_labels(rows, other),
+                          KNEE_WITHIN)
+        parts.append(f"UHS vs {other}: {t} ({v})")
+        verdicts.append(v)
+    return (f"knee (smallest N within {100 * KNEE_WITHIN:.0f} % of the N={max(SWEEP)} RMSE "
+            f"from there on; 95 % bootstrap interval): " + ", ".join(knees) + "; "
+            + "; ".join(parts), combine(verdicts))
+
+
+def _judge_sweep_hs(rows):
+    """HybridSLAM's knee below FastSLAM 1.0's (the thesis: ≈700 vs ≈1000)."""
+    return knee_below(rows, _sweep_labels(rows, "hybrid"), _sweep_labels(rows, "fastslam1"),
+                      KNEE_WITHIN)
 
 
 # ------------------------------------------------------------------------------ 5.2
@@ -385,98 +538,203 @@ def _judge_loop(rows):
     return f"{text}; without the small-sample factor: {off}", verdict
 
 
+#: the thesis' loop-size field (§5.2.2): areas [m²]; the thesis' 100-500 m² are too small
+#: for the car's 20-m turning circle (a deviation, named in the report)
+AREAS = (600.0, 800.0, 1000.0, 1200.0, 1500.0, 2000.0)
+#: the largest area each filter stays consistent up to, the thesis' Fig. 5.21
+THESIS_AREA = {"fastslam1": 200, "hybrid": 500, "uhs": 1000}
+LOOP_FILTERS = (("fastslam1", "", {}), ("fastslam2", "", {}), ("hybrid", "", {}),
+                ("uhs", "", {}), ("hybrid", "/nospread", {"spread_correction": False}),
+                ("uhs", "/nospread", {"spread_correction": False}))
+
+
 def _loop_size_specs(runs, scale):
-    sides = (60.0, 100.0, 200.0) if scale == "full" else (60.0, 100.0)
+    """The thesis' set-up: 100 particles, 1 landmark per m² at random in an ``area``
+    field (:func:`uhs_gym.scenarios.loop_area`), one loop; FastSLAM 1.0 (the thesis'),
+    FastSLAM 2.0, HybridSLAM and UHS (those two also without the small-sample factor)."""
+    areas = AREAS if scale == "full" else AREAS[:2]
     entries = []
-    variants = [("fastslam2", "", {}), ("hybrid", "", {}), ("uhs", "", {}),
-                ("hybrid", "/nospread", {"spread_correction": False}),
-                ("uhs", "/nospread", {"spread_correction": False})]
-    for f, suffix, opts in variants:
-        for s in sides:
-            entries.append((f"{f}/{int(s)}{suffix}", dict(
-                scenario="loop_size", scenario_kwargs={"side": s}, filter=f,
+    for f, suffix, opts in LOOP_FILTERS:
+        for a in areas:
+            entries.append((f"{f}/{int(a)}{suffix}", dict(
+                scenario="loop_area", scenario_kwargs={"area": a}, filter=f,
                 filter_options=dict(opts), n_particles=_particles(scale, 100),
-                max_steps=_steps(scale, None, 500), params={"side": s})))
-    for s in sides:
-        _with_smoother(entries, f"isam2/{int(s)}", scenario="loop_size",
-                       scenario_kwargs={"side": s}, max_steps=_steps(scale, None, 500),
-                       params={"side": s})
+                max_steps=_steps(scale, None, 300), params={"area": a})))
+    for a in areas:
+        _with_smoother(entries, f"isam2/{int(a)}", scenario="loop_area",
+                       scenario_kwargs={"area": a}, max_steps=_steps(scale, None, 300),
+                       params={"area": a})
     return _specs("loop_size", runs, entries)
 
 
+def _largest_consistent(rows, f: str, key: str = "area") -> int:
+    """The largest swept value up to which ``f`` ("name" or "name/suffix") is consistent
+    at every value (0: not even at the first)."""
+    name, _, suffix = f.partition("/")
+    values = sorted({int(r[key]) for r in rows if r.get(key)})
+    largest = 0
+    for v in values:
+        if consistent(rows, f"{name}/{v}" + (f"/{suffix}" if suffix else ""))[1] != "holds":
+            break
+        largest = v
+    return largest
+
+
 def _judge_loop_size(rows):
-    """Thesis §5.2.2 / Fig. 5.21: UHS stays consistent up to larger loops than HS and
-    FastSLAM. *Consistent* at a side: :func:`consistent` (the N-run NEES band rule); the
-    hybrids are also reported without the small-sample factor."""
-    sides = sorted({int(r["side"]) for r in rows if r.get("side")})
-    largest = {}
-    for f in ("fastslam2", "hybrid", "uhs", "hybrid/nospread", "uhs/nospread"):
-        name, _, suffix = f.partition("/")
-        largest[f] = 0  # consistent at every side up to this one
-        for s_ in sides:
-            if consistent(rows, f"{name}/{s_}" + (f"/{suffix}" if suffix else ""))[1] \
-                    != "holds":
-                break
-            largest[f] = s_
+    """Thesis §5.2.2 / Fig. 5.21: UHS stays consistent up to a larger area than HS and
+    FastSLAM. *Consistent* at an area: :func:`consistent` (the N-run NEES band rule on
+    >= 90 % of steps). *holds* when UHS's largest consistent area exceeds both others',
+    *does not hold* otherwise (ties included: the claim is "larger"); the hybrids
+    without the small-sample factor are reported beside."""
+    largest = {f: _largest_consistent(rows, f) for f in (
+        "fastslam1", "fastslam2", "hybrid", "uhs", "hybrid/nospread", "uhs/nospread")}
+    areas = sorted({int(r["area"]) for r in rows if r.get("area")})
     txt = ", ".join(f"{f} {largest[f] or 'none'}" for f in largest)
-    return (f"consistent (average NEES in its band on >= {100 * CONSISTENT_SHARE:.0f} % of "
-            f"steps) at every side up to [m]: {txt} (sides {sides})",
-            _verdict(largest["uhs"] > max(largest["hybrid"], largest["fastslam2"]),
-                     partly=largest["uhs"] >= max(largest["hybrid"], largest["fastslam2"])
-                     and largest["uhs"] > 0))
+    thesis = ", ".join(f"{f} {a}" for f, a in THESIS_AREA.items())
+    ok = largest["uhs"] > max(largest["hybrid"], largest["fastslam1"])
+    return (f"consistent at every area up to [m²]: {txt} (areas {areas}; thesis: {thesis})",
+            "holds" if ok else "does not hold")
 
 
 def _judge_loop_size_rmse(rows):
-    sides = sorted({int(r["side"]) for r in rows if r.get("side")})
+    areas = sorted({int(r["area"]) for r in rows if r.get("area")})
     parts, verdicts = [], []
-    for s_ in sides:
-        diff, verdict = compare(rows, f"uhs/{s_}", f"fastslam2/{s_}")
-        parts.append(f"{s_} m: {diff} ({verdict})")
+    for a in areas:
+        diff, verdict = compare(rows, f"uhs/{a}", f"fastslam1/{a}")
+        parts.append(f"{a} m²: {diff} ({verdict})")
         verdicts.append(verdict)
+    return "; ".join(parts), combine(verdicts)
+
+
+def _loop_extension_specs(runs, scale):
+    """The project's extension of §5.2.2: square loops of 60-200 m side at a fixed
+    landmark density per metre of route (the set-up of earlier reports)."""
+    sides = (60.0, 100.0, 200.0) if scale == "full" else (60.0,)
+    entries = []
+    for f, suffix, opts in LOOP_FILTERS:
+        for s_ in sides:
+            entries.append((f"{f}/{int(s_)}{suffix}", dict(
+                scenario="loop_size", scenario_kwargs={"side": s_}, filter=f,
+                filter_options=dict(opts), n_particles=_particles(scale, 100),
+                max_steps=_steps(scale, None, 300), params={"side": s_})))
+    for s_ in sides:
+        _with_smoother(entries, f"isam2/{int(s_)}", scenario="loop_size",
+                       scenario_kwargs={"side": s_}, max_steps=_steps(scale, None, 300),
+                       params={"side": s_})
+    return _specs("loop_size_extension", runs, entries)
+
+
+def _judge_loop_extension(rows):
+    largest = {f: _largest_consistent(rows, f, "side") for f in (
+        "fastslam1", "fastslam2", "hybrid", "uhs", "hybrid/nospread", "uhs/nospread")}
+    txt = ", ".join(f"{f} {largest[f] or 'none'}" for f in largest)
+    ok = largest["uhs"] > max(largest["hybrid"], largest["fastslam1"])
+    return f"consistent at every side up to [m]: {txt}", "holds" if ok else "does not hold"
+
+
+# ------------------------------------------------------------------------------ 5.3
+
+def _map_specs(runs, scale):
+    """§5.3: the domestic map with 300 particles (the thesis: RMSE ≈0.35 m, ≈0.02 rad)
+    and the few-landmark clusters of Fig. 5.23, every filter with known ids."""
+    entries = []
+    for scen in ("domestic", "clusters"):
+        kw = dict(scenario=scen, max_steps=_steps(scale, None, 300), params={"field": scen})
+        for f in ALL_FILTERS:
+            entries.append((f"{scen}/{f}", dict(
+                filter=f, n_particles=None if f in ("ekf", "ukf") else _particles(scale, 300),
+                **kw)))
+        _with_smoother(entries, f"{scen}/isam2", **kw)
+    return _specs("map_evolution", runs, entries)
+
+
+def _judge_domestic(rows):
+    t1, v1 = matches_value(rows, "domestic/uhs", 0.35)
+    t2, v2 = matches_value(rows, "domestic/uhs", 0.02, key="orientation_rmse", unit="rad")
+    return f"{t1} ({v1}); {t2} ({v2})", combine([v1, v2])
+
+
+def _judge_clusters(rows):
+    parts, verdicts = [], []
+    for other in ("ekf", "ukf", "fastslam1", "hybrid"):
+        t, v = compare(rows, "clusters/uhs", f"clusters/{other}")
+        parts.append(f"{t} ({v})")
+        verdicts.append(v)
     return "; ".join(parts), combine(verdicts)
 
 
 # ------------------------------------------------------------------------------ 5.4
 
 def _dist_specs(runs, scale):
+    """The uniform grid and the random field on the same route (§5.4.1-5.4.2), unknown
+    association for every filter (ML for FastSLAM, NN for the hybrids, NN for EKF), 100
+    particles."""
     entries = []
     for scen in ("uniform", "random"):
-        for f in ("uhs", "fastslam2"):
+        for f in ("ekf", "fastslam1", "fastslam2", "hybrid", "uhs"):
+            opts = {"association": {"ekf": "nn", "fastslam1": "ml", "fastslam2": "ml",
+                                    "hybrid": "nn", "uhs": "nn"}[f]}
+            if f == "ekf":
+                opts.update(CLASSIC)
             entries.append((f"{scen}/{f}", dict(
-                scenario=scen, filter=f, n_particles=_particles(scale, 100),
-                filter_options={"association": "nn" if f == "uhs" else "ml"},
-                env_kwargs={"expose_ids": False}, max_steps=_steps(scale, None, 500),
+                scenario=scen, filter=f, filter_options=opts,
+                n_particles=None if f == "ekf" else _particles(scale, 100),
+                env_kwargs={"expose_ids": False}, max_steps=_steps(scale, None, 300),
                 params={"field": scen})))
     return _specs("landmark_distribution", runs, entries)
 
 
-def _judge_dist(rows):
-    u_u, u_r = _mean(rows, "uniform/uhs", "position_rmse"), _mean(rows, "random/uhs",
-                                                                   "position_rmse")
-    diff, sig, point = is_less(rows, "uniform/uhs", "random/uhs")
-    return (f"UHS (unknown association) RMSE uniform {u_u:.3f} m, random {u_r:.3f} m "
-            f"({diff})", _verdict(sig, partly=point))
+def _judge_dist_errors(rows):
+    """The thesis' error figures of UHS: ±0.30 m (uniform, §5.4.1), ±0.40 m (random,
+    Fig. 5.40), read as the map RMSE (the thesis quotes one landmark's spread)."""
+    t1, v1 = matches_value(rows, "uniform/uhs", 0.30, key="map_rmse")
+    t2, v2 = matches_value(rows, "random/uhs", 0.40, key="map_rmse")
+    return f"{t1} ({v1}); {t2} ({v2})", combine([v1, v2])
+
+
+def _judge_dist_ambiguity(rows):
+    """Fig. 5.41: the share of landmarks outside the 2-sigma threshold falls from
+    FastSLAM (≈60 %) to HS (≈30 %) to UHS (≈15 %): UHS's share below HS's and HS's below
+    FastSLAM 1.0's (paired, random field)."""
+    for r in rows:
+        if r.get("map_in_2sigma") is not None:
+            r["map_out_2sigma"] = 1.0 - float(r["map_in_2sigma"])
+    shares = ", ".join(f"{f} {100 * _mean(rows, f'random/{f}', 'map_out_2sigma'):.0f} %"
+                       for f in ("fastslam1", "fastslam2", "hybrid", "uhs"))
+    t1, v1 = compare(rows, "random/uhs", "random/hybrid", key="map_out_2sigma")
+    t2, v2 = compare(rows, "random/hybrid", "random/fastslam1", key="map_out_2sigma")
+    return (f"outside 2σ: {shares} (thesis 60 / 30 / 15 % FastSLAM / HS / UHS); "
+            f"{t1} ({v1}); {t2} ({v2})", combine([v1, v2]))
 
 
 def _double_specs(runs, scale):
-    return _specs("double_loop", runs, [
-        ("uhs/500", dict(scenario="double_loop", filter="uhs", n_particles=_particles(scale, 500),
-                         max_steps=_steps(scale, None, 600))),
-        ("fastslam2/500", dict(scenario="double_loop", filter="fastslam2",
-                               n_particles=_particles(scale, 500),
-                               max_steps=_steps(scale, None, 600))),
-    ] + _with_smoother([], "isam2", scenario="double_loop", max_steps=_steps(scale, None, 600)))
+    """§5.4.2.2's double loop (two laps): UHS and FastSLAM 1.0/2.0 with 500 particles,
+    EKF/UKF-SLAM, known ids for every filter."""
+    kw = dict(scenario="double_loop", max_steps=_steps(scale, None, 600))
+    n = _particles(scale, 500)
+    entries = [("uhs/500", dict(filter="uhs", n_particles=n, **kw)),
+               ("uhs/500/nospread", dict(filter="uhs", n_particles=n,
+                                         filter_options={"spread_correction": False}, **kw)),
+               ("fastslam1/500", dict(filter="fastslam1", n_particles=n, **kw)),
+               ("fastslam2/500", dict(filter="fastslam2", n_particles=n, **kw)),
+               ("ekf", dict(filter="ekf", **kw)), ("ukf", dict(filter="ukf", **kw))]
+    return _specs("double_loop", runs, _with_smoother(entries, "isam2", **kw))
 
 
 def _judge_double(rows):
-    u, f = _mean(rows, "uhs/500", "position_rmse"), _mean(rows, "fastslam2/500", "position_rmse")
-    # "at least as well": holds on the point estimate; partly while UHS is not
-    # significantly worse; does not hold when the paired interval is above zero
-    m, h = paired_difference(rows, "uhs/500", "fastslam2/500")
-    worse = bool(math.isfinite(h) and m - h > 0)
-    return (f"RMSE UHS {u:.3f} m vs FastSLAM2 {f:.3f} m "
-            f"({_diff_text('uhs/500', 'fastslam2/500', m, h)})",
-            _verdict(m < 0, partly=not worse))
+    """§5.4.2.2: UHS (500) stays consistent, RMSE ≈0.3 m and ≈0.02 rad, and EKF fails
+    ("fails": EKF-SLAM not consistent, or UHS's RMSE below EKF's, paired)."""
+    t0, v0 = consistent(rows, "uhs/500")
+    off, _ = consistent(rows, "uhs/500/nospread")
+    t1, v1 = matches_value(rows, "uhs/500", 0.3)
+    t2, v2 = matches_value(rows, "uhs/500", 0.02, key="orientation_rmse", unit="rad")
+    te, ve = consistent(rows, "ekf")
+    tc, vc = compare(rows, "uhs/500", "ekf")
+    fails = "holds" if (ve == "does not hold" or vc == "holds") else (
+        "not run" if "not run" in (ve, vc) else "does not hold")
+    return (f"{t0} ({v0}; without the small-sample factor: {off}); {t1} ({v1}); {t2} ({v2}); "
+            f"EKF fails: {te} ({ve}), {tc} ({vc}) -> {fails}",
+            combine([v0, v1, v2, fails]))
 
 
 # ------------------------------------------------------------------------------ real data
@@ -670,29 +928,63 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                 Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
                       "filter told the nominal Gaussian", _judge_gauss_equal("nominal")))),
     Experiment("nearby_landmarks", "5.1.2",
-               "corridor of nearby landmarks: UHS/HS/FastSLAM 100 particles, FastSLAM 1000, "
-               "EKF unknown association", _nearby_specs,
-               (Claim("UHS with 100 particles matches FastSLAM with 1000; EKF-SLAM with "
-                      "unknown association fails", _judge_nearby),)),
+               "the whole corridor of nearby landmarks under the thesis' non-Gaussian noise "
+               "(every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
+               "particles, HS and UHS with 100, EKF-SLAM; unknown association for every "
+               "filter, and known ids for every filter", _nearby_specs,
+               (Claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and "
+                      "EKF-SLAM with unknown association fails (every filter with unknown "
+                      "association)", _judge_nearby("unknown")),
+                Claim("the same with known ids for every filter (the association removed "
+                      "from the comparison)", _judge_nearby("known")))),
     Experiment("noise_mismatch", "5.1.3",
-               "dense road, zero motion noise / 0.1 m laser and the reverse", _mismatch_specs,
-               (Claim("UHS copes with both noise extremes better than FastSLAM with the "
-                      "same particles", _judge_mismatch),)),
-    Experiment("particle_sweep", "5.1.4", "RMSE and runtime vs number of particles",
-               _sweep_specs, (Claim("UHS needs fewer particles than FastSLAM for the same "
-                                    "accuracy", _judge_sweep),)),
+               "the whole dense road, zero motion noise / 0.1 m laser and the reverse",
+               _mismatch_specs,
+               (Claim("§5.1.3: UHS copes with both noise extremes better than FastSLAM with "
+                      "the same particles (200)", _judge_mismatch),
+                Claim("§5.1.3: UHS with 200 particles matches FastSLAM with 5000 (within "
+                      "10 %)", _judge_mismatch_large))),
+    Experiment("particle_sweep", "5.1.4",
+               "RMSE and run time vs particles (1-5000) on the dense road (Figs 5.13-5.14)",
+               _sweep_specs,
+               (Claim("§5.1.4: the RMSE starts growing as particles fall at ≈350 for UHS, "
+                      "≈700 for HS, ≈1000 for FastSLAM — UHS's knee below HS's and "
+                      "FastSLAM's", _judge_sweep),
+                Claim("§5.1.4: HS's knee (≈700) below FastSLAM's (≈1000)", _judge_sweep_hs))),
     Experiment("loop_closing", "5.2.1", "loop closing: NEES/NIS and sigma bounds over time",
                _loop_specs, (Claim("UHS stays consistent through loop closure", _judge_loop),)),
-    Experiment("loop_size", "5.2.2", "RMSE vs loop size at fixed landmark density",
+    Experiment("loop_size", "5.2.2",
+               "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 particles",
                _loop_size_specs,
-               (Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM",
+               (Claim("§5.2.2: UHS stays consistent up to 1000 m², HS to 500 m², FastSLAM to "
+                      "200 m² — UHS up to a larger area than HS and FastSLAM",
                       _judge_loop_size),
-                Claim("UHS's position RMSE is below FastSLAM's at every loop size (Fig. 5.21)",
+                Claim("Fig. 5.21: UHS's position RMSE is below FastSLAM's at every area",
                       _judge_loop_size_rmse))),
-    Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields",
-               _dist_specs, (Claim("a random field is harder than a uniform one", _judge_dist),)),
-    Experiment("double_loop", "5.4.2.2", "double loop, 3.5 m/s", _double_specs,
-               (Claim("UHS handles a double loop at least as well as FastSLAM", _judge_double),)),
+    Experiment("loop_size_extension", "5.2.2 (extension)",
+               "the project's extension: square loops of 60-200 m side at a fixed landmark "
+               "density per metre of route", _loop_extension_specs,
+               (Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM "
+                      "(the project's extension of §5.2.2)", _judge_loop_extension),)),
+    Experiment("map_evolution", "5.3",
+               "the domestic map and the few-landmark clusters, every filter (300 "
+               "particles), known ids", _map_specs,
+               (Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of "
+                      "≈0.35 m and ≈0.02 rad", _judge_domestic),
+                Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate "
+                      "than EKF/UKF-SLAM, FastSLAM and HS", _judge_clusters))),
+    Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields, unknown "
+               "association for every filter", _dist_specs,
+               (Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform "
+                      "field and ≈±0.40 m on the random one", _judge_dist_errors),
+                Claim("Fig. 5.41: about 60 % (FastSLAM), 30 % (HS) and 15 % (UHS) of the "
+                      "estimates lie outside the 2σ threshold — UHS below HS below FastSLAM",
+                      _judge_dist_ambiguity))),
+    Experiment("double_loop", "5.4.2.2", "double loop: UHS and FastSLAM with 500 particles, "
+               "EKF/UKF-SLAM", _double_specs,
+               (Claim("§5.4.2.2: UHS (500 particles) stays consistent through the double loop "
+                      "with an RMSE of ≈0.3 m and ≈0.02 rad, and EKF-SLAM fails",
+                      _judge_double),)),
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
                notes=ACFR_NOTES, claims=(

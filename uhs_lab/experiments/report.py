@@ -124,6 +124,9 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
         figs.append(_path_figure(out, name, rows, paths, plt))
     elif (fig_name := _map_figure(out, name, rows, plt)) is not None:
         figs.append(fig_name)
+    if name in ("loop_size", "loop_size_extension"):
+        figs.append(_size_figure(out, name, rows, plt, "area" if name == "loop_size"
+                                 else "side"))
     if name == "particle_sweep":
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.2))
         for f in ("fastslam1", "fastslam2", "hybrid", "uhs"):
@@ -145,6 +148,45 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
     return figs
+
+
+def _size_figure(out: Path, name: str, rows, plt, key: str) -> str:
+    """Fig. 5.21: position RMSE (mean, 95 % interval) and the share of steps with the
+    average NEES in its band, against the loop's area [m²] or side [m], one line per
+    filter variant."""
+    in_band = _nees_in_band(out, rows)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+    variants = dict.fromkeys("/".join(p for i, p in enumerate(r["label"].split("/")) if i != 1)
+                             for r in rows)
+    for v in variants:
+        name_, _, suffix = v.partition("/")
+        sub = [r for r in rows if r.get("status") == "ok" and r["label"].split("/")[0] == name_
+               and "/".join(r["label"].split("/")[2:]) == suffix and r.get(key)]
+        xs = sorted({float(r[key]) for r in sub})
+        if not xs:
+            continue
+        labs = [next(r["label"] for r in sub if float(r[key]) == x) for x in xs]
+        st = [monte_carlo_summary(np.array([r["position_rmse"] for r in sub
+                                            if r["label"] == lab], dtype=float)) for lab in labs]
+        a1.errorbar(xs, [m for m, _ in st], yerr=[h if math.isfinite(h) else 0 for _, h in st],
+                    marker="o", capsize=2, lw=1, label=v)
+        a2.plot(xs, [100 * in_band.get(lab, math.nan) for lab in labs], marker="o", lw=1,
+                label=v)
+    unit = "loop area [m²]" if key == "area" else "loop side [m]"
+    a1.set_xlabel(unit)
+    a1.set_ylabel("position RMSE [m]")
+    a2.set_xlabel(unit)
+    a2.set_ylabel("steps with average NEES in its 95 % band [%]")
+    a2.axhline(90, color="k", ls="--", lw=0.8, label="consistent (90 %)")
+    a1.legend(fontsize=7)
+    a2.legend(fontsize=7)
+    a1.set_title(f"{name}: RMSE vs {key}", fontsize=9)
+    a2.set_title(f"{name}: consistency vs {key}", fontsize=9)
+    fig.tight_layout()
+    fname = f"{name}_vs_{key}.png"
+    fig.savefig(out / fname, dpi=100)
+    plt.close(fig)
+    return fname
 
 
 def _time_figure(out: Path, name: str, rows, plt) -> str | None:
@@ -341,7 +383,10 @@ def _path_figure(out: Path, name: str, rows, paths, plt) -> str:
     return fname
 
 
-WORLD_KEYS = ("scenario", "side", "field", "noise", "variant")
+#: the verdict of every claim of a small-scale run
+SMOKE = "smoke test, no verdict"
+
+WORLD_KEYS = ("scenario", "side", "area", "field", "noise", "variant", "association")
 
 
 def world_key(row) -> tuple:
@@ -358,6 +403,18 @@ def smoother_reference(rows) -> dict[tuple, float]:
         if str(r.get("filter")) == "isam2" and r.get("status") == "ok":
             acc[world_key(r)].append(float(r["position_rmse"]))
     return {w: float(np.mean(v)) for w, v in acc.items()}
+
+
+def smoother_ratio(rows, label: str) -> tuple[float, float]:
+    """Mean and 95 % half-width over seeds of ``label``'s RMSE divided by the iSAM2
+    smoother's in the same world and seed (the same noise draws); NaN without pairs."""
+    smooth = {(world_key(r), r["seed"]): float(r["position_rmse"]) for r in rows
+              if str(r.get("filter")) == "isam2" and r.get("status") == "ok"}
+    ratios = [float(r["position_rmse"]) / smooth[(world_key(r), r["seed"])] for r in rows
+              if r.get("label") == label and r.get("status") == "ok"
+              and str(r.get("filter")) != "isam2"
+              and smooth.get((world_key(r), r.get("seed")), 0) > 0]
+    return monte_carlo_summary(np.array(ratios, dtype=float))
 
 
 def _dataset_summary(sub: list[dict]) -> list[str]:
@@ -430,10 +487,9 @@ def write_report(out: str | Path) -> Path:
             lines += [exp.notes, ""]
         lines += [ "| configuration | runs | failed | position RMSE [m] | final error [m] "
                   "| mean NEES | NEES in band | NIS/dof | map RMSE [m] | ms/step | "
-                  "RMSE / smoother |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "RMSE / smoother | run time [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         in_band = _nees_in_band(out, sub)
-        ref = smoother_reference(sub)
         for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
@@ -441,15 +497,23 @@ def write_report(out: str | Path) -> Path:
             def col(k, rows_=ok):
                 return _column(rows_, k)
 
-            r_ = ref.get(world_key(ok[0])) if ok else None
-            ratio = col("position_rmse")[0] / r_ if r_ else math.nan
+            ratio = _fmt(*smoother_ratio(sub, lab), 2)
+            cpu = sum(float(r.get("run_seconds") or 0.0) for r in rr)
             band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
                          f"| {_fmt(*col('mean_nees'), 2)}{_nonfinite(ok)} | {band} | "
                          f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
-                         f"{_fmt(*col('ms_per_step'), 2)} | "
-                         f"{f'{ratio:.2f}' if math.isfinite(ratio) else '—'} |")
+                         f"{_fmt(*col('ms_per_step'), 2)} | {ratio} | {cpu:.0f} |")
+        cpu_all = sum(float(r.get("run_seconds") or 0.0) for r in sub)
+        seeds = sorted({len([r for r in sub if r["label"] == lab]) for lab in
+                        dict.fromkeys(r["label"] for r in sub)})
+        cpu_text = f"{cpu_all / 3600:.2f} CPU-hours" if cpu_all >= 3600 else \
+            f"{cpu_all / 60:.1f} CPU-minutes"
+        lines += ["", f"{len(sub)} runs, {'/'.join(map(str, seeds))} seeds per configuration, "
+                  f"{cpu_text} (one core per run). *RMSE / smoother*: the "
+                  "per-seed ratio to the iSAM2 smoother in the same world and seed, mean ± "
+                  "95 % half-width."]
         lines += _trajectory_table(sub)
         lines += _dataset_summary(sub)
         errors = [r for r in sub if r.get("status") == "error"]
@@ -457,7 +521,12 @@ def write_report(out: str | Path) -> Path:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]
         if plt is not None and any(r.get("status") == "ok" for r in sub):
             lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt)]
-        if exp:
+        smoke = any(r.get("scale") == "small" for r in sub)
+        if exp and smoke:
+            lines += ["", "**Smoke test** (`--scale small`: shortened runs, reduced particle "
+                      "counts and seeds): the claims are not judged."]
+            verdicts += [(name, claim.text, SMOKE) for claim in exp.claims]
+        elif exp:
             kind = "claim" if exp.section == "—" else "thesis claim"
             lines += ["", f"| {kind} | measured | verdict |", "|---|---|---|"]
             for claim in exp.claims:

@@ -376,3 +376,23 @@ def test_mixture_nis_of_a_static_robot_is_chi_square(cls):
         dof += len(nu)
     lo, hi = chi2.ppf([0.005, 0.995], dof) / dof
     assert lo < total / dof < hi
+
+
+@pytest.mark.parametrize("rule, landmarks", [("likelihood", 2), ("gate", 1)])
+def test_new_landmark_rule_under_a_wide_proposal(rule, landmarks):
+    """A landmark re-observed where it was, after the pose has grown uncertain: its
+    innovation is small against FastSLAM 2.0's S (which holds the pose covariance), but
+    S is so wide that the likelihood falls below p0 (defined under S = 2R), so the
+    likelihood rule maps the landmark a second time and the gate rule does not."""
+    f = FastSLAM2(n_particles=5, motion_noise_cov=np.diag([25.0, math.radians(5.0) ** 2]),
+                  sensor_noise_cov=np.diag([0.05**2, math.radians(0.5) ** 2]),
+                  association="ml", existence=False, new_landmark=rule)
+    f.reset(np.zeros(3), seed=0)
+    z = np.array([[10.0, 0.3]])
+    f.update(z)
+    for _ in range(20):
+        f.predict(np.array([0.0, 0.0]), 1.0)  # standing still, 20 s of speed noise
+    f.update(z)
+    assert f.belief().n_landmarks == landmarks
+    with pytest.raises(ValueError, match="new_landmark"):
+        FastSLAM2(new_landmark="nearest")

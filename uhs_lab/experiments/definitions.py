@@ -763,6 +763,18 @@ PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 REAL_SEEDS = 10
 
 
+#: Real data: no landmark deletion by the particle filters either. Their existence
+#: model's miss decrement (0.6 per scan, ``logodds_miss``) is that of a detector that sees
+#: a landmark in its footprint with probability 1 - e^-0.6 = 0.45; measured on the data
+#: (landmarks of EKF-SLAM's map in the 180° footprint within 30 m, detected within 1 m),
+#: the detectors see one with probability 0.17 (ACFR beacons; none beyond 16 m) and 0.21
+#: (Victoria Park trees; 0.37 at 5 m, 0.15 at 29 m), so real landmarks lose log-odds on
+#: average and are deleted. The Gaussian filters run without their track management for
+#: the same reason (``CLASSIC``): every filter keeps every landmark it starts.
+NO_EXISTENCE = {"fastslam1": {"existence": False}, "fastslam2": {"existence": False},
+                "hybrid": {"local_options": {"existence": False}},
+                "uhs": {"local_options": {"existence": False}}}
+
 ACFR_NOTES = """\
 Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
 R = diag(0.1 m, 1°)² for every filter; unknown association: JCBB (EKF/UKF, no track
@@ -810,8 +822,7 @@ def _real_acfr_specs(runs, scale):
                 if assoc == "unknown":
                     opts["association"] = UNKNOWN[f]
                     opts["max_range"] = 30.0
-                    if f in ("ekf", "ukf"):
-                        opts.update(CLASSIC)
+                    opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
                 seeds = 1 if f in ("ekf", "ukf") else (
                     runs if scale == "small" else max(runs, REAL_SEEDS))
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
@@ -894,13 +905,13 @@ def _real_vp_specs(runs, scale):
         {"gate_accept": GATE_99} if a == "nn" else {})))
                for f in ("ekf", "ukf") for a in ("nn", "jcbb")]
     configs += [(f"{f}/{UNKNOWN[f]}/100", f, dict(
-        association=UNKNOWN[f], fov_deg=LASER_FOV,
+        association=UNKNOWN[f], fov_deg=LASER_FOV, **NO_EXISTENCE[f],
         **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs") else {})))
-        for f in ("fastslam2", "hybrid", "uhs")]
+        for f in ("fastslam1", "fastslam2", "hybrid", "uhs")]
     # UHS's FastSLAM 2.0 submaps are what fails here (FastSLAM2 alone fails too); with
     # FastSLAM 1.0 submaps it matches HybridSLAM: the diagnosis, kept in the report
     configs.append(("uhs/nn/100/fastslam1-local", "uhs", dict(
-        association="nn", fov_deg=LASER_FOV, local="fastslam1",
+        association="nn", fov_deg=LASER_FOV, local="fastslam1", **NO_EXISTENCE["uhs"],
         global_options={"gate_accept": GATE_99})))
     specs = []
     for label, f, opts in configs:

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from filters.base import Belief, SLAMFilter
 from filters.registry import available, make
+from uhs_gym.models.vehicle import motion
 from uhs_gym.rendering import RenderLayer
 from uhs_gym.validation import check_int, check_positive
 
@@ -44,7 +45,9 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     ``expose`` selects a subset of these keys. The full :class:`~filters.Belief` is in
     ``info["belief"]``; on a step where a hybrid filter fused a submap, ``info["fusion"]``
-    holds the event (index, time, fused, rejected, new, loop_closures). The estimated
+    holds the event (index, time, fused, rejected, new, loop_closures);
+    ``info["dead_reckoning_pose"]`` is the measured odometry integrated from the start
+    pose alone (no scans), the baseline every filter should beat. The estimated
     path, landmark ellipses, particles and fusion points are drawn through the env's
     render layers.
 
@@ -160,6 +163,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                                   else self._dict_space)
         self._seed_rng = np.random.default_rng()
         self._path: list[np.ndarray] = []
+        self._dead_reckoning = np.zeros(3)
         self._fusion_index = 0
         self._belief: Belief | None = None
 
@@ -172,6 +176,8 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             self._seed_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
         filter_seed = int(self._seed_rng.integers(2**31 - 1))
         self.filter.reset(info["true_pose"], seed=filter_seed)
+        # the odometry alone from the same start (the report's dead-reckoning curves)
+        self._dead_reckoning = np.asarray(info["true_pose"], dtype=np.float64).copy()
         self._path = []
         self._fusion_index = 0
         self._feed(obs)
@@ -206,7 +212,10 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         """Predict with the step's odometry and update on a scan; whether it updated."""
         odo = obs["odometry"]
         if self._path:  # reset's observation carries no motion
-            self.filter.predict(odo.astype(np.float64), self.env.unwrapped.dt)
+            base = self.env.unwrapped
+            u = odo.astype(np.float64)
+            self.filter.predict(u, base.dt)
+            self._dead_reckoning = motion(self._dead_reckoning, u, base.dt, base.vehicle)
         if obs["scan"][0] > 0:
             m = obs["mask"] > 0
             z = np.stack([obs["ranges"][m], obs["bearings"][m]], axis=1).astype(np.float64)
@@ -221,6 +230,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         self._path.append(belief.pose_mean[:2].copy())
         info = dict(info)
         info["belief"] = belief
+        info["dead_reckoning_pose"] = self._dead_reckoning.copy()
         fusion = getattr(self.filter, "last_fusion", None)
         if fusion is not None and fusion["index"] != self._fusion_index:
             # a hybrid filter fused a submap on this step

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -132,6 +133,19 @@ def test_stale_runs_taken_by_one_call_stay_in_the_table_of_the_next(tmp_path, mo
     table = read_table(tmp_path)
     assert {r["entry"] for r in first} <= {r["entry"] for r in table}
     assert {r["experiment"] for r in table} == {first[0]["experiment"], "other"}
+
+
+def test_a_changed_definition_replaces_the_rows_of_its_label(tmp_path):
+    """A label whose spec changed (a new option) is computed again, and the table keeps
+    only the new run of each seed, not the old configuration's beside it."""
+    old = _specs(2)
+    run_specs(old, tmp_path, progress=False)
+    new = [replace(s, filter_options={**s.filter_options, "association": "known"})
+           for s in old]
+    assert all(a.key() != b.key() for a, b in zip(old, new, strict=True))
+    run_specs(new, tmp_path, progress=False, reuse_stale=True)
+    table = read_table(tmp_path)
+    assert sorted(r["key"] for r in table) == sorted(s.key() for s in new)
 
 
 def test_code_version_hashes_the_result_sources():

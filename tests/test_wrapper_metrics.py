@@ -82,6 +82,18 @@ def test_attaching_a_filter_never_changes_the_true_trajectory():
     np.testing.assert_array_equal(raw, wrapped)
 
 
+def test_dead_reckoning_is_the_odometry_integrated_from_the_start():
+    """Without motion noise the odometry is the true control: dead reckoning follows the
+    true path (to the observation's float32 rounding); with it, it drifts, and the
+    episode records that drift beside the filter's error."""
+    exact = run_episode(make_slam_env("dense_road", filter="ekf"), seed=0, max_steps=300)
+    assert np.max(exact.steps["dead_reckoning_error"]) < 1e-3
+    noisy = run_episode(make_slam_env("loop", filter="ekf"), seed=0, max_steps=300)
+    dr = noisy.steps["dead_reckoning_error"]
+    assert dr[0] < 0.01 and dr[-1] > 0.05 and np.all(np.isfinite(dr))
+    assert noisy.summary["dead_reckoning_rmse"] == pytest.approx(np.sqrt(np.mean(dr**2)))
+
+
 def test_same_seed_same_belief():
     beliefs = []
     for _ in range(2):

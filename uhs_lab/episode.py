@@ -22,7 +22,7 @@ from uhs_gym.metrics import map_metrics, nis, orientation_error, pose_nees, posi
 
 STEP_KEYS = ("time", "true_pose", "est_pose", "pose_std", "pose_cov", "position_error",
              "orientation_error", "nees", "nis", "nis_dof", "n_landmarks", "ess", "reward",
-             "step_seconds")
+             "step_seconds", "dead_reckoning_error")
 
 
 @dataclass
@@ -33,7 +33,8 @@ class EpisodeRecord:
     ``est_pose (T, 3)``, ``pose_std (T, 3)``, ``position_error`` [m],
     ``orientation_error`` [rad], ``pose_cov (T, 3, 3)``, ``nees``, ``nis`` and ``nis_dof``
     (NaN / 0 on steps without an update), ``n_landmarks``, ``ess`` (NaN for Gaussian
-    filters), ``reward``, ``step_seconds``.
+    filters), ``reward``, ``step_seconds``, ``dead_reckoning_error`` [m] (the odometry
+    alone, integrated from the start pose).
     ``final_map``: the map at the end, ``landmark_means (M, 2)`` and ``landmark_covs
     (M, 2, 2)`` [m, m^2], and the ``true_landmarks (L, 2)``.
     """
@@ -164,6 +165,8 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
         rows["pose_cov"].append(b.pose_cov)
         rows["position_error"].append(float(position_error(b.pose_mean, true)))
         rows["orientation_error"].append(float(orientation_error(b.pose_mean, true)))
+        rows["dead_reckoning_error"].append(float(position_error(
+            info["dead_reckoning_pose"], true)) if "dead_reckoning_pose" in info else math.nan)
         rows["nees"].append(pose_nees(b.pose_mean, b.pose_cov, true))
         innov = getattr(filt, "last_innovation", None) if had_scan(info) else None
         if innov is not None:
@@ -219,8 +222,8 @@ def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,
     if not steps:
         return {"steps": 0, "sim_seconds": 0.0, "wall_seconds": wall, **dict.fromkeys(
             ("ms_per_step", "position_rmse", "final_position_error", "orientation_rmse",
-             "mean_nees", "final_nees", "mean_nis_per_dof", "nees_nonfinite_share"),
-            math.nan)}
+             "mean_nees", "final_nees", "mean_nis_per_dof", "nees_nonfinite_share",
+             "dead_reckoning_rmse"), math.nan)}
     pe, oe, ne = arrays["position_error"], arrays["orientation_error"], arrays["nees"]
     finite_nees = ne[np.isfinite(ne)]
     has_nis = arrays["nis_dof"] > 0
@@ -237,6 +240,7 @@ def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,
         # reported beside the mean over the finite ones
         "nees_nonfinite_share": float(np.mean(~np.isfinite(ne))),
         "final_nees": float(ne[-1]),
+        "dead_reckoning_rmse": float(np.sqrt(np.mean(arrays["dead_reckoning_error"] ** 2))),
         "mean_nis_per_dof": float(np.sum(arrays["nis"][has_nis]) / np.sum(
             arrays["nis_dof"][has_nis])) if has_nis.any() else math.nan,
     }

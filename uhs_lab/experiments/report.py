@@ -189,6 +189,49 @@ def _size_figure(out: Path, name: str, rows, plt, key: str) -> str:
     return fname
 
 
+def _dead_reckoning_curves(ax, rows, dead, times) -> dict:
+    """Dead reckoning's mean error: the same in every configuration of one world (the
+    filter changes neither the trajectory nor the odometry), so one grey curve per world
+    (three at most); returns the worlds drawn."""
+    worlds = {}
+    for lab in sorted(dead, key=_natural):
+        w = world_key(next(r for r in rows if r["label"] == lab))
+        if w not in worlds and np.all(np.isfinite(np.concatenate(dead[lab]))):
+            worlds[w] = lab
+    for i, lab in enumerate(list(worlds.values())[:3]):
+        n = min(len(s) for s in dead[lab])
+        ax.plot(times[lab][0][:n], np.mean([s[:n] for s in dead[lab]], axis=0), ":",
+                color=str(0.2 + 0.25 * i), lw=1,
+                label="dead reckoning" + (f" ({lab})" if len(worlds) > 1 else ""))
+    return worlds
+
+
+def _nis_curve(ax, t, nis, nis_dof, n: int, color) -> float:
+    """Per scan where every run had innovations: the runs' NIS summed over their dof
+    (dots); returns the median dof a scan (for the band)."""
+    v = np.array([np.nan_to_num(s[:n]) for s in nis])
+    d = np.array([s[:n] for s in nis_dof])
+    scan = (d > 0).all(axis=0)
+    dof = d[:, scan].sum(axis=0)
+    ax.plot(t[scan], v[:, scan].sum(axis=0) / dof, ".", ms=1.5, color=color)
+    return float(np.median(dof)) if dof.size else math.nan
+
+
+def _nis_band(ax, dofs: list[float]) -> None:
+    """The two-sided 95 % band of NIS per dof at the median pooled dof a scan."""
+    from scipy.stats import chi2
+
+    dof = float(np.nanmedian(dofs)) if dofs else math.nan
+    if math.isfinite(dof):
+        lo, hi = chi2.ppf([0.025, 0.975], dof) / dof
+        ax.axhline(lo, color="k", ls="--", lw=0.8)
+        ax.axhline(hi, color="k", ls="--", lw=0.8,
+                   label=f"95% band (median {dof:.0f} dof a scan, all runs)")
+        ax.legend(fontsize=7)
+    ax.set_ylabel("NIS / dof (runs pooled)")
+    ax.set_yscale("log")
+
+
 def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     """Monte Carlo mean position and heading error over time with the filters' own mean
     2-sigma bounds (dashed, same colour), and the mean NEES with its 95 % chi-square band.
@@ -200,18 +243,28 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     std = _traces(out, rows, "pose_std")
     nees = _traces(out, rows, "nees")
     times = _traces(out, rows, "time")
-    panels = 1 + bool(head) + bool(nees)
+    dead = _traces(out, rows, "dead_reckoning_error")
+    nis, nis_dof = _traces(out, rows, "nis"), _traces(out, rows, "nis_dof")
+    nis = {lab: v for lab, v in nis.items() if lab in nis_dof
+           and any(np.nansum(d) > 0 for d in nis_dof[lab])}
+    panels = 1 + bool(head) + bool(nees) + bool(nis)
     fig, axes = plt.subplots(panels, 1, figsize=(6.5, 2.4 * panels + 0.6), sharex=True,
                              squeeze=False)
     axes = axes[:, 0]
     a_pos, a_head = axes[0], axes[1] if head else None
-    a_nees = axes[-1] if nees else None
+    a_nees = axes[1 + bool(head)] if nees else None
+    a_nis = axes[-1] if nis else None
+    nis_band = []
     clipped = False
+    top = 0.0
     bounds = len(err) <= 8  # more dashed lines than that hide the errors
+    worlds = _dead_reckoning_curves(a_pos, rows, dead, times)
     for lab, series in sorted(err.items(), key=lambda kv: _natural(kv[0])):
         n = min(len(s) for s in series)
         t = times[lab][0][:n]
-        line, = a_pos.plot(t, np.mean([s[:n] for s in series], axis=0), lw=1, label=lab)
+        mean_err = np.mean([s[:n] for s in series], axis=0)
+        top = max(top, float(np.nanmax(mean_err)) if mean_err.size else 0.0)
+        line, = a_pos.plot(t, mean_err, lw=1, label=lab)
         sd = np.mean([s[:n] for s in std[lab]], axis=0) if lab in std else None
         if bounds and sd is not None:
             a_pos.plot(t, 2 * np.hypot(sd[:, 0], sd[:, 1]), "--", lw=0.6, color=line.get_color())
@@ -224,6 +277,9 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
             m = np.mean([s[:n] for s in nees[lab]], axis=0)
             a_nees.plot(t[8:], np.clip(m[8:], 0.1, 1e6), lw=1, color=line.get_color())
             clipped = True
+        if a_nis is not None and lab in nis:
+            nis_band.append(_nis_curve(a_nis, t, nis[lab], nis_dof[lab], n,
+                                       line.get_color()))
     if a_nees is not None:
         runs = max(len(v) for v in nees.values())
         lo, hi = chi2_band(3, runs)
@@ -233,6 +289,10 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
                           else "pose NEES (3 dof)")
         a_nees.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
         a_nees.legend(fontsize=7)
+    if a_nis is not None:
+        _nis_band(a_nis, nis_band)
+    if worlds and top > 0:  # dead reckoning drifts far: keep the filters readable
+        a_pos.set_ylim(0.0, 1.5 * top)
     a_pos.set_ylabel("position error [m]")
     if a_head is not None:
         a_head.set_ylabel("heading error [deg]")

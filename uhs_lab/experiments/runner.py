@@ -29,7 +29,7 @@ from uhs_lab.slam_env import make_slam_env
 
 TRACE_KEYS = ("time", "position_error", "orientation_error", "nees", "nis", "nis_dof",
               "pose_std", "pose_cov", "true_pose", "est_pose", "n_landmarks", "ess",
-              "step_seconds")
+              "step_seconds", "dead_reckoning_error")
 
 
 @dataclass(frozen=True)

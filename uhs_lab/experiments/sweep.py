@@ -224,6 +224,12 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
     if reuse_stale and (Path(out) / "results.csv").exists():
         extra |= {r["entry"] for r in read_table(Path(out)) if r.get("entry")}
     table = store.rows(extra=tuple(sorted(extra)))
+    # a run of this call replaces any other stored run of the same experiment, label and
+    # seed (its definition changed: the old row describes a configuration no longer run)
+    current = {(r.get("experiment"), r.get("label"), r.get("seed")): r["key"]
+               for r in rows.values()}
+    table = [r for r in table if current.get((r.get("experiment"), r.get("label"),
+                                              r.get("seed")), r["key"]) == r["key"]]
     table.sort(key=lambda r: (r["key"] not in order, order.get(r["key"], 0),
                               r.get("experiment", ""), r.get("label", ""), r.get("seed", 0)))
     write_table(table, Path(out))

@@ -104,3 +104,20 @@ def test_example_02_small(tmp_path):
     assert (out / "model.zip").exists() and (out / "evaluation.md").exists()
     assert (out / "learning_curve.png").exists()
     assert not (out / "checkpoints").exists()
+
+
+def test_example_05_detection_probability_of_the_acfr_beacons():
+    import numpy as np
+    import pytest
+
+    from uhs_gym import datasets
+
+    try:
+        datasets.data_root("acfr_car_park")
+    except FileNotFoundError as exc:
+        pytest.skip(f"ACFR data not found: {exc}")
+    est = load_example("05_detection_probability").main(["--dataset", "acfr_car_park"])
+    p = est["acfr_car_park"]
+    # far below the 0.45 FastSLAM's default miss decrement assumes; none seen beyond 16 m
+    assert 0.05 < p.overall < 0.45 and p.visible.sum() > 1000
+    assert np.all(p.detected[p.edges[:-1] >= 16] == 0)

@@ -162,7 +162,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("experiment", help="run thesis experiments (Monte Carlo, cached)",
                        formatter_class=HELP)
     p.add_argument("names", nargs="+", help="experiment names, or 'all'")
-    p.add_argument("--runs", type=int, default=10, help="seeds per configuration")
+    p.add_argument("--runs", type=int, default=None,
+                   help="seeds per configuration (default: the experiment's own: 30 where a "
+                        "run costs under a CPU-minute, else 10; 1 with --scale small)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--out", default="results", help="results folder (cache and table)")
     p.add_argument("--scale", choices=("small", "full"), default="full", help="study size")

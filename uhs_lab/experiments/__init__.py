@@ -15,16 +15,20 @@ from uhs_lab.experiments.store import ResultsStore, code_version
 from uhs_lab.experiments.sweep import BACKENDS, read_table, run_one, run_specs
 
 
-def run_experiment(name: str, runs: int = 10, jobs: int = 1, out: str | Path = "results",
+def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
+                   out: str | Path = "results",
                    scale: str = "full", progress: bool = True, *, backend: str = "local",
                    address: str | None = None, retry: bool = True, reuse_stale: bool = False,
                    data_dir: str | Path | None = None) -> list[dict]:
-    """Run experiment ``name`` (see :data:`EXPERIMENTS`) and return the table rows; the
-    keyword options are those of :func:`run_specs`."""
+    """Run experiment ``name`` (see :data:`EXPERIMENTS`) and return the table rows;
+    ``runs``: seeds per configuration (default: the experiment's own ``runs`` at full
+    scale, 1 at small scale); the keyword options are those of :func:`run_specs`."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
     if scale not in ("small", "full"):
         raise ValueError(f"scale must be 'small' or 'full', got {scale!r}")
+    if runs is None:
+        runs = EXPERIMENTS[name].runs if scale == "full" else 1
     if runs < 1 or jobs < 1:
         raise ValueError(f"runs and jobs must be >= 1, got {runs}, {jobs}")
     specs = EXPERIMENTS[name].specs(runs, scale)

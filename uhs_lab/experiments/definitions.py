@@ -51,6 +51,9 @@ class Experiment:
     claims: tuple[Claim, ...] = field(default_factory=tuple)
     #: markdown printed under the experiment's heading in REPORT.md (set-up, diagnosis)
     notes: str = ""
+    #: seeds per configuration by default: 30 where a run costs under a CPU-minute,
+    #: else 10 (the verdict rule's minimum)
+    runs: int = 10
 
 
 def _mean(rows: Rows, label: str, key: str) -> float:
@@ -375,6 +378,8 @@ def _nearby_specs(runs, scale):
             entries.append((label, dict(filter=f, filter_options=opts,
                                         n_particles=_particles(scale, n) if n else None,
                                         **common)))
+        if assoc == "known":
+            _with_smoother(entries, "known/isam2", filter_options={"matched": "true"}, **common)
     return _specs("nearby_landmarks", runs, entries)
 
 
@@ -927,11 +932,96 @@ def _real_vp_specs(runs, scale):
 
 
 
+GAUSS_NOTES = """\
+Set-up: the 80 x 70 m loop (75 landmarks, 30-m laser, 2 m/s), known ids, 100 particles.
+Worlds: Gaussian noise, and the thesis' exponential + Gaussian mixture (motion: σ 0.3 m/s,
+3°, weight 0.3 on an exponential of scale 0.9 m/s, 9°; laser: σ 0.1 m, 1°, weight 0.3 on
+0.3 m, 3°). In the mixture world every filter is told either the nominal Gaussian (the
+covariance of the mixture's Gaussian part: the thesis' mis-specified EKF) or the true
+noise (`matched="true"`: true mean and covariance for EKF/UKF-SLAM and FastSLAM 2.0's
+proposal, the true densities for FastSLAM 1.0's sampling and weights). Deviation: the
+thesis' road and noise magnitudes are not stated; these are the project's.
+"""
+
+NEARBY_NOTES = """\
+Set-up: the thesis' corridor (1,800 landmarks 5 m apart on both sides of a 4.5-km
+winding road, 100-m 180° laser, 3 m/s) under the thesis' non-Gaussian noise (the mixture
+of §5.1.1), every filter told the true noise; FastSLAM 1.0 (the thesis' FastSLAM,
+Appendix B) and 2.0 with 100 and 1000 particles, HybridSLAM and UHS with 100, EKF-SLAM.
+Two sets of runs: unknown association for every filter (ML for FastSLAM, NN for the
+hybrids' fusion and for EKF-SLAM without track management) and known ids for every
+filter. iSAM2 runs with the known ids. Deviation: the thesis' "highly nonlinear motion"
+is the road's curvature and the car model; its exact route is not stated.
+"""
+
+MISMATCH_NOTES = """\
+Set-up: the whole dense road (432 landmarks in 36 clumps, as close as 0.10 m; 200-m 180°
+laser, 32 detections a scan), known ids. Two extremes: no motion noise with a 0.1 m / 1°
+laser, and default motion noise with a noise-free laser (FastSLAM 1.0's sample
+impoverishment). FastSLAM 1.0 (the motion-proposal FastSLAM the claim is about) with 200
+and 5000 particles, FastSLAM 2.0 beside it, HybridSLAM and UHS with 200. No iSAM2: a
+zero noise makes its factors' noise models singular.
+"""
+
+SWEEP_NOTES = """\
+Set-up: the dense road of §5.1.3 (432 landmarks) with the default motion and laser noise
+(the thesis does not state this run's noise — a deviation), known ids, particle counts
+1, 2, 5, ..., 5000 (log-spaced; the thesis: 20 counts from 1 to 5000). *Knee*: the
+smallest count from which on every larger count's mean RMSE lies within 10 % of the
+5000-particle RMSE, with a 95 % bootstrap interval over seeds; "A's knee below B's" is
+judged by the paired bootstrap of log(knee_A / knee_B). The thesis' run-time claim of
+Fig. 5.14 is not recoverable from the text (its curves are lost in extraction): run time
+per step vs N is shown, not judged.
+"""
+
+LOOP_SIZE_NOTES = """\
+Set-up (thesis §5.2.2): one loop through a square field of `area` m² with 1 landmark per
+m² at random points (the thesis: 100 landmarks in 100 m², +100 per +100 m²), none within
+2.5 m of the road, 100 particles, known ids; a 4-m 180° laser (not stated by the thesis;
+about 25 landmarks in view). Deviation: the areas start at 600 m², since the car's 20-m
+turning circle does not fit the thesis' 100-500 m² fields; so the thesis' FastSLAM and HS
+thresholds (200 and 500 m²) lie below the smallest area run here, and "consistent up to"
+can be compared with them only as "already inconsistent at 600 m²" or not. Consistency:
+the N-run average NEES inside its two-sided 95 % band on >= 90 % of steps; HS and UHS are
+also run without the small-sample spread factor (`spread_correction=False`, see the
+preamble).
+"""
+
+MAP_NOTES = """\
+Set-up (thesis §5.3): the domestic map (a 50 x 50 m room whose walls and central block are
+landmarks about 1 m apart, 20-m laser, 1.5 m/s) and the few-landmark clusters of Fig. 5.23
+(6 groups of 3 beside a 40 x 30 m loop, 10-m laser); every filter with known ids, 300
+particles. The thesis' banana-shaped single-landmark figure (Fig. 5.22) is the unscented
+transform against linearisation, tested in the suite against Monte Carlo
+(`tests/test_models.py`, `tests/test_gaussian_filters.py`), not a run here. Deviation: the
+thesis' domestic noise is not stated; the default noise is used.
+"""
+
+DIST_NOTES = """\
+Set-up (thesis §5.4): the same 40 x 40 m square route through a uniform 8 x 8 grid of 64
+landmarks 10 m apart and through 64 landmarks at random in an 80 x 80 m square (at least
+3 m from the route); unknown association for every filter (ML for FastSLAM 1.0/2.0, NN for
+the hybrids' fusion and for EKF-SLAM without track management), 100 particles. The
+thesis' figures concern one landmark's estimates (±0.30 m, ±0.40 m; Fig. 5.41's share of
+estimates outside an EKF 2σ threshold, with 3000 particles); here they are read over the
+whole map — the map RMSE, and the share of mapped landmarks whose truth lies outside their
+2σ ellipse — a deviation named here. "Ambiguity does not grow exponentially" is not
+operational as stated and is not judged.
+"""
+
+DOUBLE_NOTES = """\
+Set-up (thesis §5.4.2.2): two counter-clockwise laps of an 80 x 80 m loop (94 landmarks,
+30-m laser, 3.5 m/s), known ids; UHS and FastSLAM 1.0/2.0 with 500 particles, EKF/UKF-
+SLAM, iSAM2. "EKF fails" is read as: EKF-SLAM not consistent, or its RMSE above UHS's
+(paired).
+"""
+
+
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("gaussian_vs_nongaussian", "5.1.1",
                "every filter under Gaussian vs exponential/Gaussian mixture noise, told the "
                "nominal Gaussian or the true noise",
-               _gauss_specs,
+               _gauss_specs, notes=GAUSS_NOTES, runs=30, claims=
                (Claim("EKF-SLAM is fragile under non-Gaussian (exponential + Gaussian) noise "
                       "when it assumes Gaussian noise", _judge_gauss_ekf),
                 Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
@@ -942,31 +1032,33 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "the whole corridor of nearby landmarks under the thesis' non-Gaussian noise "
                "(every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
                "particles, HS and UHS with 100, EKF-SLAM; unknown association for every "
-               "filter, and known ids for every filter", _nearby_specs,
-               (Claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and "
+               "filter, and known ids for every filter", _nearby_specs, notes=NEARBY_NOTES,
+               claims=(Claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and "
                       "EKF-SLAM with unknown association fails (every filter with unknown "
                       "association)", _judge_nearby("unknown")),
                 Claim("the same with known ids for every filter (the association removed "
                       "from the comparison)", _judge_nearby("known")))),
     Experiment("noise_mismatch", "5.1.3",
                "the whole dense road, zero motion noise / 0.1 m laser and the reverse",
-               _mismatch_specs,
+               _mismatch_specs, notes=MISMATCH_NOTES, claims=
                (Claim("§5.1.3: UHS copes with both noise extremes better than FastSLAM with "
                       "the same particles (200)", _judge_mismatch),
                 Claim("§5.1.3: UHS with 200 particles matches FastSLAM with 5000 (within "
                       "10 %)", _judge_mismatch_large))),
     Experiment("particle_sweep", "5.1.4",
                "RMSE and run time vs particles (1-5000) on the dense road (Figs 5.13-5.14)",
-               _sweep_specs,
+               _sweep_specs, notes=SWEEP_NOTES, claims=
                (Claim("§5.1.4: the RMSE starts growing as particles fall at ≈350 for UHS, "
                       "≈700 for HS, ≈1000 for FastSLAM — UHS's knee below HS's and "
                       "FastSLAM's", _judge_sweep),
                 Claim("§5.1.4: HS's knee (≈700) below FastSLAM's (≈1000)", _judge_sweep_hs))),
     Experiment("loop_closing", "5.2.1", "loop closing: NEES/NIS and sigma bounds over time",
-               _loop_specs, (Claim("UHS stays consistent through loop closure", _judge_loop),)),
+               _loop_specs, runs=30,
+               claims=(Claim("§5.2.1: UHS stays consistent through loop closure (NEES and "
+                             "NIS, Figs 5.18-5.19)", _judge_loop),)),
     Experiment("loop_size", "5.2.2",
                "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 particles",
-               _loop_size_specs,
+               _loop_size_specs, notes=LOOP_SIZE_NOTES, claims=
                (Claim("§5.2.2: UHS stays consistent up to 1000 m², HS to 500 m², FastSLAM to "
                       "200 m² — UHS up to a larger area than HS and FastSLAM",
                       _judge_loop_size),
@@ -979,23 +1071,23 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                       "(the project's extension of §5.2.2)", _judge_loop_extension),)),
     Experiment("map_evolution", "5.3",
                "the domestic map and the few-landmark clusters, every filter (300 "
-               "particles), known ids", _map_specs,
-               (Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of "
+               "particles), known ids", _map_specs, notes=MAP_NOTES, runs=30,
+               claims=(Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of "
                       "≈0.35 m and ≈0.02 rad", _judge_domestic),
                 Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate "
                       "than EKF/UKF-SLAM, FastSLAM and HS", _judge_clusters))),
     Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields, unknown "
-               "association for every filter", _dist_specs,
-               (Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform "
+               "association for every filter", _dist_specs, notes=DIST_NOTES, runs=30,
+               claims=(Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform "
                       "field and ≈±0.40 m on the random one", _judge_dist_errors),
                 Claim("Fig. 5.41: about 60 % (FastSLAM), 30 % (HS) and 15 % (UHS) of the "
                       "estimates lie outside the 2σ threshold — UHS below HS below FastSLAM",
                       _judge_dist_ambiguity))),
     Experiment("double_loop", "5.4.2.2", "double loop: UHS and FastSLAM with 500 particles, "
-               "EKF/UKF-SLAM", _double_specs,
-               (Claim("§5.4.2.2: UHS (500 particles) stays consistent through the double loop "
-                      "with an RMSE of ≈0.3 m and ≈0.02 rad, and EKF-SLAM fails",
-                      _judge_double),)),
+               "EKF/UKF-SLAM", _double_specs, notes=DOUBLE_NOTES, runs=30,
+               claims=(Claim("§5.4.2.2: UHS (500 particles) stays consistent through the "
+                             "double loop with an RMSE of ≈0.3 m and ≈0.02 rad, and EKF-SLAM "
+                             "fails", _judge_double),)),
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
                notes=ACFR_NOTES, claims=(

@@ -532,7 +532,24 @@ def write_report(out: str | Path) -> Path:
              "the steps with a finite NEES; the share of steps with an infinite one (a "
              "singular pose covariance) is given beside it. *NIS/dof*: the "
              "normalised innovation squared per degree of freedom over the run (1 for a "
-             "consistent filter; Gaussian filters only).", ""]
+             "consistent filter). *run time*: the runs' summed wall time, one core each.", "",
+             "**Verdict rule** (every thesis claim): a comparison \"A beats B\" is the paired "
+             "per-seed difference (the same seed drives the same world noise) with its 95 % "
+             "t interval — *holds* when it excludes zero in the claimed direction, *does not "
+             "hold* when it excludes zero the other way, else *inconclusive* with the seeds "
+             "that the observed spread says an effect of the measured size would need. \"A "
+             "matches B\" is an equivalence test (two one-sided tests, 90 % interval) within "
+             "the margin stated in the claim; \"about X\" (a figure the thesis quotes) is "
+             "the same one-sample test within ±25 % of X. \"Consistent\" means the N-run "
+             "average pose NEES lies inside its two-sided 95 % N-run chi-square band on at "
+             "least 90 % of the steps (both bounds checked). A configuration with failed "
+             "runs or non-finite values is *not run*; no verdict comes from a point "
+             "estimate, and a smoke test (`--scale small`) gives none.", "",
+             "**Small-sample spread factor**: HybridSLAM and UHS scale the particle spread in "
+             "a submap's pose covariance by n_e / (n_e − 4), n_e the effective number of "
+             "independent particles (`spread_correction`, on by default in the hybrids). It "
+             "was added after NEES results were seen, so every consistency claim reports the "
+             "hybrids with and without it (labels ending `/nospread`).", ""]
     verdicts = []
     order = {n: i for i, n in enumerate(EXPERIMENTS)}  # the thesis' order, not run order
     for name in sorted(dict.fromkeys(r["experiment"] for r in rows),

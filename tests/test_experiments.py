@@ -397,3 +397,14 @@ def test_smoother_ratio_is_per_seed_within_the_same_world():
     m, h = smoother_ratio(rows, "uhs")
     assert m == pytest.approx(2.0) and np.isfinite(h)  # mean of 2, 3, 1; the other world unused
     assert np.isnan(smoother_ratio(rows, "missing")[0])
+
+
+def test_infinite_nees_is_never_dropped_from_the_reported_mean():
+    from uhs_lab.experiments.report import _nees_cell
+
+    rows = [dict(mean_nees=3.0, nees_nonfinite_share=0.0), dict(mean_nees=3.2,
+                                                                nees_nonfinite_share=0.0)]
+    assert _nees_cell(rows).startswith("3.10")
+    rows[1]["nees_nonfinite_share"] = 0.02
+    cell = _nees_cell(rows)
+    assert cell.startswith("∞ (1.0 % of steps ∞") and "finite steps 3.10" in cell

@@ -21,13 +21,17 @@ def _trace_file(out: Path, row: dict) -> Path:
     return out / "runs" / f"{row.get('entry') or row['key']}.npz"
 
 
-def _nonfinite(rows: list[dict]) -> str:
-    """`` (k % of steps not finite)`` when some steps' NEES was infinite (a singular
-    covariance): the mean is over the finite steps and says so."""
+def _nees_cell(rows: list[dict]) -> str:
+    """Mean NEES over the runs: ``∞`` when some steps' NEES was infinite (a singular
+    covariance) — never dropped from the mean — with the share of such steps and the mean
+    over the finite ones beside it."""
     shares = [r.get("nees_nonfinite_share") for r in rows
               if r.get("nees_nonfinite_share") is not None]
     share = float(np.mean(shares)) if shares else 0.0
-    return f" ({100 * share:.1f} % of steps ∞)" if share > 0 else ""
+    finite = _fmt(*_column(rows, "mean_nees"), 2)
+    if share > 0:
+        return f"∞ ({100 * share:.1f} % of steps ∞; finite steps {finite})"
+    return finite
 
 
 def _column(rows: list[dict], key: str) -> tuple[float, float]:
@@ -528,9 +532,9 @@ def write_report(out: str | Path) -> Path:
              "Each number is a Monte Carlo mean ± the half-width of its 95 % confidence "
              "interval over the runs (seeds) of that configuration. *NEES in band*: the share "
              "of steps at which the pose NEES averaged over the runs lies inside its 95 % "
-             "chi-square band (3 dof; about 95 % for a consistent filter). *mean NEES* is over "
-             "the steps with a finite NEES; the share of steps with an infinite one (a "
-             "singular pose covariance) is given beside it. *NIS/dof*: the "
+             "chi-square band (3 dof; about 95 % for a consistent filter). *mean NEES* is ∞ "
+             "when some step's NEES was infinite (a singular pose covariance), with the share "
+             "of such steps and the mean over the finite ones beside it. *NIS/dof*: the "
              "normalised innovation squared per degree of freedom over the run (1 for a "
              "consistent filter). *run time*: the runs' summed wall time, one core each.", "",
              "**Verdict rule** (every thesis claim): a comparison \"A beats B\" is the paired "
@@ -579,7 +583,7 @@ def write_report(out: str | Path) -> Path:
             band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
             lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
                          f"{_fmt(*col('position_rmse'))} | {_fmt(*col('final_position_error'))} "
-                         f"| {_fmt(*col('mean_nees'), 2)}{_nonfinite(ok)} | {band} | "
+                         f"| {_nees_cell(ok)} | {band} | "
                          f"{_fmt(*col('mean_nis_per_dof'), 2)} | {_fmt(*col('map_rmse'))} | "
                          f"{_fmt(*col('ms_per_step'), 2)} | {ratio} | {cpu:.0f} |")
         cpu_all = sum(float(r.get("run_seconds") or 0.0) for r in sub)

@@ -120,9 +120,10 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
     if not any((_trace_file(out, r)).exists() for r in rows):
         return figs
-    fname = _time_figure(out, name, rows, plt)
-    if fname is not None:
-        figs.append(fname)
+    for group, sub in _line_groups(rows).items():
+        fname = _time_figure(out, name, sub, plt, group)
+        if fname is not None:
+            figs.append(fname)
     paths = _traces(out, rows, "est_xy")
     if paths:
         figs.append(_path_figure(out, name, rows, paths, plt))
@@ -193,6 +194,34 @@ def _size_figure(out: Path, name: str, rows, plt, key: str) -> str:
     return fname
 
 
+def _line_groups(rows, most: int = 8) -> dict[str, list]:
+    """Rows split so that no time figure has too many curves: all together when at most
+    ``most``; else the first of these that gives 2-12 figures of at most ``most`` lines:
+    one per setting without the filter and particle count (``mixture/true``, ``known``:
+    one line per filter), one per setting with the count (``600/nospread``), one per
+    filter (``uhs``: its counts, up to 12 lines). Keys: ``""`` (one figure) or the
+    group's name."""
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    if len(labels) <= most:
+        return {"": rows}
+
+    def setting(r, numbers: bool):
+        parts = [p for p in str(r["label"]).split("/") if p != str(r.get("filter"))
+                 and (numbers or not p.isdigit())]
+        return "/".join(parts) or "all"
+
+    ways = ((lambda r: setting(r, False), most), (lambda r: setting(r, True), most),
+            (lambda r: str(r.get("filter")), 12))
+    for key, limit in ways:
+        groups: dict[str, list] = {}
+        for r in rows:
+            groups.setdefault(key(r), []).append(r)
+        sizes = [len({r["label"] for r in g}) for g in groups.values()]
+        if 1 < len(groups) <= 12 and max(sizes) <= limit:
+            return groups
+    return {"": rows}
+
+
 def _dead_reckoning_curves(ax, rows, dead, times) -> dict:
     """Dead reckoning's mean error: the same in every configuration of one world (the
     filter changes neither the trajectory nor the odometry), so one grey curve per world
@@ -236,7 +265,7 @@ def _nis_band(ax, dofs: list[float]) -> None:
     ax.set_yscale("log")
 
 
-def _time_figure(out: Path, name: str, rows, plt) -> str | None:
+def _time_figure(out: Path, name: str, rows, plt, group: str = "") -> str | None:
     """Monte Carlo mean position and heading error over time with the filters' own mean
     2-sigma bounds (dashed, same colour), and the mean NEES with its 95 % chi-square band.
     Recorded data has no true pose, hence no heading error or NEES: position panel only."""
@@ -300,12 +329,13 @@ def _time_figure(out: Path, name: str, rows, plt) -> str | None:
     a_pos.set_ylabel("position error [m]")
     if a_head is not None:
         a_head.set_ylabel("heading error [deg]")
-    a_pos.set_title(f"{name}: Monte Carlo mean" + (", dashed: mean 2σ bound" if bounds else ""),
-                    fontsize=9)
+    a_pos.set_title(f"{name}" + (f" ({group})" if group else "") + ": Monte Carlo mean"
+                    + (", dashed: mean 2σ bound" if bounds else ""), fontsize=9)
     axes[-1].set_xlabel("time [s]")
     a_pos.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fname = f"{name}_time.png"
+    fname = f"{name}_time.png" if not group else \
+        f"{name}_time_{group.replace('/', '_')}.png"
     fig.savefig(out / fname, dpi=100)
     plt.close(fig)
     return fname
@@ -341,9 +371,10 @@ def _map_labels(labels: list[str], rows) -> list[str]:
     if len(labels) <= 6:
         return labels
     last = {}
-    for lab in labels:
+    for lab in labels:  # the ablations (no spread factor) only where nothing else is
         f = next(str(r["filter"]) for r in rows if r["label"] == lab)
-        last[f] = lab
+        if f not in last or not lab.endswith("/nospread"):
+            last[f] = lab
     return list(last.values())[:6]
 
 
@@ -385,12 +416,15 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
                              squeeze=False)
     for ax in axes.ravel()[len(panels):]:
         ax.set_visible(False)
+    # one enlargement for the whole figure (the smallest any panel needs), stated once
+    gain = min(ellipse_gain(d["final_landmark_covs"] if len(d["final_landmark_means"])
+                            else d["pose_cov"], float(np.ptp(_frame(d["true_pose"]), axis=0).max()))
+               for _, _, d in panels)
+    k = 2.0 * gain
     for ax, (lab, row, d) in zip(axes.ravel(), panels, strict=False):
         true, est, lm = d["true_pose"], d["est_pose"], d["final_true_landmarks"]
         lo, hi = _frame(true)
         mm, every = d["final_landmark_means"], max(1, len(est) // 25)
-        k = 2.0 * ellipse_gain(d["final_landmark_covs"] if len(mm) else d["pose_cov"],
-                                float((hi - lo).max()))
         ax.plot(lm[:, 0], lm[:, 1], ".", color="0.6", ms=2, label="true landmarks")
         ax.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="true path")
         ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=0.8, label="estimate")
@@ -403,11 +437,15 @@ def _map_figure(out: Path, name: str, rows, plt) -> str | None:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
-        gain = f" ×{k / 2:g}" if k > 2 else ""
-        ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)\n"
-                     f"2σ ellipses{gain}", fontsize=8)
+        ax.set_title(f"{lab} (seed {int(row['seed'])}, RMSE {row['position_rmse']:.2f} m)",
+                     fontsize=8)
+        ax.set_xlabel("x [m]", fontsize=7)
+        ax.set_ylabel("y [m]", fontsize=7)
         ax.tick_params(labelsize=7)
     axes[0, 0].legend(fontsize=6, loc="best")
+    fig.suptitle(f"{name}: true (black) and estimated (blue) path with 2σ pose ellipses, "
+                 f"estimated landmarks (red) with 2σ ellipses"
+                 + (f", ellipses enlarged ×{gain:g}" if gain > 1 else ""), fontsize=8)
     fig.tight_layout()
     fname = f"{name}_map.png"
     fig.savefig(out / fname, dpi=90)

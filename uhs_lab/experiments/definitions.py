@@ -203,19 +203,30 @@ def equivalent(rows: Rows, a: str, b: str, margin: float = 0.10,
     n = d.size
     if n < 2:
         return f"{a} vs {b}: {n} paired seeds", "inconclusive (too few paired seeds)"
+    verdict, half = _tost(d, band)
+    text = (f"{a} − {b} = {float(d.mean()):+.3f} m, 90 % interval ±{half:.3f}, equivalence "
+            f"margin ±{band:.3f} ({100 * margin:.0f} % of {b})")
+    return text, verdict
+
+
+def _tost(d: np.ndarray, band: float) -> tuple[str, float]:
+    """Two one-sided tests of "the mean of ``d`` (n >= 2 values) lies within ±band":
+    *holds* when the 90 % t interval lies inside, *does not hold* when the 95 % interval
+    lies entirely outside, else *inconclusive* (at the margin, or with the seeds an
+    equivalence of the measured size would need). Returns the verdict and the 90 %
+    half-width."""
+    n = d.size
     m, sd = float(d.mean()), float(d.std(ddof=1))
     se = sd / math.sqrt(n)
     t90, t95 = float(student_t.ppf(0.95, n - 1)), float(student_t.ppf(0.975, n - 1))
-    text = (f"{a} − {b} = {m:+.3f} m, 90 % interval ±{t90 * se:.3f}, equivalence margin "
-            f"±{band:.3f} ({100 * margin:.0f} % of {b})")
     if abs(m) + t90 * se < band:
-        return text, "holds"
+        return "holds", t90 * se
     if abs(m) - t95 * se > band:
-        return text, "does not hold"
+        return "does not hold", t90 * se
     if abs(m) >= band:
-        return text, "inconclusive (the measured difference is at the margin)"
+        return "inconclusive (the measured difference is at the margin)", t90 * se
     need = max(n + 1, math.ceil((1.645 * sd / (band - abs(m))) ** 2))
-    return text, f"inconclusive ({need} seeds would be needed)"
+    return f"inconclusive ({need} seeds would be needed)", t90 * se
 
 
 #: "approximately X" in a thesis claim: the measured mean within this share of X
@@ -238,18 +249,8 @@ def matches_value(rows: Rows, label: str, value: float, key: str = "position_rms
             f"(margin ±{band:.3g} {unit}, {100 * margin:.0f} %)")
     if v.size < 2:
         return text, "inconclusive (too few seeds)"
-    d, sd = float(v.mean() - value), float(v.std(ddof=1))
-    se = sd / math.sqrt(v.size)
-    t90, t95 = (float(student_t.ppf(q, v.size - 1)) for q in (0.95, 0.975))
-    text += f", 90 % interval ±{t90 * se:.3f}"
-    if abs(d) + t90 * se < band:
-        return text, "holds"
-    if abs(d) - t95 * se > band:
-        return text, "does not hold"
-    if abs(d) >= band:
-        return text, "inconclusive (the measured mean is at the margin)"
-    need = max(v.size + 1, math.ceil((1.645 * sd / (band - abs(d))) ** 2))
-    return text, f"inconclusive ({need} seeds would be needed)"
+    verdict, half = _tost(v - value, band)
+    return text + f", 90 % interval ±{half:.3f}", verdict
 
 
 def knee(rows: Rows, labels: dict[int, str], within: float = 0.10,
@@ -332,6 +333,13 @@ def combine(verdicts: list[str]) -> str:
     return next((v for v in verdicts if v.startswith("inconclusive")), "inconclusive")
 
 
+def _all_of(results: list[tuple[str, tuple[str, str]]]) -> tuple[str, str]:
+    """Several verdicts as one claim's: ``(prefix, (measured, verdict))`` each, the texts
+    joined (``prefix: measured (verdict)``) and the verdicts :func:`combine`'d."""
+    texts = [f"{p}{': ' if p else ''}{t} ({v})" for p, (t, v) in results]
+    return "; ".join(texts), combine([v for _, (_, v) in results])
+
+
 def _judge_gauss_ekf(rows):
     text, verdict = compare(rows, "ekf/gaussian", "ekf/mixture/nominal")
     e = _mean(rows, "ekf/mixture/nominal", "position_rmse")
@@ -389,15 +397,9 @@ def _judge_nearby(assoc: str):
     RMSE above UHS's (paired)."""
 
     def judge(rows):
-        parts, verdicts = [], []
-        for f in ("fastslam1", "fastslam2"):
-            t, v = equivalent(rows, f"{assoc}/uhs/100", f"{assoc}/{f}/1000", margin=0.10)
-            parts.append(f"{t} ({v})")
-            verdicts.append(v)
-        t, v = compare(rows, f"{assoc}/uhs/100", f"{assoc}/ekf")
-        parts.append(f"{t} ({v})")
-        verdicts.append(v)
-        return "; ".join(parts), combine(verdicts)
+        return _all_of([("", equivalent(rows, f"{assoc}/uhs/100", f"{assoc}/{f}/1000",
+                                        margin=0.10)) for f in ("fastslam1", "fastslam2")]
+                       + [("", compare(rows, f"{assoc}/uhs/100", f"{assoc}/ekf"))])
 
     return judge
 
@@ -422,23 +424,14 @@ def _mismatch_specs(runs, scale):
 
 def _judge_mismatch(rows):
     """UHS(200) below FastSLAM 1.0(200) in both extremes (paired), FastSLAM 2.0 beside."""
-    out, verdicts = [], []
-    for v in ("zero_motion", "zero_sensor"):
-        for f in ("fastslam1", "fastslam2"):
-            diff, verdict = compare(rows, f"{v}/uhs/200", f"{v}/{f}/200")
-            out.append(f"{v}: {diff} ({verdict})")
-            verdicts.append(verdict)
-    return "; ".join(out), combine(verdicts)
+    return _all_of([(v, compare(rows, f"{v}/uhs/200", f"{v}/{f}/200"))
+                    for v in ("zero_motion", "zero_sensor") for f in ("fastslam1", "fastslam2")])
 
 
 def _judge_mismatch_large(rows):
     """UHS(200) matches FastSLAM 1.0 with 5000 (within 10 %, two one-sided tests)."""
-    out, verdicts = [], []
-    for v in ("zero_motion", "zero_sensor"):
-        t, verdict = equivalent(rows, f"{v}/uhs/200", f"{v}/fastslam1/5000", margin=0.10)
-        out.append(f"{v}: {t} ({verdict})")
-        verdicts.append(verdict)
-    return "; ".join(out), combine(verdicts)
+    return _all_of([(v, equivalent(rows, f"{v}/uhs/200", f"{v}/fastslam1/5000", margin=0.10))
+                    for v in ("zero_motion", "zero_sensor")])
 
 
 # ------------------------------------------------------------------------------ 5.1.4
@@ -553,23 +546,29 @@ LOOP_FILTERS = (("fastslam1", "", {}), ("fastslam2", "", {}), ("hybrid", "", {})
                 ("uhs", "/nospread", {"spread_correction": False}))
 
 
+def _size_sweep(name: str, runs, scale, scenario: str, key: str, values) -> list[RunSpec]:
+    """Every :data:`LOOP_FILTERS` variant (100 particles) and iSAM2 at each ``key`` value
+    of ``scenario`` (labels ``filter/value[/nospread]``)."""
+    entries = []
+    for f, suffix, opts in LOOP_FILTERS:
+        for v in values:
+            entries.append((f"{f}/{int(v)}{suffix}", dict(
+                scenario=scenario, scenario_kwargs={key: v}, filter=f,
+                filter_options=dict(opts), n_particles=_particles(scale, 100),
+                max_steps=_steps(scale, None, 300), params={key: v})))
+    for v in values:
+        _with_smoother(entries, f"isam2/{int(v)}", scenario=scenario,
+                       scenario_kwargs={key: v}, max_steps=_steps(scale, None, 300),
+                       params={key: v})
+    return _specs(name, runs, entries)
+
+
 def _loop_size_specs(runs, scale):
     """The thesis' set-up: 100 particles, 1 landmark per m² at random in an ``area``
     field (:func:`uhs_gym.scenarios.loop_area`), one loop; FastSLAM 1.0 (the thesis'),
     FastSLAM 2.0, HybridSLAM and UHS (those two also without the small-sample factor)."""
-    areas = AREAS if scale == "full" else AREAS[:2]
-    entries = []
-    for f, suffix, opts in LOOP_FILTERS:
-        for a in areas:
-            entries.append((f"{f}/{int(a)}{suffix}", dict(
-                scenario="loop_area", scenario_kwargs={"area": a}, filter=f,
-                filter_options=dict(opts), n_particles=_particles(scale, 100),
-                max_steps=_steps(scale, None, 300), params={"area": a})))
-    for a in areas:
-        _with_smoother(entries, f"isam2/{int(a)}", scenario="loop_area",
-                       scenario_kwargs={"area": a}, max_steps=_steps(scale, None, 300),
-                       params={"area": a})
-    return _specs("loop_size", runs, entries)
+    return _size_sweep("loop_size", runs, scale, "loop_area", "area",
+                       AREAS if scale == "full" else AREAS[:2])
 
 
 def _largest_consistent(rows, f: str, key: str = "area") -> int:
@@ -614,19 +613,8 @@ def _judge_loop_size_rmse(rows):
 def _loop_extension_specs(runs, scale):
     """The project's extension of §5.2.2: square loops of 60-200 m side at a fixed
     landmark density per metre of route (the set-up of earlier reports)."""
-    sides = (60.0, 100.0, 200.0) if scale == "full" else (60.0,)
-    entries = []
-    for f, suffix, opts in LOOP_FILTERS:
-        for s_ in sides:
-            entries.append((f"{f}/{int(s_)}{suffix}", dict(
-                scenario="loop_size", scenario_kwargs={"side": s_}, filter=f,
-                filter_options=dict(opts), n_particles=_particles(scale, 100),
-                max_steps=_steps(scale, None, 300), params={"side": s_})))
-    for s_ in sides:
-        _with_smoother(entries, f"isam2/{int(s_)}", scenario="loop_size",
-                       scenario_kwargs={"side": s_}, max_steps=_steps(scale, None, 300),
-                       params={"side": s_})
-    return _specs("loop_size_extension", runs, entries)
+    return _size_sweep("loop_size_extension", runs, scale, "loop_size", "side",
+                       (60.0, 100.0, 200.0) if scale == "full" else (60.0,))
 
 
 def _judge_loop_extension(rows):

@@ -771,8 +771,12 @@ NO_EXISTENCE = {"fastslam1": {"existence": False}, "fastslam2": {"existence": Fa
 ACFR_NOTES = """\
 Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
 R = diag(0.1 m, 1°)² for every filter; unknown association: JCBB (EKF/UKF, no track
-management), ML (FastSLAM), NN fusion (hybrids), detections within 30 m. Gaussian filters
-are deterministic (one run); particle filters run 10 seeds (mean ± 95 % interval).
+management), ML (FastSLAM), NN fusion (hybrids), detections within 30 m, no landmark
+deletion in any filter (the beacons' measured detection probability is 0.17, none seen
+beyond 16 m, against the 0.45 the particle filters' existence model assumes:
+`examples/05_detection_probability.py`; a correction added after seeing results, named as
+such). Gaussian filters are deterministic (one run); particle filters run 10 seeds (mean ±
+95 % interval).
 
 Two odometry models, each shared by every filter. *Raw* (labels `/raw`, the earlier
 report's setting): the recorded odometry with white Q = diag(0.3 m/s, 2°)². *Calibrated*
@@ -843,7 +847,6 @@ def _within_factor(hybrids: tuple[str, ...], gaussians: tuple[str, ...], factor:
             v = np.array([r["position_rmse"] for r in rows if r.get("label") == h
                           and r.get("status") == "ok"], dtype=float)
             m, hw = monte_carlo_summary(v)
-            texts.append(f"{h} {m:.3f} ± {hw:.3f} m ({v.size} seeds)")
             if not math.isfinite(hw):
                 verdicts.append("inconclusive (too few seeds)")
             elif m + hw <= limit:
@@ -853,9 +856,10 @@ def _within_factor(hybrids: tuple[str, ...], gaussians: tuple[str, ...], factor:
             else:
                 sd = hw * math.sqrt(v.size) / float(student_t.ppf(0.975, v.size - 1))
                 gap = abs(limit - m)
-                need = math.ceil((1.96 * sd / gap) ** 2) if gap else math.inf
+                need = max(v.size + 1, math.ceil((1.96 * sd / gap) ** 2)) if gap else math.inf
                 verdicts.append(f"inconclusive ({need} seeds would be needed)"
                                 if math.isfinite(need) else "inconclusive (at the limit)")
+            texts.append(f"{h} {m:.3f} ± {hw:.3f} m ({v.size} seeds): {verdicts[-1]}")
         return (f"{'; '.join(texts)}; limit {factor:g} x {best_label} "
                 f"{_mean(rows, best_label, 'position_rmse'):.3f} m = {limit:.3f} m",
                 combine(verdicts))
@@ -881,14 +885,21 @@ Set-up: the whole 1,549-s run, unknown association, trees within 30 m, 180° fie
 view, Q = diag(0.5 m/s, 3°)², R = diag(0.2 m, 1.5°)² for every filter (chosen in an
 earlier session by EKF-SLAM's RMSE over the run — a setting tuned on the metric, named
 here; this run has no reference heading, so `calibrate_odometry` cannot replace it);
-EKF/UKF-SLAM with a 99 % NN gate or JCBB and no track management; FastSLAM 2.0 with ML
-association and existence (negative evidence); the hybrids with NN fusion. RMSE against
-GPS at GPS times, dropouts and jumps skipped. Particle filters 10 seeds.
+EKF/UKF-SLAM with a 99 % NN gate or JCBB and no track management; FastSLAM 1.0/2.0 with
+ML association, the hybrids with NN fusion; no landmark deletion in any filter (the
+particle filters' existence model assumes a detection probability of 0.45, the trees'
+measured one is 0.21: `examples/05_detection_probability.py` — a correction added after
+seeing results, named as such). RMSE against GPS at GPS times, dropouts and jumps
+skipped. Particle filters 10 seeds.
 
-Diagnosis so far (docs/real_data_diagnosis.md): FastSLAM's negative evidence deletes
-real trees that the detector misses (first 600 s, seed 0: 10.85 m with it, 4.99 m
-without, EKF 1.85 m; no negative evidence in a detection's shadow, `occlusion_radius`:
-8.70 m), and the rest of FastSLAM 2.0's gap is not explained yet. Not fixed.
+Diagnosis (docs/real_data_diagnosis.md): with deletion the particle filters deleted real
+trees the detector misses and mapped them again (HybridSLAM 3.65, UHS 10.3 m before);
+without it HybridSLAM is within the target. FastSLAM 1.0/2.0 alone stay far behind: their
+particle clouds collapse to centimetres (effective sample size ≈ N) while the estimate is
+metres off, so the map's covariances forget the pose uncertainty (FastSLAM's known
+inconsistency over long runs, Bailey et al. 2006); more particles (1000) or a larger Q do
+not help. UHS's FastSLAM 2.0 submaps are short enough that this rarely matters: 9 of 10
+seeds at 3.04-3.21 m, one diverges.
 """
 
 

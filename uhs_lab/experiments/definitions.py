@@ -754,6 +754,8 @@ PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 #: seeds of the particle filters on real data (the Gaussian filters are deterministic)
 REAL_SEEDS = 10
+#: ACFR's particle-filter runs cost seconds (under a CPU-minute): 30 seeds, the rule's
+ACFR_SEEDS = 30
 
 
 #: Real data: no landmark deletion by the particle filters either. Their existence
@@ -775,8 +777,8 @@ management), ML (FastSLAM), NN fusion (hybrids), detections within 30 m, no land
 deletion in any filter (the beacons' measured detection probability is 0.17, none seen
 beyond 16 m, against the 0.45 the particle filters' existence model assumes:
 `examples/05_detection_probability.py`; a correction added after seeing results, named as
-such). Gaussian filters are deterministic (one run); particle filters run 10 seeds (mean ±
-95 % interval).
+such). Gaussian filters are deterministic (one run); particle filters run 30 seeds (a run
+costs seconds; mean ± 95 % interval).
 
 Two odometry models, each shared by every filter. *Raw* (labels `/raw`, the earlier
 report's setting): the recorded odometry with white Q = diag(0.3 m/s, 2°)². *Calibrated*
@@ -808,7 +810,7 @@ def _real_acfr_specs(runs, scale):
     shared calibration (:func:`uhs_gym.calibration.calibrate_odometry`: correction and
     white noise by maximum likelihood against the reference, dead-reckoning windows of
     1-8 s pooled) and, as the diagnosis' baseline, with the raw odometry and the shared
-    white ``ACFR_Q``. Particle filters run ``max(runs, REAL_SEEDS)`` seeds."""
+    white ``ACFR_Q``. Particle filters run ``max(runs, ACFR_SEEDS)`` seeds."""
     specs = []
     for odometry, suffix in (("calibrated", ""), ("raw", "/raw")):
         for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
@@ -821,7 +823,7 @@ def _real_acfr_specs(runs, scale):
                     opts["max_range"] = 30.0
                     opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
                 seeds = 1 if f in ("ekf", "ukf") else (
-                    runs if scale == "small" else max(runs, REAL_SEEDS))
+                    runs if scale == "small" else max(runs, ACFR_SEEDS))
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
                     scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
                     n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),

@@ -72,8 +72,9 @@ def test_every_experiment_definition_builds_its_filters(name):
     keys = [(s.label, s.seed) for s in specs]
     assert len(keys) == len(set(keys))
     # Monte Carlo experiments run every seed; on a recorded dataset the deterministic
-    # Gaussian filters run once and the particle filters REAL_SEEDS seeds
-    from uhs_lab.experiments.definitions import REAL_SEEDS
+    # Gaussian filters run once and the particle filters ACFR_SEEDS (ACFR: runs of
+    # seconds) or REAL_SEEDS seeds
+    from uhs_lab.experiments.definitions import ACFR_SEEDS, REAL_SEEDS
 
     for label in {s.label for s in specs}:
         seeds = {s.seed for s in specs if s.label == label}
@@ -82,7 +83,8 @@ def test_every_experiment_definition_builds_its_filters(name):
         elif label.split("/")[0] in ("ekf", "ukf"):
             assert seeds == {0}
         else:
-            assert seeds == set(range(REAL_SEEDS)), label
+            n = ACFR_SEEDS if name == "real_acfr" else REAL_SEEDS
+            assert seeds == set(range(n)), label
     for s in {s.label: s for s in specs}.values():
         options = dict(s.filter_options)
         if s.n_particles is not None:

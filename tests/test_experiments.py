@@ -409,4 +409,6 @@ def test_infinite_nees_is_never_dropped_from_the_reported_mean():
     assert _nees_cell(rows).startswith("3.10")
     rows[1]["nees_nonfinite_share"] = 0.02
     cell = _nees_cell(rows)
-    assert cell.startswith("∞ (1.0 % of steps ∞") and "finite steps 3.10" in cell
+    assert cell.startswith("∞ (1 % of steps ∞") and "finite steps 3.10" in cell
+    rows[1]["nees_nonfinite_share"] = 0.0004  # one step in 5000 (a rank-2 first step)
+    assert _nees_cell(rows).startswith("∞ (0.02 % of steps ∞")

@@ -30,7 +30,7 @@ def _nees_cell(rows: list[dict]) -> str:
     share = float(np.mean(shares)) if shares else 0.0
     finite = _fmt(*_column(rows, "mean_nees"), 2)
     if share > 0:
-        return f"∞ ({100 * share:.1f} % of steps ∞; finite steps {finite})"
+        return f"∞ ({100 * share:.2g} % of steps ∞; finite steps {finite})"
     return finite
 
 

@@ -186,6 +186,7 @@ class FastSLAM(SLAMFilter):
                              f"got {new_landmark!r}")
         self.new_landmark = new_landmark
         self.new_landmark_nis = float(new_landmark_nis)
+        self._innov = self._innov_terms = None  # last_innovation, made on first access
         self.existence_model = Existence(logodds_hit, logodds_miss, logodds_min, logodds_max,
                                          logodds_confirm, merge_nis)
         if max_range is not None:
@@ -339,9 +340,9 @@ class FastSLAM(SLAMFilter):
         earlier observations (the innovations form of the scan's joint likelihood).
         Made on first access from the terms the weighting computed, so filtering does
         not pay for it."""
-        if getattr(self, "_innov_terms", None) is not None and self._innov is None:
+        if self._innov_terms is not None and self._innov is None:
             self._innov = _mixture_innovation(*self._innov_terms)
-        return getattr(self, "_innov", None)  # None before the first reset
+        return self._innov
 
     @last_innovation.setter
     def last_innovation(self, value) -> None:

@@ -258,9 +258,19 @@ def knee(rows: Rows, labels: dict[int, str], within: float = 0.10,
     """The smallest particle count from which on every larger count's mean ``key`` is
     within ``within`` of the largest count's (``labels``: particles -> label; ``seeds``:
     the seeds to average, default all; repeated seeds count repeatedly)."""
-    ns = sorted(labels)
-    by = {n: {r["seed"]: float(r[key]) for r in rows if r.get("label") == labels[n]
-              and r.get("status") == "ok"} for n in ns}
+    return _knee(_by_seed(rows, labels, key), within, seeds)
+
+
+def _by_seed(rows: Rows, labels: dict[int, str], key: str = "position_rmse"
+             ) -> dict[int, dict]:
+    """``{particles: {seed: value}}`` of the usable runs (built once per judgement, not
+    per bootstrap sample)."""
+    return {n: {r["seed"]: float(r[key]) for r in rows if r.get("label") == labels[n]
+                and r.get("status") == "ok"} for n in sorted(labels)}
+
+
+def _knee(by: dict[int, dict], within: float, seeds=None) -> float:
+    ns = list(by)
     use = list(by[ns[-1]]) if seeds is None else list(seeds)
     means = [float(np.mean([by[n][s] for s in use if s in by[n]] or [math.nan])) for n in ns]
     ref = means[-1]
@@ -277,10 +287,11 @@ def knee_interval(rows: Rows, labels: dict[int, str], within: float = 0.10,
     """:func:`knee` and its 95 % bootstrap interval over seeds (resampled with
     replacement; the generator is seeded, so the interval is reproducible)."""
     seeds = sorted({r["seed"] for r in rows if r.get("label") in labels.values()})
+    by = _by_seed(rows, labels)
     rng = np.random.default_rng(0)
-    ks = [knee(rows, labels, within, seeds=rng.choice(seeds, len(seeds))) for _ in range(boot)]
+    ks = [_knee(by, within, rng.choice(seeds, len(seeds))) for _ in range(boot)]
     lo, hi = np.percentile(ks, [2.5, 97.5])
-    return knee(rows, labels, within), float(lo), float(hi)
+    return _knee(by, within), float(lo), float(hi)
 
 
 def knee_below(rows: Rows, a: dict[int, str], b: dict[int, str], within: float = 0.10,
@@ -296,13 +307,14 @@ def knee_below(rows: Rows, a: dict[int, str], b: dict[int, str], within: float =
                    & {r["seed"] for r in rows if r.get("label") in b.values()})
     if len(seeds) < 2:
         return "too few paired seeds", "inconclusive (too few paired seeds)"
+    by_a, by_b = _by_seed(rows, a), _by_seed(rows, b)
     rng = np.random.default_rng(0)
     d = []
     for _ in range(boot):
         s = rng.choice(seeds, len(seeds))
-        d.append(math.log(knee(rows, a, within, seeds=s) / knee(rows, b, within, seeds=s)))
+        d.append(math.log(_knee(by_a, within, s) / _knee(by_b, within, s)))
     lo, hi = np.percentile(d, [2.5, 97.5])
-    ka, kb = knee(rows, a, within), knee(rows, b, within)
+    ka, kb = _knee(by_a, within), _knee(by_b, within)
     text = (f"knee {ka:g} vs {kb:g} particles, log ratio 95 % interval "
             f"[{lo:+.2f}, {hi:+.2f}]")
     if hi < 0:
@@ -689,9 +701,8 @@ def _judge_dist_ambiguity(rows):
     """Fig. 5.41: the share of landmarks outside the 2-sigma threshold falls from
     FastSLAM (≈60 %) to HS (≈30 %) to UHS (≈15 %): UHS's share below HS's and HS's below
     FastSLAM 1.0's (paired, random field)."""
-    for r in rows:
-        if r.get("map_in_2sigma") is not None:
-            r["map_out_2sigma"] = 1.0 - float(r["map_in_2sigma"])
+    rows = [dict(r, map_out_2sigma=1.0 - float(r["map_in_2sigma"]))
+            if r.get("map_in_2sigma") is not None else r for r in rows]  # the caller's stay
     shares = ", ".join(f"{f} {100 * _mean(rows, f'random/{f}', 'map_out_2sigma'):.0f} %"
                        for f in ("fastslam1", "fastslam2", "hybrid", "uhs"))
     t1, v1 = compare(rows, "random/uhs", "random/hybrid", key="map_out_2sigma")

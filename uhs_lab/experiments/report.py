@@ -100,7 +100,7 @@ def _nees_in_band(out: Path, rows) -> dict[str, float]:
     return share
 
 
-def _figures(out: Path, name: str, rows, plt) -> list[str]:
+def _figures(out: Path, name: str, rows, plt, in_band: dict[str, float]) -> list[str]:
     figs = []
     labels = sorted(dict.fromkeys(r["label"] for r in rows), key=_natural)
     # RMSE per configuration, with 95 % intervals
@@ -130,7 +130,7 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     elif (fig_name := _map_figure(out, name, rows, plt)) is not None:
         figs.append(fig_name)
     if name in ("loop_size", "loop_size_extension"):
-        figs.append(_size_figure(out, name, rows, plt, "area" if name == "loop_size"
+        figs.append(_size_figure(out, name, rows, plt, in_band, "area" if name == "loop_size"
                                  else "side"))
     if name == "particle_sweep":
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.2))
@@ -155,11 +155,11 @@ def _figures(out: Path, name: str, rows, plt) -> list[str]:
     return figs
 
 
-def _size_figure(out: Path, name: str, rows, plt, key: str) -> str:
+def _size_figure(out: Path, name: str, rows, plt, in_band: dict[str, float],
+                 key: str) -> str:
     """Fig. 5.21: position RMSE (mean, 95 % interval) and the share of steps with the
     average NEES in its band, against the loop's area [m²] or side [m], one line per
     filter variant."""
-    in_band = _nees_in_band(out, rows)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
     variants = dict.fromkeys("/".join(p for i, p in enumerate(r["label"].split("/")) if i != 1)
                              for r in rows)
@@ -639,7 +639,7 @@ def write_report(out: str | Path) -> Path:
         if errors:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]
         if plt is not None and any(r.get("status") == "ok" for r in sub):
-            lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt)]
+            lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt, in_band)]
         smoke = any(r.get("scale") == "small" for r in sub)
         if exp and smoke:
             lines += ["", "**Smoke test** (`--scale small`: shortened runs, reduced particle "

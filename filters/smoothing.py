@@ -38,6 +38,10 @@ class ISAM2SLAM(SLAMFilter):
         relinearize_threshold, relinearize_skip: iSAM2's relinearisation settings.
         prior_sigma: floor of the start-pose prior's standard deviations (m, m, rad),
             since a zero covariance cannot be a GTSAM noise model.
+        factorization: ``"QR"`` (default) or ``"CHOLESKY"``, iSAM2's linear solver. QR
+            factors the measurement Jacobian itself; Cholesky squares it, and fails as an
+            indeterminate system where a car stands still for many scans (recorded data:
+            the near-zero odometry covariance between the stacked pose nodes).
 
     Known association only (the smoother is the accuracy yardstick, not an association
     study). ``update`` is transactional: a scan GTSAM cannot take (and a detection closer
@@ -51,11 +55,15 @@ class ISAM2SLAM(SLAMFilter):
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
                  motion_noise=None, sensor_noise=None,
                  association: str = "known", relinearize_threshold: float = 0.01,
-                 relinearize_skip: int = 1, prior_sigma=(1e-4, 1e-4, 1e-5)) -> None:
+                 relinearize_skip: int = 1, prior_sigma=(1e-4, 1e-4, 1e-5),
+                 factorization: str = "QR") -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
         check_positive("relinearize_threshold", relinearize_threshold, maximum=1e3)
         check_int("relinearize_skip", relinearize_skip, minimum=1, maximum=10**6)
+        if factorization not in ("QR", "CHOLESKY"):
+            raise ValueError(f"factorization must be 'QR' or 'CHOLESKY', got {factorization!r}")
+        self.factorization = factorization
         self.relinearize_threshold = float(relinearize_threshold)
         self.relinearize_skip = int(relinearize_skip)
         self.prior_sigma = as_float_array("prior_sigma", prior_sigma, (3,))
@@ -110,6 +118,7 @@ class ISAM2SLAM(SLAMFilter):
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(self.relinearize_threshold)
         params.relinearizeSkip = self.relinearize_skip
+        params.setFactorization(self.factorization)
         self.isam = gtsam.ISAM2(params)
         self.isam.update(self._graph(self._factors), self._values(self._guesses))
 

@@ -230,13 +230,10 @@ def test_acfr_replay_exports_tum_and_evo_agrees_with_the_replay_rmse(tmp_path):
     assert np.isfinite(e["rpe_trans_rmse"]) and np.isfinite(e["rpe_rot_rmse"])
 
 
-@needs_acfr
-def test_hybrids_on_acfr_known_ids_within_5_percent_of_ukf_slam():
-    """#14's target on the shared ACFR data: with the one shared odometry calibration
-    (the same model for every filter) UHS and HybridSLAM end within 1.05x UKF-SLAM's
-    RMSE against the reference, and no true identity constraint is rejected. With the raw
-    odometry and a white Q the hybrids reject loop closures and lose (0.9-1.0 m)."""
-    from filters import HybridSLAM, UnscentedHybridSLAM
+@pytest.fixture(scope="module")
+def acfr_calibrated():
+    """ACFR with the one shared odometry calibration: (run, filter kwargs, UKF-SLAM's
+    RMSE with known ids)."""
     from uhs_gym.calibration import calibrate_odometry
 
     d = load_acfr_car_park(ACFR)
@@ -244,9 +241,36 @@ def test_hybrids_on_acfr_known_ids_within_5_percent_of_ukf_slam():
     run = cal.apply(d)
     common = dict(vehicle=run.vehicle, motion_noise_cov=cal.motion_noise_cov,
                   sensor_noise_cov=R)
-    ukf = replay(run, UKFSLAM(**common)).position_rmse
+    return run, common, replay(run, UKFSLAM(**common)).position_rmse
+
+
+@needs_acfr
+def test_hybrids_on_acfr_known_ids_within_5_percent_of_ukf_slam(acfr_calibrated):
+    """#14's target on the shared ACFR data: with the one shared odometry calibration
+    (the same model for every filter) UHS and HybridSLAM end within 1.05x UKF-SLAM's
+    RMSE against the reference, and no true identity constraint is rejected. With the raw
+    odometry and a white Q the hybrids reject loop closures and lose (0.9-1.0 m)."""
+    from filters import HybridSLAM, UnscentedHybridSLAM
+
+    run, common, ukf = acfr_calibrated
     for cls in (UnscentedHybridSLAM, HybridSLAM):
         filt = cls(n_particles=100, fov_deg=180.0, **common)
         rmse = replay(run, filt).position_rmse
         assert rmse <= 1.05 * ukf, (cls.__name__, rmse, ukf)
         assert filt.counters["fusion_rejected"] == 0
+
+
+@needs_acfr
+def test_isam2_replays_the_whole_acfr_run_with_known_ids(acfr_calibrated):
+    """The smoother yardstick on real data: iSAM2 takes every scan of the ACFR run (with
+    GTSAM's Cholesky it stopped where the car stands still for many scans) and is at least
+    as accurate as UKF-SLAM, within 5 %."""
+    pytest.importorskip("gtsam", reason="gtsam is not installed (extra 'gtsam')")
+    from filters.smoothing import ISAM2SLAM
+
+    run, common, ukf = acfr_calibrated
+    filt = ISAM2SLAM(**common)
+    res = replay(run, filt)
+    assert res.position_rmse <= 1.05 * ukf, (res.position_rmse, ukf)
+    with pytest.raises(ValueError, match="factorization"):
+        ISAM2SLAM(factorization="LU")

@@ -813,6 +813,12 @@ also improves every filter's trajectory shape (evo APE after SE(2) alignment, ta
 below) while the unaligned RMSE of EKF/UKF-SLAM rises (0.40 → 0.49 m): a near-rigid
 frame offset set in the first seconds, when the car is slow and the heading is
 unobserved, dominates the unaligned error.
+
+iSAM2 (known ids, both odometry models) is the smoother yardstick. It runs with QR
+factorisation: with GTSAM's default Cholesky it stopped at t ≈ 20 s, where the car stands
+still for many scans and the near-zero odometry covariance between the stacked pose nodes
+makes the squared system indeterminate (QR gives the same estimates on the simulated
+loop to 5e-7 m, about 1.4x slower).
 """
 
 
@@ -821,11 +827,15 @@ def _real_acfr_specs(runs, scale):
     shared calibration (:func:`uhs_gym.calibration.calibrate_odometry`: correction and
     white noise by maximum likelihood against the reference, dead-reckoning windows of
     1-8 s pooled) and, as the diagnosis' baseline, with the raw odometry and the shared
-    white ``ACFR_Q``. Particle filters run ``max(runs, ACFR_SEEDS)`` seeds."""
+    white ``ACFR_Q``. Particle filters run ``max(runs, ACFR_SEEDS)`` seeds; iSAM2 (known
+    ids) where gtsam is installed."""
     specs = []
     for odometry, suffix in (("calibrated", ""), ("raw", "/raw")):
-        for f in ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"):
-            for assoc in ("known", "unknown"):
+        for f in ("ekf", "ukf", "isam2", "fastslam1", "fastslam2", "hybrid", "uhs"):
+            if f == "isam2" and "isam2" not in filters.available():
+                continue
+            # iSAM2 is the smoother yardstick: known ids only
+            for assoc in ("known",) if f == "isam2" else ("known", "unknown"):
                 opts = {"motion_noise_cov": ACFR_Q, "sensor_noise_cov": ACFR_R}
                 if f in PARTICLE_FILTERS:
                     opts["fov_deg"] = LASER_FOV
@@ -833,11 +843,11 @@ def _real_acfr_specs(runs, scale):
                     opts["association"] = UNKNOWN[f]
                     opts["max_range"] = 30.0
                     opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
-                seeds = 1 if f in ("ekf", "ukf") else (
+                seeds = 1 if f in ("ekf", "ukf", "isam2") else (
                     runs if scale == "small" else max(runs, ACFR_SEEDS))
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
                     scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
-                    n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
+                    n_particles=None if f in ("ekf", "ukf", "isam2") else _particles(scale, 100),
                     params={"association": assoc, "odometry": odometry,
                             "duration": 40.0 if scale == "small" else None}))])
     return specs

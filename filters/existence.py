@@ -109,19 +109,35 @@ class Existence:
         n, k = touched.shape
         r = np.arange(n)[:, None]
         mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]  # (N, k, ...)
-        d = mu_t[:, :, None, :] - lm["means"][:, None, :, :]  # (N, k, C, 2)
         # the laser's own resolution at the touched landmark, in Cartesian: G_z R G_z^T
         z = observe(poses[:, None, :], mu_t)
         _, gz = inverse_observe_jacobians(poses[:, None, :], z)
-        r_cart = gz @ sensor_noise_cov @ np.swapaxes(gz, -1, -2)
-        s_inv, _ = inv2((sig_t + r_cart)[:, :, None] + lm["covs"][:, None])
-        d2 = np.einsum("nkci,nkcij,nkcj->nkc", d, s_inv, d)
-        same = (d2 < self.merge_nis) & lm["active"][:, None, :] & \
-            lm["active"][r, touched][:, :, None]
-        same[np.arange(n)[:, None], np.arange(k)[None, :], touched] = False  # itself
+        s_t = sig_t + gz @ sensor_noise_cov @ np.swapaxes(gz, -1, -2)  # (N, k, 2, 2)
+        tr_t = np.trace(s_t, axis1=-2, axis2=-1)
+        tr_c = np.trace(lm["covs"], axis1=-2, axis2=-1)  # (N, C)
+        # Exact bounds, cheapest first (the pair test is needed for a handful of pairs
+        # on maps of thousands): d^T S^-1 d >= |d|^2 / trace(S) for S positive definite,
+        # and |d| >= |m - x| - max_k |mu_k - x| from the particle's position x.
+        dist = np.hypot(*np.moveaxis(lm["means"] - poses[:, None, :2], -1, 0))  # (N, C)
+        reach = np.hypot(*np.moveaxis(mu_t - poses[:, None, :2], -1, 0)).max(axis=1)
+        gap = np.maximum(dist - reach[:, None], 0.0)
+        near = lm["active"] & (gap * gap < self.merge_nis * (tr_t.max(axis=1)[:, None] + tr_c))
+        cols = np.flatnonzero(near.any(axis=0))
+        d = mu_t[:, :, None, :] - lm["means"][:, None, cols, :]  # (N, k, C', 2)
+        cand = (np.einsum("nkci,nkci->nkc", d, d)
+                < self.merge_nis * (tr_t[:, :, None] + tr_c[:, None, cols]))
+        cand &= lm["active"][:, None, cols] & lm["active"][r, touched][:, :, None]
+        cand &= cols[None, None, :] != touched[:, :, None]  # not itself
+        rows, obs, oth = np.nonzero(cand)
+        if rows.size == 0:
+            return
+        other = cols[oth]
+        s_inv, _ = inv2(s_t[rows, obs] + lm["covs"][rows, other])
+        dd = d[rows, obs, oth]
+        same = np.einsum("pi,pij,pj->p", dd, s_inv, dd) < self.merge_nis
         if not same.any():
             return
-        rows, obs, other = np.nonzero(same)
+        rows, obs, other = rows[same], obs[same], other[same]
         mine = touched[rows, obs]
         # the younger (larger label) of the pair goes
         lab = lm["labels"]

@@ -401,23 +401,30 @@ class FastSLAM(SLAMFilter):
         c = self.n_slots
         if c:
             lm = self.store.get_all(c)
+            closed = ~lm["active"] | used[:, :c]
+            if self.max_range is not None:
+                closed |= beyond_reach(lm["means"], self._association_pose(), self.max_range)
+            # only the slots some particle could associate with: out of reach they
+            # would get -inf anyway, and the map may hold thousands (the sampled
+            # association keeps every slot, so its Gumbel draws stay as they were)
+            cols = np.arange(c) if self.ml_sample else np.flatnonzero(~closed.all(axis=0))
+            cand = {k: v[:, cols] for k, v in lm.items()} if cols.size < c else lm
             # empty slots hold zeros: their (discarded) likelihood may divide by zero
             with np.errstate(divide="ignore", invalid="ignore"):
-                ekf = self._association_ekf(zi, lm)
+                ekf = self._association_ekf(zi, cand)
                 ll = ekf.loglik()
                 if self.new_landmark == "gate":
                     ll[~(ekf.mahalanobis2() <= self.new_landmark_nis)] = -np.inf
-            ll[~lm["active"] | used[:, :c] | ~np.isfinite(ll)] = -np.inf
-            if self.max_range is not None:
-                ll[beyond_reach(lm["means"], self._association_pose(), self.max_range)] = -np.inf
+            ll[closed[:, cols] | ~np.isfinite(ll)] = -np.inf
             rng = self.rng if self.ml_sample else None
             if self.new_landmark == "gate":
                 choice, logw_add = max_likelihood(ll, -np.inf, rng)
                 none = ~np.isfinite(ll).any(axis=1)  # no candidate in the gate: new
-                choice[none], logw_add[none] = c, self.log_p0
+                choice[none], logw_add[none] = cols.size, self.log_p0
             else:
                 choice, logw_add = max_likelihood(ll, self.log_p0, rng)
-            is_new = choice == c
+            is_new = choice == cols.size
+            choice = np.where(is_new, c, np.append(cols, c)[choice])
             slots = np.where(is_new, -1, choice)
             old = ~is_new
             if old.any():

@@ -71,16 +71,19 @@ def test_every_experiment_definition_builds_its_filters(name):
     assert specs and {s.experiment for s in specs} == {name}
     keys = [(s.label, s.seed) for s in specs]
     assert len(keys) == len(set(keys))
-    # Monte Carlo experiments run every seed; on a recorded dataset the deterministic
-    # Gaussian filters run once and the particle filters ACFR_SEEDS (ACFR: runs of
-    # seconds) or REAL_SEEDS seeds
-    from uhs_lab.experiments.definitions import ACFR_SEEDS, REAL_SEEDS
+    # Monte Carlo experiments run every seed (noise_mismatch's 200-particle runs, which
+    # cost seconds, CHEAP_SEEDS); on a recorded dataset the deterministic Gaussian
+    # filters run once and the particle filters ACFR_SEEDS (ACFR: runs of seconds) or
+    # REAL_SEEDS seeds
+    from uhs_lab.experiments.definitions import ACFR_SEEDS, CHEAP_SEEDS, REAL_SEEDS
 
     for label in {s.label for s in specs}:
         seeds = {s.seed for s in specs if s.label == label}
-        if not name.startswith("real_"):
+        if name == "noise_mismatch":
+            assert seeds == set(range(2 if label.endswith("/5000") else CHEAP_SEEDS)), label
+        elif not name.startswith("real_"):
             assert seeds == {0, 1}
-        elif label.split("/")[0] in ("ekf", "ukf"):
+        elif label.split("/")[0] in ("ekf", "ukf", "isam2"):
             assert seeds == {0}
         else:
             n = ACFR_SEEDS if name == "real_acfr" else REAL_SEEDS

@@ -165,7 +165,7 @@ def compare(rows: Rows, a: str, b: str, key: str = "position_rmse",
         return text, "holds"
     if m - h > 0:
         return text, "does not hold"
-    n = len({r["seed"] for r in rows if r.get("label") == a and r.get("status") == "ok"})
+    n = _paired(rows, a, b, key).size  # the seeds both sides have
     sd = h * math.sqrt(n) / float(student_t.ppf(0.975, n - 1))  # the t interval's sd
     # at least one more than we have: the t interval with n seeds was not enough
     need = max(n + 1, math.ceil((1.96 * sd / abs(m)) ** 2)) if m else math.inf
@@ -431,7 +431,12 @@ def _mismatch_specs(runs, scale):
                      ("fastslam2", 5000), ("hybrid", 200), ("uhs", 200)):
             entries.append((f"{variant}/{f}/{n}", dict(filter=f, n_particles=_particles(scale, n),
                                                        **kw)))
-    return _specs("noise_mismatch", runs, entries)
+    # the rule's seeds per configuration: a 200-particle run costs seconds (30 seeds), a
+    # 5000-particle one minutes (``runs``)
+    cheap = [e for e in entries if e[1]["n_particles"] < 5000 or scale == "small"]
+    costly = [e for e in entries if e not in cheap]
+    return (_specs("noise_mismatch", runs if scale == "small" else max(runs, CHEAP_SEEDS), cheap)
+            + _specs("noise_mismatch", runs, costly))
 
 
 def _judge_mismatch(rows):
@@ -765,8 +770,10 @@ PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 #: seeds of the particle filters on real data (the Gaussian filters are deterministic)
 REAL_SEEDS = 10
+#: seeds of a configuration whose run costs under a CPU-minute (#13's rule)
+CHEAP_SEEDS = 30
 #: ACFR's particle-filter runs cost seconds (under a CPU-minute): 30 seeds, the rule's
-ACFR_SEEDS = 30
+ACFR_SEEDS = CHEAP_SEEDS
 
 
 #: Real data: no landmark deletion by the particle filters either. Their existence
@@ -982,7 +989,9 @@ laser, 32 detections a scan), known ids. Two extremes: no motion noise with a 0.
 laser, and default motion noise with a noise-free laser (FastSLAM 1.0's sample
 impoverishment). FastSLAM 1.0 (the motion-proposal FastSLAM the claim is about) with 200
 and 5000 particles, FastSLAM 2.0 beside it, HybridSLAM and UHS with 200. No iSAM2: a
-zero noise makes its factors' noise models singular.
+zero noise makes its factors' noise models singular. Seeds: 30 for the 200-particle
+configurations (a run costs about 12 s), 10 for the 5000-particle ones (about 4 min);
+comparisons pair the seeds both sides have.
 """
 
 SWEEP_NOTES = """\
@@ -1080,7 +1089,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                              "NIS, Figs 5.18-5.19)", _judge_loop),)),
     Experiment("loop_size", "5.2.2",
                "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 particles",
-               _loop_size_specs, notes=LOOP_SIZE_NOTES, claims=
+               _loop_size_specs, notes=LOOP_SIZE_NOTES, runs=30, claims=
                (Claim("§5.2.2: UHS stays consistent up to 1000 m², HS to 500 m², FastSLAM to "
                       "200 m² — UHS up to a larger area than HS and FastSLAM",
                       _judge_loop_size),

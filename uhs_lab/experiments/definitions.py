@@ -421,14 +421,14 @@ def _judge_nearby(assoc: str):
 def _mismatch_specs(runs, scale):
     """The whole dense road (432 landmarks), each noise extreme; FastSLAM 1.0 (the
     motion-proposal FastSLAM the sample-impoverishment claim is about) with 200 and 5000
-    particles, FastSLAM 2.0 beside it, HybridSLAM and UHS with 200."""
+    particles, FastSLAM 2.0 beside it (200), HybridSLAM and UHS with 200."""
     entries = []
     for variant in ("zero_motion", "zero_sensor"):
         kw = dict(scenario="dense_road", scenario_kwargs={"noise": variant},
                   env_kwargs={"max_detections": 32}, max_steps=_steps(scale, None, 400),
                   params={"variant": variant})
         for f, n in (("fastslam1", 200), ("fastslam1", 5000), ("fastslam2", 200),
-                     ("fastslam2", 5000), ("hybrid", 200), ("uhs", 200)):
+                     ("hybrid", 200), ("uhs", 200)):
             entries.append((f"{variant}/{f}/{n}", dict(filter=f, n_particles=_particles(scale, n),
                                                        **kw)))
     # the rule's seeds per configuration: a 200-particle run costs seconds (30 seeds), a
@@ -988,7 +988,9 @@ Set-up: the whole dense road (432 landmarks in 36 clumps, as close as 0.10 m; 20
 laser, 32 detections a scan), known ids. Two extremes: no motion noise with a 0.1 m / 1°
 laser, and default motion noise with a noise-free laser (FastSLAM 1.0's sample
 impoverishment). FastSLAM 1.0 (the motion-proposal FastSLAM the claim is about) with 200
-and 5000 particles, FastSLAM 2.0 beside it, HybridSLAM and UHS with 200. No iSAM2: a
+and 5000 particles, FastSLAM 2.0 beside it with 200 (not with 5000: no claim is judged on
+it, and its runs would have cost this run's budget about two CPU-hours — a deviation for
+compute), HybridSLAM and UHS with 200. No iSAM2: a
 zero noise makes its factors' noise models singular. Seeds: 30 for the 200-particle
 configurations (a run costs about 12 s), 10 for the 5000-particle ones (about 4 min);
 comparisons pair the seeds both sides have.

@@ -654,7 +654,8 @@ def _map_specs(runs, scale):
             entries.append((f"{scen}/{f}", dict(
                 filter=f, n_particles=None if f in ("ekf", "ukf") else _particles(scale, 300),
                 **kw)))
-        _with_smoother(entries, f"{scen}/isam2", **kw)
+        if scen == "clusters" or scale == "small":  # see MAP_NOTES: the domestic map's
+            _with_smoother(entries, f"{scen}/isam2", **kw)  # iSAM2 run is too costly
     return _specs("map_evolution", runs, entries)
 
 
@@ -1027,7 +1028,11 @@ landmarks about 1 m apart, 20-m laser, 1.5 m/s) and the few-landmark clusters of
 particles. The thesis' banana-shaped single-landmark figure (Fig. 5.22) is the unscented
 transform against linearisation, tested in the suite against Monte Carlo
 (`tests/test_models.py`, `tests/test_gaussian_filters.py`), not a run here. Deviation: the
-thesis' domestic noise is not stated; the default noise is used.
+thesis' domestic noise is not stated; the default noise is used. iSAM2 runs on the
+clusters only: on the domestic map one iSAM2 run had not finished after 13 CPU-minutes
+(it recovers every landmark's marginal covariance at every scan, and the map holds
+hundreds), so 30 seeds would have cost this run's budget several CPU-hours; the domestic
+configurations have no smoother ratio.
 """
 
 DIST_NOTES = """\

@@ -1019,6 +1019,14 @@ can be compared with them only as "already inconsistent at 600 m²" or not. Cons
 the N-run average NEES inside its two-sided 95 % band on >= 90 % of steps; HS and UHS are
 also run without the small-sample spread factor (`spread_correction=False`, see the
 preamble).
+
+Diagnosis (30 seeds): no filter reaches the 90 % at any area, the iSAM2 smoother neither
+(41 % of steps in band at 600 m², 86 % at 1000, 97 % at 1200, 42 % at 2000 m²); UHS's
+share follows the smoother's (37 / 83 / 81 / 42 %) and lies above HS's (28-62 %) and far
+above FastSLAM's (2-21 %) at every area. So the ordering the thesis claims is there, but
+the 30-run band (narrower than a 10-run one: with 10 seeds UHS was consistent up to
+1200 m²) finds every estimator over-confident in this field — a 4-m laser among ~25
+landmarks in view, where the linearised bearing-range factors of the smoother are off too.
 """
 
 MAP_NOTES = """\

@@ -197,6 +197,7 @@ class ISAM2SLAM(SLAMFilter):
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("factorization", "CHOLESKY")  # pickled before the option existed
         self.__dict__.update(state)
         self._r_noise = gtsam.noiseModel.Gaussian.Covariance(
             np.diag([self.sensor_noise_cov[1, 1], self.sensor_noise_cov[0, 0]]))

@@ -101,6 +101,12 @@ def _specs(name, runs, entries) -> list[RunSpec]:
     return out
 
 
+def _cheap_seeds(runs: int, scale: str) -> int:
+    """Seeds of a configuration whose run costs under a CPU-minute: at least
+    :data:`CHEAP_SEEDS` at full size (#13's rule), ``runs`` in a smoke test."""
+    return runs if scale == "small" else max(runs, CHEAP_SEEDS)
+
+
 def _steps(scale: str, full: int | None, small: int) -> int | None:
     return min(small, 200) if scale == "small" else full
 
@@ -431,11 +437,11 @@ def _mismatch_specs(runs, scale):
                      ("hybrid", 200), ("uhs", 200)):
             entries.append((f"{variant}/{f}/{n}", dict(filter=f, n_particles=_particles(scale, n),
                                                        **kw)))
-    # the rule's seeds per configuration: a 200-particle run costs seconds (30 seeds), a
+    # the rule's seeds per configuration: a 200-particle run costs seconds, a
     # 5000-particle one minutes (``runs``)
-    cheap = [e for e in entries if e[1]["n_particles"] < 5000 or scale == "small"]
-    costly = [e for e in entries if e not in cheap]
-    return (_specs("noise_mismatch", runs if scale == "small" else max(runs, CHEAP_SEEDS), cheap)
+    costly = [e for e in entries if e[0].endswith("/5000")]
+    cheap = [e for e in entries if not e[0].endswith("/5000")]
+    return (_specs("noise_mismatch", _cheap_seeds(runs, scale), cheap)
             + _specs("noise_mismatch", runs, costly))
 
 
@@ -775,6 +781,8 @@ REAL_SEEDS = 10
 CHEAP_SEEDS = 30
 #: ACFR's particle-filter runs cost seconds (under a CPU-minute): 30 seeds, the rule's
 ACFR_SEEDS = CHEAP_SEEDS
+#: filters whose run is a function of the data alone: one run on a recorded dataset
+DETERMINISTIC = ("ekf", "ukf", "isam2")
 
 
 #: Real data: no landmark deletion by the particle filters either. Their existence
@@ -835,8 +843,8 @@ def _real_acfr_specs(runs, scale):
     shared calibration (:func:`uhs_gym.calibration.calibrate_odometry`: correction and
     white noise by maximum likelihood against the reference, dead-reckoning windows of
     1-8 s pooled) and, as the diagnosis' baseline, with the raw odometry and the shared
-    white ``ACFR_Q``. Particle filters run ``max(runs, ACFR_SEEDS)`` seeds; iSAM2 (known
-    ids) where gtsam is installed."""
+    white ``ACFR_Q``. Particle filters run ``_cheap_seeds`` seeds (their runs cost
+    seconds); iSAM2 (known ids) where gtsam is installed."""
     specs = []
     for odometry, suffix in (("calibrated", ""), ("raw", "/raw")):
         for f in ("ekf", "ukf", "isam2", "fastslam1", "fastslam2", "hybrid", "uhs"):
@@ -851,11 +859,10 @@ def _real_acfr_specs(runs, scale):
                     opts["association"] = UNKNOWN[f]
                     opts["max_range"] = 30.0
                     opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
-                seeds = 1 if f in ("ekf", "ukf", "isam2") else (
-                    runs if scale == "small" else max(runs, ACFR_SEEDS))
+                seeds = 1 if f in DETERMINISTIC else _cheap_seeds(runs, scale)
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
                     scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
-                    n_particles=None if f in ("ekf", "ukf", "isam2") else _particles(scale, 100),
+                    n_particles=None if f in DETERMINISTIC else _particles(scale, 100),
                     params={"association": assoc, "odometry": odometry,
                             "duration": 40.0 if scale == "small" else None}))])
     return specs

@@ -261,6 +261,29 @@ def test_hybrids_on_acfr_known_ids_within_5_percent_of_ukf_slam(acfr_calibrated)
 
 
 @needs_acfr
+def test_hybrids_on_acfr_unknown_association_close_the_last_loop(acfr_calibrated):
+    """#14's unknown-association target on one seed: with the fusion's nearest-neighbour
+    gate at the 99 % of EKF-SLAM's JCBB individual test (9.21), UHS and HybridSLAM pair
+    the revisited beacons at the last loop closure (t ≈ 115 s, NIS 4.2-4.8 on seed 0),
+    map no more landmarks than EKF-SLAM and end within 1.05x its RMSE. With the default
+    gate 4.0 seed 0 left them unpaired, mapped them again (23 landmarks) and reached
+    0.63 m."""
+    from filters import HybridSLAM, UnscentedHybridSLAM
+
+    run, common, _ = acfr_calibrated
+    ekf = replay(run, EKFSLAM(**common, association="jcbb", max_range=30.0,
+                              track_management=False), association="unknown", max_range=30.0)
+    for cls in (UnscentedHybridSLAM, HybridSLAM):
+        filt = cls(n_particles=100, fov_deg=180.0, association="nn", max_range=30.0,
+                   local_options={"existence": False}, global_options={"gate_accept": 9.21},
+                   **common)
+        res = replay(run, filt, association="unknown", max_range=30.0, seed=0)
+        assert res.landmarks_mapped <= ekf.landmarks_mapped, (cls.__name__, res.landmarks_mapped)
+        assert res.position_rmse <= 1.05 * ekf.position_rmse, (
+            cls.__name__, res.position_rmse, ekf.position_rmse)
+
+
+@needs_acfr
 def test_isam2_replays_the_whole_acfr_run_with_known_ids(acfr_calibrated):
     """The smoother yardstick on real data: iSAM2 takes every scan of the ACFR run (with
     GTSAM's Cholesky it stopped where the car stands still for many scans) and is at least

@@ -800,7 +800,11 @@ NO_EXISTENCE = {"fastslam1": {"existence": False}, "fastslam2": {"existence": Fa
 ACFR_NOTES = """\
 Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
 R = diag(0.1 m, 1°)² for every filter; unknown association: JCBB (EKF/UKF, no track
-management), ML (FastSLAM), NN fusion (hybrids), detections within 30 m, no landmark
+management), ML (FastSLAM), NN fusion (hybrids; pairs below the 99 % gate 9.21 of JCBB's
+individual test, as on Victoria Park — the set-up had left them the global filter's
+default 4.0, which left UHS's revisited beacons at NIS 4.2-4.8 unpaired at the last loop
+closure on 11 of 30 seeds: a correction added after seeing results, named as such),
+detections within 30 m, no landmark
 deletion in any filter (the beacons' measured detection probability is 0.17, none seen
 beyond 16 m, against the 0.45 the particle filters' existence model assumes:
 `examples/05_detection_probability.py`; a correction added after seeing results, named as
@@ -859,6 +863,11 @@ def _real_acfr_specs(runs, scale):
                     opts["association"] = UNKNOWN[f]
                     opts["max_range"] = 30.0
                     opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
+                    if f in ("hybrid", "uhs"):
+                        # the fusion pairs below the global filter's gate_accept: the
+                        # 99 % gate of JCBB's individual test (EKF/UKF here) and of
+                        # Victoria Park's set-up, not the default 4.0 (86 %)
+                        opts["global_options"] = {"gate_accept": GATE_99}
                 seeds = 1 if f in DETERMINISTIC else _cheap_seeds(runs, scale)
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
                     scenario="dataset:acfr_car_park", filter=f, filter_options=opts,

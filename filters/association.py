@@ -58,14 +58,18 @@ def nearest_neighbour(nis: np.ndarray, gate_accept: float, gate_new: float) -> n
 
 
 def jcbb(nis: np.ndarray, joint_nis: Callable[[list[tuple[int, int]]], float],
-         gate_new: float, confidence: float = 0.99, max_nodes: int = 2000) -> np.ndarray:
+         gate_new: float, confidence: float = 0.99, max_nodes: int = 2000,
+         split: bool = True) -> np.ndarray:
     """Joint compatibility branch and bound (Neira & Tardós, 2001).
 
     Finds the hypothesis pairing the most observations with distinct landmarks whose
     *joint* NIS passes the chi-square test at ``confidence`` (ties broken by lower joint
-    NIS), considering only individually compatible pairs. The search is split into
-    independent groups (observations sharing candidates) and bounded by ``max_nodes``
-    nodes per group — the best hypothesis found so far is kept if the budget runs out.
+    NIS), considering only individually compatible pairs. With ``split`` the search is
+    split into groups of observations sharing candidates, each searched on its own — an
+    approximation where the innovations of different groups are correlated (through the
+    robot pose); ``split=False`` searches all observations together. Each search is
+    bounded by ``max_nodes`` nodes — the best hypothesis found so far is kept if the
+    budget runs out.
     ``joint_nis(pairs)`` evaluates the joint NIS of ``[(obs, candidate), ...]``.
     Observations left unpaired start a new landmark when their best NIS exceeds
     ``gate_new``, otherwise they are rejected.
@@ -81,7 +85,9 @@ def jcbb(nis: np.ndarray, joint_nis: Callable[[list[tuple[int, int]]], float],
             for i in range(k)]
     thresholds = [0.0] + [chi2.ppf(confidence, 2 * p) for p in range(1, k + 1)]
 
-    for group in _groups(compatible):
+    groups = _groups(compatible) if split else [
+        [i for i in range(k) if compatible[i].any()]]
+    for group in groups:
         best: dict = {"pairs": [], "nis": np.inf}
         nodes = [0]
 

@@ -23,11 +23,12 @@ origin heading) both reproduce the exact Kalman solution.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from filters.association import NEW, nearest_neighbour
+from filters.association import NEW, jcbb, nearest_neighbour
 from filters.sigma_points import SigmaRule
 from filters.ukf import regress
 from uhs_gym.geometry import (
@@ -146,7 +147,9 @@ class UnscentedFusion(FusionForm):
             raise ValueError(f"rule must be a SigmaRule, got {rule!r}")
         self.rule = rule
 
-    def update_terms(self, z, P, o, pairs_cols):
+    def _moments(self, z, P, o, pairs_cols):
+        """Unscented moments of the constraints over the variables they touch:
+        ``(c, S, cross-covariance with those variables, their columns, their covariance)``."""
         cols = np.concatenate([o] + [np.concatenate([mc, lc]) for mc, lc in pairs_cols])
         p = len(pairs_cols)
 
@@ -161,11 +164,16 @@ class UnscentedFusion(FusionForm):
 
         p_ss = P[np.ix_(cols, cols)]
         c_mean, p_cc, p_sc = self.rule.transform(z[cols], p_ss, fn, in_angles=(2,))
+        return c_mean, p_cc, p_sc, cols, p_ss
+
+    def update_terms(self, z, P, o, pairs_cols):
+        c_mean, p_cc, p_sc, cols, p_ss = self._moments(z, P, o, pairs_cols)
         return c_mean, p_cc, regress(P[:, cols], p_ss, p_sc)
 
     def gate_terms(self, z, P, o, pairs_cols):
-        c, s, _ = self.update_terms(z, P, o, pairs_cols)
-        return c, s
+        # the gate needs no cross-covariance with the rest of the state
+        c_mean, p_cc, _, _, _ = self._moments(z, P, o, pairs_cols)
+        return c_mean, p_cc
 
     def compose(self, z, P, o, v, new_cols, keep):
         u = len(new_cols)
@@ -220,15 +228,45 @@ class _Stack:
         return self.ng + 3 + 2 * j + np.arange(2)
 
 
+def individual_nis(x_g: np.ndarray, P_g: np.ndarray, x_l: np.ndarray, P_l: np.ndarray,
+                   cross: bool = True) -> np.ndarray:
+    """``(K, M)`` NIS of each composed local landmark ``x_o ⊕ l_j`` against each global
+    ``m_i`` (linearised; the local and global Gaussians independent). ``cross``: include
+    the global ``x_o``-``m_i`` cross-covariance (exact to first order); without it the
+    NIS of a landmark correlated with ``x_o`` is that of an independent one."""
+    m_g, k_l = (len(x_g) - 3) // 2, (len(x_l) - 3) // 2
+    lm_l = x_l[3:].reshape(k_l, 2)
+    comp = compose_point(x_g[:3], lm_l)
+    ja, jp = compose_point_jacobians(x_g[:3], lm_l)
+    j2 = 3 + 2 * np.arange(k_l)[:, None] + np.arange(2)
+    cov_l = P_l[j2[:, :, None], j2[:, None, :]]
+    s_comp = ja @ P_g[:3, :3] @ np.swapaxes(ja, 1, 2) + jp @ cov_l @ np.swapaxes(jp, 1, 2)
+    i2 = 3 + 2 * np.arange(m_g)[:, None] + np.arange(2)
+    cov_g = P_g[i2[:, :, None], i2[:, None, :]]
+    nu = comp[:, None, :] - x_g[3:].reshape(m_g, 2)[None]
+    s = s_comp[:, None] + cov_g[None]
+    if cross:
+        p_om = P_g[:3, 3:].reshape(3, m_g, 2).transpose(1, 0, 2)  # (M, 3, 2)
+        c = np.einsum("kab,mbc->kmac", ja, p_om)
+        s = s - c - np.swapaxes(c, 2, 3)
+    return np.einsum("kmi,kmij,kmj->km", nu, np.linalg.inv(s), nu)
+
+
 def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
               P_l: np.ndarray, ids_l: np.ndarray, association: str = "ids",
-              gate_accept: float = 9.21, gate_new: float = 25.0
+              gate_accept: float = 9.21, gate_new: float = 25.0, *,
+              joint_nis: Callable[[list[tuple[int, int]]], float] | None = None,
+              jcbb_confidence: float = 0.99, jcbb_max_nodes: int = 2000
               ) -> tuple[list[tuple[int, int]], list[int]]:
     """Pairs ``(global slot i, local index j)`` and the unmatched local indices.
 
     ``"ids"``: the local labels are global ids. ``"nn"``: gated nearest neighbour of
     the composed local landmarks ``x_o ⊕ l_j`` against the global ones (NIS with both
-    covariances); observations between the gates are neither paired nor new.
+    covariances, without the ``x_o``-``m_i`` cross term); observations between the gates
+    are neither paired nor new. ``"jcbb"``: joint compatibility branch and bound
+    (:func:`filters.association.jcbb`) on the NIS with the cross term, the hypothesis'
+    joint NIS from ``joint_nis(pairs)`` (``[(i, j), ...]``; :func:`fuse_submap` passes
+    the constraints' exact joint NIS over the stacked Gaussian).
     """
     m_g, k_l = (len(x_g) - 3) // 2, (len(x_l) - 3) // 2
     pairs: list[tuple[int, int]] = []
@@ -239,21 +277,18 @@ def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarr
             i = slot_g.get(int(lab))
             (pairs.append((i, j)) if i is not None else unmatched.append(j))
         return pairs, unmatched
-    if association != "nn":
-        raise ValueError(f"association must be 'ids' or 'nn', got {association!r}")
+    if association not in ("nn", "jcbb"):
+        raise ValueError(f"association must be 'ids', 'nn' or 'jcbb', got {association!r}")
+    if association == "jcbb" and joint_nis is None:
+        raise ValueError("association='jcbb' needs joint_nis (the hypothesis' joint NIS)")
     if k_l and m_g:
-        lm_l = x_l[3:].reshape(k_l, 2)
-        comp = compose_point(x_g[:3], lm_l)
-        ja, jp = compose_point_jacobians(x_g[:3], lm_l)
-        j2 = 3 + 2 * np.arange(k_l)[:, None] + np.arange(2)
-        cov_l = P_l[j2[:, :, None], j2[:, None, :]]
-        s_comp = ja @ P_g[:3, :3] @ np.swapaxes(ja, 1, 2) + jp @ cov_l @ np.swapaxes(jp, 1, 2)
-        i2 = 3 + 2 * np.arange(m_g)[:, None] + np.arange(2)
-        cov_g = P_g[i2[:, :, None], i2[:, None, :]]
-        nu = comp[:, None, :] - x_g[3:].reshape(m_g, 2)[None]
-        s = s_comp[:, None] + cov_g[None]
-        d2 = np.einsum("kmi,kmij,kmj->km", nu, np.linalg.inv(s), nu)
-        assign = nearest_neighbour(d2, gate_accept, gate_new)
+        d2 = individual_nis(x_g, P_g, x_l, P_l, cross=association == "jcbb")
+        if association == "nn":
+            assign = nearest_neighbour(d2, gate_accept, gate_new)
+        else:
+            # one search over the whole submap: every constraint shares x_o
+            assign = jcbb(d2, lambda h: joint_nis([(i, j) for j, i in h]), gate_new,
+                          jcbb_confidence, jcbb_max_nodes, split=False)
     else:
         assign = np.full(k_l, NEW)
     for j, a in enumerate(assign.tolist()):
@@ -312,7 +347,8 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
                 P_l: np.ndarray, ids_l: np.ndarray, *, form: str | FusionForm = "linear",
                 rule: SigmaRule | None = None, gate: float = 13.82,
                 association: str = "ids", gate_accept: float = 9.21, gate_new: float = 25.0,
-                next_id: int = 0) -> FusionResult:
+                next_id: int = 0, jcbb_confidence: float = 0.99,
+                jcbb_max_nodes: int = 2000) -> FusionResult:
     """Fuse a local submap Gaussian into the global one.
 
     Args:
@@ -321,18 +357,32 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         form: a :class:`FusionForm`, or ``"linear"`` / ``"unscented"`` (then ``rule`` is
             the sigma-point rule).
         gate: chi-square gate of each identity constraint (2 dof; default 99.9 %).
-        association: ``"ids"`` (local labels are global ids) or ``"nn"`` (gated nearest
-            neighbour of the composed local landmarks; ``gate_accept``/``gate_new``).
-        next_id: first id for new landmarks under ``"nn"``.
+        association: ``"ids"`` (local labels are global ids), ``"nn"`` (gated nearest
+            neighbour of the composed local landmarks; ``gate_accept``/``gate_new``) or
+            ``"jcbb"`` (joint compatibility of the pairing at ``jcbb_confidence``, the
+            constraints' joint NIS under this ``form``; search budget
+            ``jcbb_max_nodes`` per group; ``gate_new`` as for ``"nn"``).
+        next_id: first id for new landmarks under ``"nn"`` / ``"jcbb"``.
     """
     strategy = _form(form, rule)
-    pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,
-                                 gate_accept, gate_new)
     ng, nl = len(x_g), len(x_l)
     P = np.zeros((ng + nl, ng + nl))
     P[:ng, :ng] = P_g
     P[ng:, ng:] = P_l
     st = _Stack(np.concatenate([x_g, x_l]), P, ng)
+
+    def joint_nis(hyp: list[tuple[int, int]]) -> float:
+        # the constraints touch x_o and the paired landmarks only: their sub-Gaussian
+        cols = np.concatenate([st.o] + [np.concatenate([st.mcols(i), st.lcols(j)])
+                                        for i, j in hyp])
+        sub = [(4 * k + 3 + np.arange(2), 4 * k + 5 + np.arange(2)) for k in range(len(hyp))]
+        c, s = strategy.gate_terms(st.z[cols], st.P[np.ix_(cols, cols)], np.arange(3), sub)
+        return float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
+
+    pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,
+                                 gate_accept, gate_new, joint_nis=joint_nis,
+                                 jcbb_confidence=jcbb_confidence,
+                                 jcbb_max_nodes=jcbb_max_nodes)
     accepted, rejected, chi2, nis = _gate_and_condition(strategy, st, pairs, gate)
     x_out, P_out = _compose_and_marginalise(strategy, st, unmatched)
     u = len(unmatched)

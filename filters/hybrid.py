@@ -64,8 +64,16 @@ class HybridSLAM(SLAMFilter):
             ``fusion_rejected``.
         loop_closure_time: a landmark fused after not being seen for more than this
             many seconds counts as a loop-closure event (default 30 s).
-        association: ``"known"`` (local FastSLAM and fusion by id) or ``"nn"`` (local
-            ``"ml"`` association; fusion by gated nearest neighbour).
+        association: ``"known"`` (local FastSLAM and fusion by id), ``"nn"`` (local
+            ``"ml"`` association; fusion by gated nearest neighbour between the global
+            filter's ``gate_accept`` and ``gate_new``: a submap landmark between the
+            gates is neither paired nor new, and what the submap knew of it is dropped.
+            The global default 4.0 (86 %) is tighter than JCBB's 99 % individual test;
+            the real-data studies pass ``global_options={"gate_accept": 9.21}``) or
+            ``"jcbb"`` (local ``"ml"``; fusion by joint compatibility of the submap's
+            pairing, the constraints' joint NIS under the fusion's linearisation, at the
+            global filter's ``jcbb_confidence`` — EKF/UKF-SLAM's JCBB applied to the
+            submap as one scan).
         spread_correction: apply the local filter's small-sample factor to the pose
             spread it exports (:meth:`FastSLAM.spread_factor`, default on): with 100
             particles the moment-matched submap pose is otherwise overconfident by about
@@ -78,7 +86,7 @@ class HybridSLAM(SLAMFilter):
     longer ones the particle filter.
     """
 
-    supported_associations = ("known", "nn")
+    supported_associations = ("known", "nn", "jcbb")
     removes_noise_mean = False  # the local filter removes them
     global_cls: type[GaussianSLAM] = EKFSLAM
     default_local = "fastslam1"
@@ -119,7 +127,7 @@ class HybridSLAM(SLAMFilter):
         self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
         # the global filter is fed only fused submaps, whose landmarks the particles
         # already confirmed: no track management of its own
-        gopts = dict(association="known" if association == "known" else "nn",
+        gopts = dict(association=association,
                      max_range=max_range, track_management=False)
         gopts.update(global_options or {})
         self.global_: GaussianSLAM = self.global_cls(**common, **gopts)
@@ -209,8 +217,10 @@ class HybridSLAM(SLAMFilter):
         g = self.global_
         known = self.association == "known"
         res = fuse_submap(g.x, g.P, g.ids, x_l, P_l, labels, form=self.fusion,
-                          gate=self.fusion_gate, association="ids" if known else "nn",
-                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id)
+                          gate=self.fusion_gate,
+                          association="ids" if known else self.association,
+                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id,
+                          jcbb_confidence=g.jcbb_confidence, jcbb_max_nodes=g.jcbb_max_nodes)
         g.set_state(res.x, res.P, res.ids, next_id=None if known else g.next_id + res.new)
         # loop closures: fused landmarks not seen for loop_closure_time seconds
         closures = 0

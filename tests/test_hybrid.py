@@ -216,7 +216,7 @@ def test_determinism_and_bad_input():
         assert f.belief() == before
     for bad, name in ((dict(n_particles=0), "n_particles"), (dict(submap_steps=0), "submap_steps"),
                       (dict(local="ekf"), "local"), (dict(min_ess=2.0), "min_ess"),
-                      (dict(association="jcbb"), "association"),
+                      (dict(association="ml"), "association"),
                       (dict(spread_correction="yes"), "spread_correction")):
         with pytest.raises(ValueError, match=name):
             HybridSLAM(**bad)
@@ -264,3 +264,70 @@ def test_hybrid_local_and_fusion_nis_are_consistent_on_the_loop(name):
     fdof = int(s["counter_fusion_nis_dof"])
     lo, hi = chi2.ppf([0.005, 0.995], fdof) / fdof
     assert fdof > 200 and lo < s["mean_fusion_nis_per_dof"] < hi
+
+
+def test_individual_fusion_nis_with_cross_terms_is_the_exact_linearised_pair_nis():
+    """``individual_nis(cross=True)`` for every (local, global) pair equals the chi-square
+    of that pair's identity constraint built on the stacked Gaussian (LinearFusion's
+    Jacobians of the whole stack), the ``x_o``-``m_i`` correlation included; without the
+    cross term it differs when that correlation is not zero."""
+    from filters.fusion import LinearFusion, _Stack, individual_nis
+
+    rng = np.random.default_rng(5)
+    x_g = np.array([1.0, -2.0, 0.4, 6.0, 3.0, -4.0, 5.0, 2.0, 9.0])
+    P_g = _random_gaussian(rng, 9, 0.3)
+    x_l = np.array([2.0, 0.5, 0.1, 4.0, 1.0, -3.0, 8.0])
+    P_l = _random_gaussian(rng, 7, 0.2)
+    d2 = individual_nis(x_g, P_g, x_l, P_l, cross=True)
+    ng = len(x_g)
+    P = np.zeros((ng + len(x_l),) * 2)
+    P[:ng, :ng], P[ng:, ng:] = P_g, P_l
+    st = _Stack(np.concatenate([x_g, x_l]), P, ng)
+    form = LinearFusion()
+    for j in range(2):
+        for i in range(3):
+            c, s = form.gate_terms(st.z, st.P, st.o, [(st.mcols(i), st.lcols(j))])
+            assert d2[j, i] == pytest.approx(float(c @ np.linalg.solve(s, c)), rel=1e-9)
+    assert not np.allclose(individual_nis(x_g, P_g, x_l, P_l, cross=False), d2, rtol=1e-3)
+
+
+@pytest.mark.parametrize("form", ["linear", "unscented"])
+def test_jcbb_fusion_refuses_a_pairing_that_is_only_individually_compatible(form):
+    """Two submap landmarks each within the gate of their global twin (NIS 4 < 9.21: the
+    origin x_o is uncertain by 1 m) but implying opposite origin shifts of 2 m, while the
+    landmarks themselves are known to 5 cm: nearest neighbour fuses both and bends the
+    map; JCBB pairs one (the joint NIS of both is far outside its 99 % band) and leaves
+    the other unpaired (rejected: its NIS is below the new-landmark gate)."""
+    x_g = np.array([0.0, 0.0, 0.0, 10.0, 0.0, -10.0, 0.0])
+    P_g = np.diag([1.0, 1.0, 1e-8, 0.05**2, 0.05**2, 0.05**2, 0.05**2])
+    x_l = np.array([1.0, 0.0, 0.0, 12.0, 0.0, -12.0, 0.0])  # l_0 says +2 m, l_1 -2 m
+    P_l = np.diag([0.01, 0.01, 1e-6] + [0.05**2] * 4)
+    ids = np.array([0, 1])
+    kw = dict(form=form, rule=MerweScaled(), gate_accept=9.21, gate_new=25.0, next_id=2)
+    nn = fuse_submap(x_g, P_g, ids, x_l, P_l, ids, association="nn", **kw)
+    jc = fuse_submap(x_g, P_g, ids, x_l, P_l, ids, association="jcbb", **kw)
+    assert nn.fused == 2 and nn.new == 0
+    assert jc.fused == 1 and jc.new == 0 and len(jc.ids) == 2
+    # a consistent submap: both pair, as with nearest neighbour
+    x_ok = np.array([1.0, 0.0, 0.0, 11.9, 0.1, -8.1, -0.05])
+    ok = fuse_submap(x_g, P_g, ids, x_ok, P_l, ids, association="jcbb", **kw)
+    assert ok.fused == 2
+    with pytest.raises(ValueError, match="association"):
+        fuse_submap(x_g, P_g, ids, x_l, P_l, ids, association="jc", **kw)
+
+
+@pytest.mark.parametrize("name", ["hybrid", "uhs"])
+def test_hybrids_with_jcbb_fusion_map_an_unlabelled_field_like_nearest_neighbour(name):
+    """``association="jcbb"`` (local ML, joint compatibility at the fusion) on the uniform
+    field without ids: the route is estimated as well as with NN fusion (measured on 10
+    seeds of both fields: differences -0.007 to +0.002 m, inside their intervals), and
+    no submap landmark enters the map twice."""
+    out = {}
+    for assoc in ("nn", "jcbb"):
+        env = make_slam_env("uniform", filter=name, n_particles=20, expose_ids=False,
+                            filter_options={"association": assoc})
+        rec = run_episode(env, seed=1, max_steps=300)
+        out[assoc] = rec.summary
+    assert out["jcbb"]["position_rmse"] < 0.5
+    assert out["jcbb"]["position_rmse"] <= 1.25 * out["nn"]["position_rmse"] + 0.02
+    assert out["jcbb"]["spurious"] <= out["nn"]["spurious"]

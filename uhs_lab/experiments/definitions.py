@@ -937,7 +937,7 @@ ML association, the hybrids with NN fusion; no landmark deletion in any filter (
 particle filters' existence model assumes a detection probability of 0.45, the trees'
 measured one is 0.21: `examples/05_detection_probability.py` — a correction added after
 seeing results, named as such). RMSE against GPS at GPS times, dropouts and jumps
-skipped. Particle filters 10 seeds.
+skipped. FastSLAM 10 seeds (a run costs 3-5 CPU-minutes), the hybrids 30 (30-45 s).
 
 Diagnosis (docs/real_data_diagnosis.md): with deletion the particle filters deleted real
 trees the detector misses and mapped them again (HybridSLAM 3.65, UHS 10.3 m before);
@@ -966,8 +966,11 @@ def _real_vp_specs(runs, scale):
         global_options={"gate_accept": GATE_99})))
     specs = []
     for label, f, opts in configs:
+        # the rule's seeds: a hybrid's run costs under a CPU-minute here (30-45 s), a
+        # FastSLAM run 3-5 minutes
         seeds = 1 if f in ("ekf", "ukf") else (
-            runs if scale == "small" else max(runs, REAL_SEEDS))
+            _cheap_seeds(runs, scale) if f in ("hybrid", "uhs")
+            else runs if scale == "small" else max(runs, REAL_SEEDS))
         specs += _specs("real_victoria_park", seeds, [(label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
             n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),

@@ -945,8 +945,12 @@ without it HybridSLAM is within the target. FastSLAM 1.0/2.0 alone stay far behi
 particle clouds collapse to centimetres (effective sample size ≈ N) while the estimate is
 metres off, so the map's covariances forget the pose uncertainty (FastSLAM's known
 inconsistency over long runs, Bailey et al. 2006); more particles (1000) or a larger Q do
-not help. UHS's FastSLAM 2.0 submaps are short enough that this rarely matters: 9 of 10
-seeds at 3.04-3.21 m, one diverges.
+not help. UHS's FastSLAM 2.0 submaps are short enough that this rarely matters: 28 of 30
+seeds at 3.04-3.33 m (median 3.11 m, EKF-SLAM 3.107 m), two (seeds 2 and 19) diverge to
+11.4 and 9.4 m — traced on seed 2: one fusion whose pairs are individually but not jointly
+compatible turns the heading by 1.7° on an over-confident map, and the following submaps
+start the revisited trees anew; a joint-compatibility fusion (`association="jcbb"`) does
+not prevent it.
 """
 
 

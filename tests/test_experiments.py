@@ -74,9 +74,8 @@ def test_every_experiment_definition_builds_its_filters(name):
     # Monte Carlo experiments run every seed (noise_mismatch's 200-particle runs, which
     # cost seconds, CHEAP_SEEDS); on a recorded dataset the deterministic Gaussian
     # filters run once and the particle filters ACFR_SEEDS (ACFR: runs of seconds) or, on
-    # Victoria Park, CHEAP_SEEDS for the hybrids (runs under a CPU-minute) and
-    # REAL_SEEDS for FastSLAM (minutes)
-    from uhs_lab.experiments.definitions import ACFR_SEEDS, CHEAP_SEEDS, REAL_SEEDS
+    # Victoria Park, CHEAP_SEEDS (runs under a CPU-minute)
+    from uhs_lab.experiments.definitions import ACFR_SEEDS, CHEAP_SEEDS
 
     for label in {s.label for s in specs}:
         seeds = {s.seed for s in specs if s.label == label}
@@ -87,8 +86,7 @@ def test_every_experiment_definition_builds_its_filters(name):
         elif label.split("/")[0] in ("ekf", "ukf", "isam2"):
             assert seeds == {0}
         else:
-            n = ACFR_SEEDS if name == "real_acfr" else (
-                CHEAP_SEEDS if label.split("/")[0] in ("hybrid", "uhs") else REAL_SEEDS)
+            n = ACFR_SEEDS if name == "real_acfr" else CHEAP_SEEDS
             assert seeds == set(range(n)), label
     for s in {s.label: s for s in specs}.values():
         options = dict(s.filter_options)

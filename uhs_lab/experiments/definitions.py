@@ -775,8 +775,6 @@ LASER_FOV = 180.0
 PARTICLE_FILTERS = ("fastslam1", "fastslam2", "hybrid", "uhs")
 
 
-#: seeds of the particle filters on real data (the Gaussian filters are deterministic)
-REAL_SEEDS = 10
 #: seeds of a configuration whose run costs under a CPU-minute (#13's rule)
 CHEAP_SEEDS = 30
 #: ACFR's particle-filter runs cost seconds (under a CPU-minute): 30 seeds, the rule's
@@ -797,10 +795,23 @@ NO_EXISTENCE = {"fastslam1": {"existence": False}, "fastslam2": {"existence": Fa
                 "hybrid": {"local_options": {"existence": False}},
                 "uhs": {"local_options": {"existence": False}}}
 
+#: Real data, unknown association: FastSLAM starts a new landmark where the Gaussian
+#: filters do — no mapped landmark within NIS ``GATE_NEW`` (their ``gate_new`` and the
+#: hybrids' fusion's) — instead of Montemerlo's likelihood rule (new when every
+#: candidate's likelihood is below that of NIS 9.21 under 2R), which starts one far
+#: sooner. The hybrids already decide their global map's new landmarks at the fusion's
+#: ``GATE_NEW``; their local filters' rule shapes a 2-s submap only and is unchanged. A
+#: correction added after seeing results (named in the notes); the value is the Gaussian
+#: filters', not chosen on an RMSE.
+GATE_NEW = 25.0
+FASTSLAM_REAL_NEW = {"new_landmark": "gate", "new_landmark_nis": GATE_NEW}
+
 ACFR_NOTES = """\
 Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
 R = diag(0.1 m, 1°)² for every filter; unknown association: JCBB (EKF/UKF, no track
-management), ML (FastSLAM), NN fusion (hybrids; pairs below the 99 % gate 9.21 of JCBB's
+management), ML (FastSLAM; a new landmark only when none lies within NIS 25, the
+Gaussian filters' rule, `FASTSLAM_REAL_NEW`: a correction added after seeing the Victoria
+Park results), NN fusion (hybrids; pairs below the 99 % gate 9.21 of JCBB's
 individual test, as on Victoria Park — the set-up had left them the global filter's
 default 4.0, which left UHS's revisited beacons at NIS 4.2-4.8 unpaired at the last loop
 closure on 11 of 30 seeds: a correction added after seeing results, named as such),
@@ -863,6 +874,8 @@ def _real_acfr_specs(runs, scale):
                     opts["association"] = UNKNOWN[f]
                     opts["max_range"] = 30.0
                     opts.update(CLASSIC if f in ("ekf", "ukf") else NO_EXISTENCE[f])
+                    if f in ("fastslam1", "fastslam2"):
+                        opts.update(FASTSLAM_REAL_NEW)
                     if f in ("hybrid", "uhs"):
                         # the fusion pairs below the global filter's gate_accept: the
                         # 99 % gate of JCBB's individual test (EKF/UKF here) and of
@@ -933,21 +946,27 @@ view, Q = diag(0.5 m/s, 3°)², R = diag(0.2 m, 1.5°)² for every filter (chose
 earlier session by EKF-SLAM's RMSE over the run — a setting tuned on the metric, named
 here; this run has no reference heading, so `calibrate_odometry` cannot replace it);
 EKF/UKF-SLAM with a 99 % NN gate or JCBB and no track management; FastSLAM 1.0/2.0 with
-ML association, the hybrids with NN fusion; no landmark deletion in any filter (the
+ML association and the Gaussian filters' new-landmark rule (a new tree only when no mapped
+one lies within NIS 25, `FASTSLAM_REAL_NEW`, instead of Montemerlo's likelihood rule at
+NIS 9.21 under 2R — a correction added after seeing results, named as such), the hybrids
+with NN fusion; no landmark deletion in any filter (the
 particle filters' existence model assumes a detection probability of 0.45, the trees'
 measured one is 0.21: `examples/05_detection_probability.py` — a correction added after
 seeing results, named as such). RMSE against GPS at GPS times, dropouts and jumps
-skipped. FastSLAM 10 seeds (a run costs 3-5 CPU-minutes), the hybrids 30 (30-45 s).
+skipped. Particle filters 30 seeds (a run costs 30-60 s).
 
 Diagnosis (docs/real_data_diagnosis.md): with deletion the particle filters deleted real
 trees the detector misses and mapped them again (HybridSLAM 3.65, UHS 10.3 m before);
-without it HybridSLAM is within the target. FastSLAM 1.0/2.0 alone stay far behind: their
-particle clouds collapse to centimetres (effective sample size ≈ N) while the estimate is
-metres off, so the map's covariances forget the pose uncertainty (FastSLAM's known
-inconsistency over long runs, Bailey et al. 2006); more particles (1000) or a larger Q do
-not help. UHS's FastSLAM 2.0 submaps are short enough that this rarely matters: 28 of 30
-seeds at 3.04-3.33 m (median 3.11 m, EKF-SLAM 3.107 m), two (seeds 2 and 19) diverge to
-11.4 and 9.4 m — traced on seed 2: one fusion whose pairs are individually but not jointly
+without it HybridSLAM is within the target. FastSLAM's likelihood rule started a new tree
+as soon as no candidate was likely enough (NIS 9.21 under 2R) and mapped 993-1,076 trees
+(EKF-SLAM 570), 26.6 / 32.9 m; with the Gaussian filters' rule (none within NIS 25) they
+map about 610 and reach 7.0 / 7.4 m, still above the 2x target: their particle clouds
+collapse to centimetres (effective sample size ≈ N) while the estimate is metres off, so
+the map's covariances forget the pose uncertainty (FastSLAM's known inconsistency over
+long runs, Bailey et al. 2006); more particles (1000) or a larger Q do not help. UHS's
+FastSLAM 2.0 submaps are short enough that this rarely matters: 28 of 30 seeds at
+3.04-3.33 m (median 3.11 m, EKF-SLAM 3.107 m), two (seeds 2 and 19) diverge to 11.4 and
+9.4 m — traced on seed 2: one fusion whose pairs are individually but not jointly
 compatible turns the heading by 1.7° on an over-confident map, and the following submaps
 start the revisited trees anew; a joint-compatibility fusion (`association="jcbb"`) does
 not prevent it.
@@ -961,7 +980,8 @@ def _real_vp_specs(runs, scale):
                for f in ("ekf", "ukf") for a in ("nn", "jcbb")]
     configs += [(f"{f}/{UNKNOWN[f]}/100", f, dict(
         association=UNKNOWN[f], fov_deg=LASER_FOV, **NO_EXISTENCE[f],
-        **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs") else {})))
+        **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs")
+           else FASTSLAM_REAL_NEW)))
         for f in ("fastslam1", "fastslam2", "hybrid", "uhs")]
     # UHS's FastSLAM 2.0 submaps are what fails here (FastSLAM2 alone fails too); with
     # FastSLAM 1.0 submaps it matches HybridSLAM: the diagnosis, kept in the report
@@ -970,11 +990,10 @@ def _real_vp_specs(runs, scale):
         global_options={"gate_accept": GATE_99})))
     specs = []
     for label, f, opts in configs:
-        # the rule's seeds: a hybrid's run costs under a CPU-minute here (30-45 s), a
-        # FastSLAM run 3-5 minutes
-        seeds = 1 if f in ("ekf", "ukf") else (
-            _cheap_seeds(runs, scale) if f in ("hybrid", "uhs")
-            else runs if scale == "small" else max(runs, REAL_SEEDS))
+        # the rule's seeds: every particle filter's run costs under a CPU-minute here
+        # (the hybrids 30-45 s, FastSLAM 40-60 s with the Gaussian filters' new-landmark
+        # rule; 3-5 minutes with the likelihood rule, which mapped 4x the trees)
+        seeds = 1 if f in ("ekf", "ukf") else _cheap_seeds(runs, scale)
         specs += _specs("real_victoria_park", seeds, [(label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
             n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),

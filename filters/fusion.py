@@ -360,8 +360,8 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         association: ``"ids"`` (local labels are global ids), ``"nn"`` (gated nearest
             neighbour of the composed local landmarks; ``gate_accept``/``gate_new``) or
             ``"jcbb"`` (joint compatibility of the pairing at ``jcbb_confidence``, the
-            constraints' joint NIS under this ``form``; search budget
-            ``jcbb_max_nodes`` per group; ``gate_new`` as for ``"nn"``).
+            constraints' joint NIS under this ``form``, one search over the submap with
+            a budget of ``jcbb_max_nodes`` nodes; ``gate_new`` as for ``"nn"``).
         next_id: first id for new landmarks under ``"nn"`` / ``"jcbb"``.
     """
     strategy = _form(form, rule)

@@ -1046,8 +1046,8 @@ Set-up: the dense road of §5.1.3 (432 landmarks) with the default motion and la
 smallest count from which on every larger count's mean RMSE lies within 10 % of the
 5000-particle RMSE, with a 95 % bootstrap interval over seeds; "A's knee below B's" is
 judged by the paired bootstrap of log(knee_A / knee_B). Seeds: 10 per filter — the knee
-is a property of a seed's whole curve (12 counts, about 8 CPU-minutes for FastSLAM 1.0,
-most of it the 5000-particle run at ≈4.5 min), so the curve is the configuration under the
+is a property of a seed's whole curve (12 counts, about 9 CPU-minutes for FastSLAM 1.0,
+half of it the 5000-particle run at ≈4.6 min), so the curve is the configuration under the
 rule (>= 10 seeds where a run costs over a CPU-minute). The thesis' run-time claim of
 Fig. 5.14 is not recoverable from the text (its curves are lost in extraction): run time
 per step vs N is shown, not judged.

@@ -992,7 +992,7 @@ def _real_vp_specs(runs, scale):
     for label, f, opts in configs:
         # the rule's seeds: every particle filter's run costs under a CPU-minute here
         # (the hybrids 30-45 s, FastSLAM 40-60 s with the Gaussian filters' new-landmark
-        # rule; 3-5 minutes with the likelihood rule, which mapped 4x the trees)
+        # rule; 3-5 minutes with the likelihood rule, which mapped 1.7-1.9x the trees)
         seeds = 1 if f in ("ekf", "ukf") else _cheap_seeds(runs, scale)
         specs += _specs("real_victoria_park", seeds, [(label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},

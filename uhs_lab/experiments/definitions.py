@@ -805,6 +805,9 @@ NO_EXISTENCE = {"fastslam1": {"existence": False}, "fastslam2": {"existence": Fa
 #: filters', not chosen on an RMSE.
 GATE_NEW = 25.0
 FASTSLAM_REAL_NEW = {"new_landmark": "gate", "new_landmark_nis": GATE_NEW}
+#: Real data, unknown association: the hybrids' fusion pairs below the 99 % gate of the
+#: Gaussian filters' JCBB individual test, not the global filter's default 4.0 (86 %)
+HYBRID_REAL_FUSION = {"global_options": {"gate_accept": GATE_99}}
 
 ACFR_NOTES = """\
 Set-up: the whole run (about 125 s of driving), 180° laser field of view, 100 particles,
@@ -877,10 +880,7 @@ def _real_acfr_specs(runs, scale):
                     if f in ("fastslam1", "fastslam2"):
                         opts.update(FASTSLAM_REAL_NEW)
                     if f in ("hybrid", "uhs"):
-                        # the fusion pairs below the global filter's gate_accept: the
-                        # 99 % gate of JCBB's individual test (EKF/UKF here) and of
-                        # Victoria Park's set-up, not the default 4.0 (86 %)
-                        opts["global_options"] = {"gate_accept": GATE_99}
+                        opts.update(HYBRID_REAL_FUSION)
                 seeds = 1 if f in DETERMINISTIC else _cheap_seeds(runs, scale)
                 specs += _specs("real_acfr", seeds, [(f"{f}/{assoc}{suffix}", dict(
                     scenario="dataset:acfr_car_park", filter=f, filter_options=opts,
@@ -980,23 +980,22 @@ def _real_vp_specs(runs, scale):
                for f in ("ekf", "ukf") for a in ("nn", "jcbb")]
     configs += [(f"{f}/{UNKNOWN[f]}/100", f, dict(
         association=UNKNOWN[f], fov_deg=LASER_FOV, **NO_EXISTENCE[f],
-        **({"global_options": {"gate_accept": GATE_99}} if f in ("hybrid", "uhs")
-           else FASTSLAM_REAL_NEW)))
+        **(HYBRID_REAL_FUSION if f in ("hybrid", "uhs") else FASTSLAM_REAL_NEW)))
         for f in ("fastslam1", "fastslam2", "hybrid", "uhs")]
     # UHS's FastSLAM 2.0 submaps are what fails here (FastSLAM2 alone fails too); with
     # FastSLAM 1.0 submaps it matches HybridSLAM: the diagnosis, kept in the report
     configs.append(("uhs/nn/100/fastslam1-local", "uhs", dict(
         association="nn", fov_deg=LASER_FOV, local="fastslam1", **NO_EXISTENCE["uhs"],
-        global_options={"gate_accept": GATE_99})))
+        **HYBRID_REAL_FUSION)))
     specs = []
     for label, f, opts in configs:
         # the rule's seeds: every particle filter's run costs under a CPU-minute here
         # (the hybrids 30-45 s, FastSLAM 40-60 s with the Gaussian filters' new-landmark
         # rule; 3-5 minutes with the likelihood rule, which mapped 1.7-1.9x the trees)
-        seeds = 1 if f in ("ekf", "ukf") else _cheap_seeds(runs, scale)
+        seeds = 1 if f in DETERMINISTIC else _cheap_seeds(runs, scale)
         specs += _specs("real_victoria_park", seeds, [(label, dict(
             scenario="dataset:victoria_park", filter=f, filter_options={**common, **opts},
-            n_particles=None if f in ("ekf", "ukf") else _particles(scale, 100),
+            n_particles=None if f in DETERMINISTIC else _particles(scale, 100),
             params={"association": "unknown",
                     "max_range": VP_MAX_RANGE,
                     "duration": 60.0 if scale == "small" else None}))])

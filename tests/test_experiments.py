@@ -478,3 +478,37 @@ def test_an_interim_report_judges_the_claims_whose_configurations_are_complete(
     assert f"| claim on b | waits for b/ekf | **{INTERIM}** |" in report
     assert f"| claim on all | waits for b/ekf | **{INTERIM}** |" in report
     assert exp.claims[0].waits_for({"b/ekf": {}}) == [] and exp.claims[2].waits_for(["b/ekf"])
+
+
+def test_a_report_without_traces_keeps_what_it_drew_from_them(tmp_path):
+    """A clone has the table, the figures and ``digest.json``, not the traces: the report
+    is the same (NEES-band shares from the digest, trace figures kept) with the absence
+    said; a share recorded for other runs is not reused."""
+    import shutil
+
+    from uhs_lab.experiments.digest import read_digest, write_digest
+    from uhs_lab.experiments.sweep import write_table
+
+    run_experiment("loop_closing", runs=2, out=str(tmp_path), scale="small", progress=False)
+    write_table([{k: v for k, v in r.items() if k != "scale"} for r in read_table(tmp_path)],
+                tmp_path)  # judged as a full-size table
+    first = write_report(tmp_path).read_text()
+    digest = read_digest(tmp_path)["loop_closing"]
+    assert digest["nees_in_band"] and digest["trace_figures"]
+    shutil.rmtree(tmp_path / "runs")
+    run_experiment("loop_closing", runs=2, out=str(tmp_path), scale="small", progress=False,
+                   compute=False)  # restores the table's runs, without traces
+    second = write_report(tmp_path).read_text()
+    absent = [line for line in second.splitlines() if line.startswith("**Traces absent**")]
+    assert len(absent) == 1 and "from `digest.json`" in absent[0]
+    assert second.replace(absent[0] + "\n\n", "") == first
+    assert all((tmp_path / f).exists() for f in digest["trace_figures"])
+    # a share recorded for other runs (the runs' hash differs) is shown as missing
+    lab = sorted(digest["nees_in_band"])[0]
+    changed = read_digest(tmp_path)
+    changed["loop_closing"]["nees_in_band"][lab]["runs"] = "0" * 16
+    write_digest(tmp_path, changed)
+    third = write_report(tmp_path).read_text()
+    row = next(line for line in third.splitlines() if line.startswith(f"| {lab} |"))
+    assert row.split("|")[7].strip() == "—"
+    assert lab not in read_digest(tmp_path)["loop_closing"]["nees_in_band"]

@@ -161,6 +161,66 @@ def test_a_changed_definition_replaces_the_rows_of_its_label(tmp_path):
     assert sorted(r["key"] for r in table) == sorted(s.key() for s in new)
 
 
+def test_a_clone_without_the_store_restores_its_table_and_recomputes_nothing(
+        tmp_path, monkeypatch, capsys):
+    """A fresh clone has ``results.csv`` but not ``runs/`` (traces are not committed): the
+    next call restores the table's runs as entries, computes none of them again and
+    writes the same table byte for byte; the restored runs have no traces."""
+    import shutil
+
+    import uhs_lab.experiments.runner
+
+    specs = _specs(2)
+    stale = RunSpec(experiment="t", label="ukf", scenario="clusters", filter="ukf", seed=0,
+                    max_steps=60)
+    monkeypatch.setattr(store_mod, "code_version", lambda: "0ld0ld0ld0ld")
+    run_specs([stale], tmp_path, progress=False)  # a row of older code, reused
+    monkeypatch.undo()
+    run_specs(specs + [stale], tmp_path, progress=False, reuse_stale=True)
+    table = (tmp_path / "results.csv").read_bytes()
+    shutil.rmtree(tmp_path / "runs")
+
+    def boom(*args, **kwargs):
+        raise AssertionError("a run of the committed table was computed again")
+
+    monkeypatch.setattr(uhs_lab.experiments.runner, "run_episode", boom)
+    rows = run_specs(specs + [stale], tmp_path, progress=False, reuse_stale=True)
+    assert "3 runs of results.csv restored" in capsys.readouterr().err
+    assert [r["key"] for r in rows] == [s.key() for s in specs + [stale]]
+    assert (tmp_path / "results.csv").read_bytes() == table
+    store = ResultsStore(tmp_path)
+    assert not any(store.has_traces(r) for r in rows)
+    assert isinstance(rows[0]["seed"], int) and isinstance(rows[0]["position_rmse"], float)
+    assert sweep.restore_table(tmp_path) == 0  # nothing left to restore
+
+
+def test_hex_keys_that_read_as_numbers_stay_text(tmp_path):
+    """Spec keys and entries are hex: "11822e9376521138" must not become a float."""
+    rows = [{"key": k, "entry": f"{k}-{k[:12]}", "code_version": k[:12], "label": "1",
+             "seed": 0, "status": "ok"} for k in ("11822e9376521138", "5205749567188453")]
+    sweep.write_table(rows, tmp_path)
+    back = read_table(tmp_path)
+    assert [(r["key"], r["code_version"], r["label"]) for r in back] == \
+        [(r["key"], r["code_version"], r["label"]) for r in rows]
+    assert back[0]["seed"] == 0.0
+
+
+def test_only_computes_the_configurations_named_by_prefix(tmp_path, monkeypatch):
+    specs = [RunSpec(experiment="t", label=f"{lab}/ekf", scenario="clusters", filter="ekf",
+                     seed=s, max_steps=60) for lab in ("a", "b") for s in range(2)]
+    rows = run_specs(specs, tmp_path, progress=False, only=("b/",))
+    assert [r["label"] for r in rows] == ["b/ekf", "b/ekf"]
+    cov = sweep.read_coverage(tmp_path)["t"]
+    assert (cov["planned"], cov["stored"], set(cov["incomplete"])) == (4, 2, {"a/ekf"})
+    with pytest.raises(ValueError, match=r"only must name label prefixes.*\['c/'\]"):
+        run_specs(specs, tmp_path, progress=False, only=("c/",))
+    # the stored runs are tabled, the named ones computed, through the CLI too
+    assert cli.main(["experiment", "loop_closing", "--scale", "small", "--out",
+                     str(tmp_path), "--quiet", "--only", "ukf"]) == 0
+    labels = {r["label"] for r in read_table(tmp_path) if r["experiment"] == "loop_closing"}
+    assert labels == {"ukf"}
+
+
 def test_code_version_hashes_the_result_sources():
     root = Path(store_mod.__file__).resolve().parents[2]
     for rel in store_mod.RESULT_SOURCES:

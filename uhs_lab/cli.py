@@ -89,7 +89,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
                               scale=args.scale, progress=not args.quiet,
                               backend=args.backend, address=args.address,
                               retry=not args.no_retry, reuse_stale=args.reuse_stale,
-                              data_dir=args.data_dir, compute=not args.stored_only)
+                              data_dir=args.data_dir, compute=not args.stored_only,
+                              only=None if args.only is None else tuple(args.only))
         failed = [r for r in rows if r.get("status") == "error"]
         if args.stored_only:
             cov = read_coverage(args.out).get(name, {})
@@ -193,6 +194,10 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
                    help="run nothing: table the stored runs (an interim report for a study "
                    "still running elsewhere; the report judges no claim of an experiment "
                    "with runs missing)")
+    p.add_argument("--only", nargs="+", metavar="PREFIX", default=None,
+                   help="compute only the configurations whose label starts with one of "
+                   "these prefixes (e.g. uhs/ isam2); the other stored runs are tabled as "
+                   "with --stored-only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_experiment)
     p = sub.add_parser("report", help="figures and REPORT.md from a results folder",

@@ -19,7 +19,8 @@ def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
                    out: str | Path = "results",
                    scale: str = "full", progress: bool = True, *, backend: str = "local",
                    address: str | None = None, retry: bool = True, reuse_stale: bool = False,
-                   data_dir: str | Path | None = None, compute: bool = True) -> list[dict]:
+                   data_dir: str | Path | None = None, compute: bool = True,
+                   only: tuple[str, ...] | None = None) -> list[dict]:
     """Run experiment ``name`` (see :data:`EXPERIMENTS`) and return the table rows;
     ``runs``: seeds per configuration (default: the experiment's own ``runs`` at full
     scale, 1 at small scale); the keyword options are those of :func:`run_specs`."""
@@ -36,7 +37,7 @@ def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
         specs = [replace(s, params={**s.params, "scale": "small"}) for s in specs]
     return run_specs(specs, out, jobs, progress,
                      backend=backend, address=address, retry=retry, reuse_stale=reuse_stale,
-                     data_dir=data_dir, compute=compute)
+                     data_dir=data_dir, compute=compute, only=only)
 
 
 __all__ = ["BACKENDS", "EXPERIMENTS", "Claim", "Experiment", "ResultsStore", "RunSpec",

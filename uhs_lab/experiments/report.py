@@ -13,6 +13,7 @@ import numpy as np
 
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
 from uhs_lab.experiments.definitions import EXPERIMENTS
+from uhs_lab.experiments.digest import read_digest, recorded_share, share_record, write_digest
 from uhs_lab.experiments.sweep import read_coverage, read_table
 
 
@@ -86,11 +87,20 @@ def _traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
     return by_label
 
 
+def _without_traces(out: Path, rows) -> list[dict]:
+    """The usable runs whose traces are not in ``out/runs/`` (restored from the table)."""
+    return [r for r in rows if r.get("status") == "ok" and not _trace_file(out, r).exists()]
+
+
 def _nees_in_band(out: Path, rows) -> dict[str, float]:
-    """Per label: the share of steps (after the first scan) at which the Monte Carlo
-    average pose NEES lies inside its 95 % chi-square band (3 dof, ``runs`` runs)."""
+    """Per label whose usable runs all have their traces: the share of steps (after the
+    first scan) at which the Monte Carlo average pose NEES lies inside its 95 % chi-square
+    band (3 dof, ``runs`` runs)."""
     share = {}
+    partial = {r["label"] for r in _without_traces(out, rows)}
     for lab, series in _traces(out, rows, "nees").items():
+        if lab in partial:
+            continue
         n = min(len(s) for s in series)
         if n <= 8:
             continue
@@ -100,7 +110,11 @@ def _nees_in_band(out: Path, rows) -> dict[str, float]:
     return share
 
 
-def _figures(out: Path, name: str, rows, plt, in_band: dict[str, float]) -> list[str]:
+def _figures(out: Path, name: str, rows, plt, in_band: dict[str, float],
+             kept: list[str] | None = None) -> list[str]:
+    """The experiment's figures (PNG names in ``out``). ``kept``: when some runs' traces
+    are absent, the figures drawn from traces are not redrawn — these earlier ones are
+    shown instead; the figures drawn from the table are redrawn either way."""
     figs = []
     labels = sorted(dict.fromkeys(r["label"] for r in rows), key=_natural)
     # RMSE per configuration, with 95 % intervals
@@ -117,18 +131,12 @@ def _figures(out: Path, name: str, rows, plt, in_band: dict[str, float]) -> list
     figs.append(f"{name}_rmse.png")
     fig.savefig(out / figs[-1], dpi=100)
     plt.close(fig)
-    # position error and NEES over time (Monte Carlo mean), NEES with its 95 % band
-    if not any((_trace_file(out, r)).exists() for r in rows):
+    if kept is not None:
+        figs += kept
+    elif any(_trace_file(out, r).exists() for r in rows):
+        figs += _trace_figures(out, name, rows, plt)
+    else:  # a folder without traces (none computed here, none kept): the table's figures
         return figs
-    for group, sub in _line_groups(rows).items():
-        fname = _time_figure(out, name, sub, plt, group)
-        if fname is not None:
-            figs.append(fname)
-    paths = _traces(out, rows, "est_xy")
-    if paths:
-        figs.append(_path_figure(out, name, rows, paths, plt))
-    elif (fig_name := _map_figure(out, name, rows, plt)) is not None:
-        figs.append(fig_name)
     if name in ("loop_size", "loop_size_extension"):
         figs.append(_size_figure(out, name, rows, plt, in_band, "area" if name == "loop_size"
                                  else "side"))
@@ -152,6 +160,22 @@ def _figures(out: Path, name: str, rows, plt, in_band: dict[str, float]) -> list
         figs.append(f"{name}_particles.png")
         fig.savefig(out / figs[-1], dpi=100)
         plt.close(fig)
+    return figs
+
+
+def _trace_figures(out: Path, name: str, rows, plt) -> list[str]:
+    """Position error and NEES over time (Monte Carlo mean, NEES with its 95 % band) and
+    the path or map figure: the figures drawn from the runs' traces."""
+    figs = []
+    for group, sub in _line_groups(rows).items():
+        fname = _time_figure(out, name, sub, plt, group)
+        if fname is not None:
+            figs.append(fname)
+    paths = _traces(out, rows, "est_xy")
+    if paths:
+        figs.append(_path_figure(out, name, rows, paths, plt))
+    elif (fig_name := _map_figure(out, name, rows, plt)) is not None:
+        figs.append(fig_name)
     return figs
 
 
@@ -585,6 +609,47 @@ def _claims_table(exp, sub: list[dict], in_band: dict[str, float],
     return lines, verdicts
 
 
+def _band_shares(out: Path, sub: list[dict], earlier: dict
+                 ) -> tuple[dict[str, float], list[dict], dict]:
+    """The NEES-band share per label (from the traces, else from the digest's ``earlier``
+    entry of the same runs), the runs without traces, and the new digest entry."""
+    in_band = _nees_in_band(out, sub)
+    absent = _without_traces(out, sub)
+    for lab in dict.fromkeys(r["label"] for r in absent):
+        share = recorded_share(earlier, lab, sub)
+        if share is not None:
+            in_band[lab] = share
+    record = {"nees_in_band": {lab: share_record(v, lab, sub)
+                               for lab, v in sorted(in_band.items())},
+              "source": earlier.get("source", "") if absent else
+              "computed from the runs' traces by the report"}
+    return in_band, absent, record
+
+
+def _table_figures(name: str) -> tuple[str, ...]:
+    """The figures that :func:`_figures` draws from the table alone (always redrawn)."""
+    return (f"{name}_rmse.png", f"{name}_particles.png", f"{name}_vs_area.png",
+            f"{name}_vs_side.png")
+
+
+def _absent_text(absent: list[dict], sub: list[dict], in_band: dict[str, float],
+                 kept: list[str]) -> str:
+    """What the report of an experiment shows for runs whose traces are not here."""
+    labels = sorted(dict.fromkeys(r["label"] for r in absent), key=_natural)
+    recorded = [lab for lab in labels if lab in in_band]
+    n_ok = sum(r.get("status") == "ok" for r in sub)
+    more = f" and {len(labels) - 4} more" if len(labels) > 6 else ""
+    shown = ", ".join(labels[:4] if more else labels) + more
+    return (f"**Traces absent** for {len(absent)} of {n_ok} runs ({shown}): their rows "
+            "come from the committed `results.csv`, their traces were not committed. "
+            f"NEES-in-band shares: {len(recorded)} of these {len(labels)} configurations "
+            "from `digest.json` (computed from the same runs when their traces were "
+            f"present), {len(labels) - len(recorded)} shown as —. "
+            + (f"Figures over time and maps: the {len(kept)} drawn from the traces "
+               "before, not redrawn (they show the runs of that time)."
+               if kept else "Figures over time and maps: not drawn."))
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
@@ -628,6 +693,7 @@ def write_report(out: str | Path) -> Path:
              "was added after NEES results were seen, so every consistency claim reports the "
              "hybrids with and without it (labels ending `/nospread`).", ""]
     verdicts = []
+    digest, new_digest = read_digest(out), {}
     coverage = read_coverage(out)
     order = {n: i for i, n in enumerate(EXPERIMENTS)}  # the thesis' order, not run order
     # experiments with stored runs, and those a --stored-only call planned but has none of
@@ -652,7 +718,8 @@ def write_report(out: str | Path) -> Path:
                   "| mean NEES | NEES in band | NIS/dof | map RMSE [m] | ms/step | "
                   "RMSE / smoother | run time [s] |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        in_band = _nees_in_band(out, sub)
+        earlier = digest.get(name, {})
+        in_band, absent, record = _band_shares(out, sub, earlier)
         for lab in sorted(dict.fromkeys(r["label"] for r in sub), key=_natural):
             rr = [r for r in sub if r["label"] == lab]
             ok = [r for r in rr if r.get("status") == "ok"]
@@ -682,8 +749,15 @@ def write_report(out: str | Path) -> Path:
         errors = [r for r in sub if r.get("status") == "error"]
         if errors:
             lines += ["", f"Failed runs: {len(errors)}; first error: `{errors[0].get('error')}`"]
+        kept = None
+        if absent:
+            kept = [f for f in earlier.get("trace_figures", []) if (out / f).exists()]
+            lines += ["", _absent_text(absent, sub, in_band, kept)]
         if plt is not None and any(r.get("status") == "ok" for r in sub):
-            lines += [""] + [f"![{f}]({f})" for f in _figures(out, name, sub, plt, in_band)]
+            figs = _figures(out, name, sub, plt, in_band, kept)
+            record["trace_figures"] = [f for f in figs if f not in _table_figures(name)]
+            lines += [""] + [f"![{f}]({f})" for f in figs]
+        new_digest[name] = record
         smoke = any(r.get("scale") == "small" for r in sub)
         incomplete = coverage.get(name, {}).get("incomplete") or {}
         if exp and incomplete and not smoke:
@@ -702,6 +776,7 @@ def write_report(out: str | Path) -> Path:
             verdicts += judged
         lines.append("")
     lines += ["## Summary of claims", ""] + [f"* {n}: {t} — **{v}**" for n, t, v in verdicts]
+    write_digest(out, new_digest)
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     return path

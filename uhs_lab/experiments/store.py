@@ -179,6 +179,27 @@ class ResultsStore:
                     out.append(row)
         return out
 
+    def restore(self, rows: list[dict[str, Any]]) -> int:
+        """Write the entry of every row (of a committed ``results.csv``) whose entry is
+        absent here — a fresh clone has the table but not ``runs/`` — so that the runs are
+        neither recomputed nor dropped from the next table. The rows come back without
+        their traces (``.npz``); returns how many were restored."""
+        n = 0
+        for row in rows:
+            name = row.get("entry")
+            if not name or "key" not in row or "status" not in row:
+                continue
+            path = self.runs / f"{name}.json"
+            if path.exists() or path.with_name(path.name + ".corrupt").exists():
+                continue
+            atomic_write(path, json.dumps(row, default=float).encode())
+            n += 1
+        return n
+
+    def has_traces(self, row: dict[str, Any]) -> bool:
+        """Whether the traces of a stored ``row`` are here (a restored row has none)."""
+        return bool(row.get("entry")) and (self.runs / f"{row['entry']}.npz").exists()
+
     def n_stale(self) -> int:
         """Entries made by other code (kept, not used)."""
         return sum(not p.name.endswith(f"-{self.code}.json") for p in self.runs.glob("*.json"))

@@ -20,6 +20,7 @@ import concurrent.futures as cf
 import csv
 import json
 import os
+import sys
 import time
 from collections import deque
 from collections.abc import Iterator
@@ -154,7 +155,8 @@ def open_backend(backend: str, jobs: int, address: str | None = None) -> Iterato
 def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bool = True,
               *, backend: str = "local", address: str | None = None, retry: bool = True,
               reuse_stale: bool = False, data_dir: str | Path | None = None,
-              compute: bool = True) -> list[dict[str, Any]]:
+              compute: bool = True, only: tuple[str, ...] | None = None
+              ) -> list[dict[str, Any]]:
     """Run every spec not already in the store ``out`` and return all their rows in spec
     order; rewrites ``out/results.csv`` with every run of this code stored in ``out``, and
     records in ``out/coverage.json`` how many of each experiment's planned runs are stored.
@@ -162,25 +164,30 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
     ``retry``: recompute stored failed runs (``False`` keeps them); ``reuse_stale``: use
     entries made by other code versions; ``data_dir``: where recorded datasets are;
     ``compute=False``: run nothing, return the stored rows only (the report marks an
-    experiment with missing runs *interim* and judges none of its claims).
+    experiment with missing runs *interim* and judges none of its claims); ``only``:
+    compute only the runs whose label starts with one of these prefixes (the others as
+    with ``compute=False``; the coverage still counts every spec as planned).
     """
+    selected = _selected(specs, only) if compute else []
     keys = [s.key() for s in specs]
     rows: dict[int, dict[str, Any]] = {}
-    if not compute:  # failed runs are results here, not runs to redo
-        store = ResultsStore(out, retry_failed=False, reuse_stale=reuse_stale)
-        for i, k in enumerate(keys):
-            row = store.load(k)
-            if row is not None:
-                rows[i] = row
-        _write_results(store, specs, rows, out, reuse_stale)
+    restore_table(out)
+    # the runs not computed by this call are tabled as stored: failed runs are results
+    # here, not runs to redo
+    keep = ResultsStore(out, retry_failed=False, reuse_stale=reuse_stale)
+    for i in sorted(set(range(len(specs))) - set(selected)):
+        if (row := keep.load(keys[i])) is not None:
+            rows[i] = row
+    if not selected:
+        _write_results(keep, specs, rows, out, reuse_stale)
         return [rows[i] for i in sorted(rows)]
     store = ResultsStore(out, retry_failed=retry, reuse_stale=reuse_stale)
     data = None if data_dir is None else str(Path(data_dir).expanduser().resolve())
-    pending = deque(range(len(specs)))
+    pending = deque(selected)
     deferred: list[int] = []
     inflight: dict[Any, tuple[int, Any]] = {}
     counts = {"computed": 0, "stored": 0, "failed": 0}
-    bar = tqdm(total=len(specs), disable=not progress, unit="run", dynamic_ncols=True)
+    bar = tqdm(total=len(selected), disable=not progress, unit="run", dynamic_ncols=True)
 
     def finish(i: int, row: dict[str, Any]) -> None:
         rows[i] = row
@@ -229,7 +236,21 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
                 pending.extend(deferred)
                 deferred.clear()
     _write_results(store, specs, rows, out, reuse_stale)
-    return [rows[i] for i in range(len(specs))]
+    return [rows[i] for i in sorted(rows)]
+
+
+def _selected(specs: list[RunSpec], only: tuple[str, ...] | None) -> list[int]:
+    """Indices of the specs to compute: all, or those whose label starts with a prefix
+    of ``only`` (each prefix must match some label)."""
+    if only is None:
+        return list(range(len(specs)))
+    only = tuple(only)
+    labels = {s.label for s in specs}
+    unmatched = [p for p in only if not any(lab.startswith(p) for lab in labels)]
+    if not only or unmatched:
+        raise ValueError(f"only must name label prefixes of these runs (labels: "
+                         f"{sorted(labels)}), got {list(only)}")
+    return [i for i, s in enumerate(specs) if s.label.startswith(only)]
 
 
 def _write_results(store: ResultsStore, specs: list[RunSpec], rows: dict[int, dict],
@@ -302,6 +323,41 @@ def read_coverage(out: str | Path) -> dict[str, dict]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+#: ``results.csv`` columns that are text even when they read as a number (hex hashes)
+TEXT_COLUMNS = ("key", "entry", "code_version", "package_version", "experiment", "label")
+
+
+def _cell(column: str, v: str) -> Any:
+    """A ``results.csv`` cell as the value it was written from (int, float or text)."""
+    if column in TEXT_COLUMNS:
+        return v
+    for kind in (int, float):
+        try:
+            return kind(v)
+        except ValueError:
+            pass
+    return v
+
+
+def restore_table(out: str | Path) -> int:
+    """Restore the store entries of ``out/results.csv``'s rows that ``out/runs/`` lacks
+    (see :meth:`ResultsStore.restore`; their traces stay absent) and say how many on
+    stderr; returns the number."""
+    path = Path(out) / "results.csv"
+    if not path.exists():
+        return 0
+    with open(path, newline="") as fh:
+        # an empty cell stays as None: the row's columns and their order are the table's
+        table = [{k: None if v in ("", None) else _cell(k, v) for k, v in r.items()}
+                 for r in csv.DictReader(fh)]
+    n = ResultsStore(out).restore(table)
+    if n:
+        print(f"{out}: {n} runs of results.csv restored to the store (without their "
+              "traces: the report keeps what it drew from them, see digest.json)",
+              file=sys.stderr)
+    return n
+
+
 def write_table(rows: list[dict[str, Any]], out: Path) -> Path:
     """``results.csv`` (all columns that any row has), plus Parquet with pyarrow; both
     replaced atomically."""
@@ -331,16 +387,18 @@ def write_table(rows: list[dict[str, Any]], out: Path) -> Path:
 def read_table(out: str | Path) -> list[dict[str, Any]]:
     """Rows of ``results.csv`` with numbers parsed."""
     rows = []
-    with open(Path(out) / "results.csv") as fh:
+    with open(Path(out) / "results.csv", newline="") as fh:
         for r in csv.DictReader(fh):
-            parsed = {}
-            for k, v in r.items():
-                try:
-                    parsed[k] = float(v) if v not in ("", "None") else None
-                except ValueError:
-                    parsed[k] = v
-            rows.append(parsed)
+            rows.append({k: None if v in ("", "None") else v if k in TEXT_COLUMNS else
+                         _number(v) for k, v in r.items()})
     return rows
+
+
+def _number(v: str) -> float | str:
+    try:
+        return float(v)
+    except ValueError:
+        return v
 
 
 def run_one(spec: RunSpec, out: str | Path | None = None,

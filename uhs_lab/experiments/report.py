@@ -636,15 +636,19 @@ def _absent_text(absent: list[dict], sub: list[dict], in_band: dict[str, float],
                  kept: list[str]) -> str:
     """What the report of an experiment shows for runs whose traces are not here."""
     labels = sorted(dict.fromkeys(r["label"] for r in absent), key=_natural)
-    recorded = [lab for lab in labels if lab in in_band]
+    # recorded data has no true pose, hence no NEES to take from the digest
+    with_nees = [lab for lab in labels if any(r.get("mean_nees") is not None
+                                              for r in absent if r["label"] == lab)]
+    recorded = [lab for lab in with_nees if lab in in_band]
     n_ok = sum(r.get("status") == "ok" for r in sub)
     more = f" and {len(labels) - 4} more" if len(labels) > 6 else ""
     shown = ", ".join(labels[:4] if more else labels) + more
     return (f"**Traces absent** for {len(absent)} of {n_ok} runs ({shown}): their rows "
             "come from the committed `results.csv`, their traces were not committed. "
-            f"NEES-in-band shares: {len(recorded)} of these {len(labels)} configurations "
-            "from `digest.json` (computed from the same runs when their traces were "
-            f"present), {len(labels) - len(recorded)} shown as —. "
+            + (f"NEES-in-band shares: {len(recorded)} of these {len(with_nees)} "
+               "configurations from `digest.json` (computed from the same runs when their "
+               f"traces were present), {len(with_nees) - len(recorded)} shown as —. "
+               if with_nees else "")
             + (f"Figures over time and maps: the {len(kept)} drawn from the traces "
                "before, not redrawn (they show the runs of that time)."
                if kept else "Figures over time and maps: not drawn."))

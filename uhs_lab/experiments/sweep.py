@@ -157,9 +157,12 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
               reuse_stale: bool = False, data_dir: str | Path | None = None,
               compute: bool = True, only: tuple[str, ...] | None = None
               ) -> list[dict[str, Any]]:
-    """Run every spec not already in the store ``out`` and return all their rows in spec
-    order; rewrites ``out/results.csv`` with every run of this code stored in ``out``, and
+    """Run every spec not already in the store ``out`` and return the rows of those
+    stored in the end (all of them unless ``compute=False`` or ``only``), in spec order;
+    rewrites ``out/results.csv`` with every run of this code stored in ``out``, and
     records in ``out/coverage.json`` how many of each experiment's planned runs are stored.
+    A committed ``results.csv`` whose runs the store lacks (a fresh clone) is restored
+    into the store first (:func:`restore_table`).
 
     ``retry``: recompute stored failed runs (``False`` keeps them); ``reuse_stale``: use
     entries made by other code versions; ``data_dir``: where recorded datasets are;

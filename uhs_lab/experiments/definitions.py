@@ -489,7 +489,7 @@ def _sweep_specs(runs, scale):
         for n in ns:
             entries.append((f"{f}/{n}", dict(filter=f, n_particles=n,
                                              params={"particles": n}, **kw)))
-    _with_smoother(entries, "isam2", **kw)
+    # no iSAM2 yardstick: on the whole road it costs about a CPU-hour a run (notes)
     return _specs("particle_sweep", runs, entries)
 
 
@@ -1064,7 +1064,11 @@ is a property of a seed's whole curve (12 counts, about 9 CPU-minutes for FastSL
 half of it the 5000-particle run at ≈4.6 min), so the curve is the configuration under the
 rule (>= 10 seeds where a run costs over a CPU-minute). The thesis' run-time claim of
 Fig. 5.14 is not recoverable from the text (its curves are lost in extraction): run time
-per step vs N is shown, not judged.
+per step vs N is shown, not judged. Deviation for compute: no iSAM2 yardstick at full
+size (no claim reads it). It recovers every landmark's marginal covariance at every scan,
+so its cost grows with the square of the steps: on this road 3,000 of the 23,660 steps
+took 56 s and 6,000 took 220 s (one core, 2026-12-17), about a CPU-hour a run by
+extrapolation, ten CPU-hours for its seeds.
 """
 
 LOOP_SIZE_NOTES = """\
@@ -1172,7 +1176,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                       _judge_loop_size_rmse))),
     Experiment("loop_size_extension", "5.2.2 (extension)",
                "the project's extension: square loops of 60-200 m side at a fixed landmark "
-               "density per metre of route", _loop_extension_specs,
+               "density per metre of route", _loop_extension_specs, runs=30, claims=
                (Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM "
                       "(the project's extension of §5.2.2)", _judge_loop_extension),)),
     Experiment("map_evolution", "5.3",

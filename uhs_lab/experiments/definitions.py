@@ -412,8 +412,7 @@ def _nearby_specs(runs, scale):
             entries.append((label, dict(filter=f, filter_options=opts,
                                         n_particles=_particles(scale, n) if n else None,
                                         **common)))
-        if assoc == "known":
-            _with_smoother(entries, "known/isam2", filter_options={"matched": "true"}, **common)
+    # no iSAM2 yardstick: on the whole corridor it would cost CPU-hours a run (notes)
     return _specs("nearby_landmarks", runs, entries)
 
 
@@ -1036,8 +1035,10 @@ of §5.1.1), every filter told the true noise; FastSLAM 1.0 (the thesis' FastSLA
 Appendix B) and 2.0 with 100 and 1000 particles, HybridSLAM and UHS with 100, EKF-SLAM.
 Two sets of runs: unknown association for every filter (ML for FastSLAM, NN for the
 hybrids' fusion and for EKF-SLAM without track management) and known ids for every
-filter. iSAM2 runs with the known ids. Deviation: the thesis' "highly nonlinear motion"
-is the road's curvature and the car model; its exact route is not stated.
+filter. Deviation: the thesis' "highly nonlinear motion" is the road's curvature and the
+car model; its exact route is not stated. Deviation for compute: no iSAM2 yardstick (no
+claim reads it): its cost grows with the square of the steps (the particle sweep's notes:
+about a CPU-hour for the dense road's 23,660 steps), and the corridor has 79,059.
 """
 
 MISMATCH_NOTES = """\

@@ -1026,6 +1026,16 @@ covariance of the mixture's Gaussian part: the thesis' mis-specified EKF) or the
 noise (`matched="true"`: true mean and covariance for EKF/UKF-SLAM and FastSLAM 2.0's
 proposal, the true densities for FastSLAM 1.0's sampling and weights). Deviation: the
 thesis' road and noise magnitudes are not stated; these are the project's.
+
+Diagnosis of the nominal case (30 seeds): the thesis' mixture is one-sided, so its mean
+(0.27 m/s on the 2-m/s speed and 2.7° on the steering; 0.09 m and 0.9° on the laser) is
+a bias the nominal model leaves out. The filters that sample their motion from the
+nominal model are hit hardest — HybridSLAM 58.4 m, FastSLAM 1.0 44.7 m (NIS/dof 698: its
+weights see the biased laser through a 0.1-m model), UHS 31.2 m — against EKF/UKF-SLAM
+11.4 / 10.4 m and FastSLAM 2.0 5.0 m, whose proposal is drawn towards the observations.
+Told the true noise (mean included) the same filters reach 1.4 / 7.2 / 1.1 m and
+1.0 / 3.8 / 0.8 m: what separates the filters in the mixture world is the model they are
+told, not whether they are particle filters.
 """
 
 NEARBY_NOTES = """\
@@ -1070,6 +1080,12 @@ size (no claim reads it). It recovers every landmark's marginal covariance at ev
 so its cost grows with the square of the steps: on this road 3,000 of the 23,660 steps
 took 56 s and 6,000 took 220 s (one core, 2026-12-17), about a CPU-hour a run by
 extrapolation, ten CPU-hours for its seeds.
+
+Run times come from two machines: FastSLAM 1.0/2.0, HybridSLAM and UHS's first six
+1-particle runs were made on 2026-12-15, the rest of UHS's curve from 2026-12-18 on a
+machine about three times slower for the same code (UHS with one particle: 18 s a run on
+the first, 53-63 s on the second). The run-time figure therefore compares UHS with the
+other filters across machines; the RMSE does not depend on the machine.
 """
 
 LOOP_SIZE_NOTES = """\
@@ -1105,6 +1121,14 @@ clusters only: on the domestic map one iSAM2 run had not finished after 13 CPU-m
 (it recovers every landmark's marginal covariance at every scan, and the map holds
 hundreds), so 30 seeds would have cost this run's budget several CPU-hours; the domestic
 configurations have no smoother ratio.
+
+Diagnosis of the domestic figure (30 seeds): no filter is near the thesis' ≈0.35 m /
+≈0.02 rad because every filter is about five times more accurate here — EKF/UKF-SLAM
+0.060 m / 0.0034 rad, FastSLAM 1.0 0.070 m, HybridSLAM 0.071 m, UHS 0.067 m / 0.0046 rad
+(dead reckoning 0.70 m). The figure is the set-up's (noise, a landmark about every metre),
+which the thesis does not state, not a property of UHS: its number does not transfer,
+and on this map UHS is within 12 % of EKF-SLAM, its map inside its 2σ ellipses as often
+(82 % of landmarks, EKF-SLAM 83 %).
 """
 
 DIST_NOTES = """\
@@ -1117,6 +1141,15 @@ estimates outside an EKF 2σ threshold, with 3000 particles); here they are read
 whole map — the map RMSE, and the share of mapped landmarks whose truth lies outside their
 2σ ellipse — a deviation named here. "Ambiguity does not grow exponentially" is not
 operational as stated and is not judged.
+
+Diagnosis (30 seeds): as on the domestic map, every filter is more accurate than the
+thesis' figures — map RMSE (uniform / random) EKF-SLAM 0.150 / 0.177 m, HybridSLAM
+0.159 / 0.159 m, UHS 0.160 / 0.163 m, FastSLAM 1.0 0.238 / 0.244 m — so the ±0.30 / ±0.40 m
+are the thesis' (unstated) noise and spacing, not a property of UHS; and the two fields
+differ by under 0.03 m for every filter, where the thesis' differ by 0.10 m. Outside 2σ:
+FastSLAM 1.0/2.0 93-96 % (the over-confidence of FastSLAM's per-particle maps, as on
+Victoria Park, docs/real_data_diagnosis.md), HybridSLAM 23-25 %, UHS 21-22 %, EKF-SLAM
+24-25 %.
 """
 
 DOUBLE_NOTES = """\

@@ -235,7 +235,9 @@ def test_killed_runner_resumes_with_only_the_missing_runs(tmp_path, backend):
     out, n = tmp_path / "out", 8
     proc = _popen(_runner(tmp_path, out, n, 3000, backend=backend))
     runs = out / "runs"
-    deadline = time.time() + 120
+    # the loop ends at the second stored run; the deadline only bounds a loaded machine,
+    # where Ray's start alone took over two minutes (the test failed at 120 s with none)
+    deadline = time.time() + 600
     while time.time() < deadline and len(list(runs.glob("*.json"))) < 2:
         assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
         time.sleep(0.05)

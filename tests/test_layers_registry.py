@@ -58,11 +58,15 @@ def test_no_module_imports_a_private_name_of_another_package():
 @pytest.mark.skipif(shutil.which("lint-imports") is None,
                     reason="import-linter is not installed (the 'dev' extra)")
 def test_import_linter_contract_holds_and_fails_on_an_upward_import(tmp_path):
+    # the script found on PATH: in a venv over the system's packages it is not beside
+    # sys.executable
+    exe = shutil.which("lint-imports")
+
     def lint(root):
-        return subprocess.run(["lint-imports", "--config", str(root / "pyproject.toml")],
+        return subprocess.run([exe, "--config", str(root / "pyproject.toml")],
                               cwd=root, capture_output=True, text=True, timeout=300,
                               env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin:"
-                                   + str(Path(sys.executable).parent)})
+                                   + f"{Path(exe).parent}:{Path(sys.executable).parent}"})
 
     for name in [*LAYERS, "pyproject.toml"]:
         src = ROOT / name

@@ -1083,9 +1083,9 @@ extrapolation, ten CPU-hours for its seeds.
 
 Run times come from two machines: FastSLAM 1.0/2.0, HybridSLAM and UHS's first six
 1-particle runs were made on 2026-12-15, the rest of UHS's curve from 2026-12-18 on a
-machine about three times slower for the same code (UHS with one particle: 18 s a run on
-the first, 53-63 s on the second). The run-time figure therefore compares UHS with the
-other filters across machines; the RMSE does not depend on the machine.
+machine about three times slower for the same code (UHS with one particle, seeds 0-5
+and 6-9: 18 s a run on the first, 53-63 s on the second). The run-time figure therefore
+compares UHS with the other filters across machines; the RMSE does not depend on it.
 """
 
 LOOP_SIZE_NOTES = """\

@@ -150,3 +150,47 @@ def test_example_06_records_every_fusion_of_a_victoria_park_run():
     assert len(s.times) > 500 and np.all(np.diff(s.times) > 0)
     assert 0.3 < s.nis.sum() / s.dof.sum() < 2.0
     assert 0 < s.inconsistent.mean() < 0.2 and s.rmse < 5.0
+
+
+def test_example_07_map_check_against_samples_of_its_own_gaussian():
+    """A map whose errors are drawn from its covariance (strongly correlated: a common
+    shift of every landmark) scores NEES per dof 1, 95 % of the landmarks inside their
+    2-sigma ellipse and a mean-offset NEES of 2 (its chi-square's mean), within Monte
+    Carlo error; an overconfident covariance (halved) is caught by all three."""
+    import numpy as np
+
+    mod = load_example("07_double_loop_consistency")
+    rng = np.random.default_rng(3)
+    m = 12
+    truth = rng.uniform(-50, 50, (m, 2))
+    a = rng.normal(size=(2 * m, 2 * m)) * 0.05
+    cov = a @ a.T + np.kron(np.ones((m, m)), np.diag([0.3, 0.2])) + 0.01 * np.eye(2 * m)
+    chol = np.linalg.cholesky(cov)
+    draws = [truth.ravel() + chol @ rng.standard_normal(2 * m) for _ in range(2000)]
+    ok = [mod.map_check(0.0, x, cov, np.arange(m), truth) for x in draws]
+    assert abs(np.mean([c.nees / c.dof for c in ok]) - 1.0) < 0.03
+    assert abs(np.mean([c.inside_2sigma for c in ok]) - 0.95) < 0.015
+    assert abs(np.mean([c.offset_nees for c in ok]) - 2.0) < 0.15
+    bad = [mod.map_check(0.0, x, cov / 2, np.arange(m), truth) for x in draws]
+    assert np.mean([c.nees / c.dof for c in bad]) > 1.8
+    assert np.mean([c.inside_2sigma for c in bad]) < 0.85
+    assert np.mean([c.offset_nees for c in bad]) > 3.5
+    assert mod.map_check(0.0, np.zeros(0), np.zeros((0, 0)), np.zeros(0, int), truth) is None
+
+
+def test_example_07_refuses_what_the_double_loop_does_not_run():
+    mod = load_example("07_double_loop_consistency")
+    with pytest.raises(ValueError, match=r"labels .*uhs/500.*got 'uhs/100'"):
+        mod.double_loop_run("uhs/100", 0)
+    with pytest.raises(ValueError, match="seeds 0-29"):
+        mod.double_loop_run("ekf", 30)
+    with pytest.raises(ValueError, match="as_filter must be"):
+        mod.double_loop_run("ekf", 0, as_filter="hybrid")
+
+
+def test_example_07_a_short_uhs_run_checks_each_submap():
+    mod = load_example("07_double_loop_consistency")
+    lines = mod.main(["--label", "uhs/500", "--seeds", "0", "--max-steps", "400"])
+    assert lines[0].startswith("uhs/500: 1 seeds, 400 steps")
+    assert any("submaps at fusion, lap 1: 2," in line for line in lines)
+    assert any("inside 2 sigma" in line for line in lines)

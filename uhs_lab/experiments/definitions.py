@@ -1156,7 +1156,33 @@ DOUBLE_NOTES = """\
 Set-up (thesis §5.4.2.2): two counter-clockwise laps of an 80 x 80 m loop (94 landmarks,
 30-m laser, 3.5 m/s), known ids; UHS and FastSLAM 1.0/2.0 with 500 particles, EKF/UKF-
 SLAM, iSAM2. "EKF fails" is read as: EKF-SLAM not consistent, or its RMSE above UHS's
-(paired).
+(paired). Deviation: the thesis' map (Fig. 5.46: an inner loop, landmarks not uniform)
+survives only as a figure; here one square loop driven twice, landmarks at random 3-10 m
+from it. Its "process time ≈2800 s" is read as computation time (at 3.5 m/s it would
+be 9.8 km, some 30 laps).
+
+Diagnosis of UHS's inconsistency (the 30 runs' traces by lap, and
+`examples/07_double_loop_consistency.py` on seeds 0-9, its output in
+`double_loop_diagnosis.txt`): UHS's average NEES is in its band on 74 % of lap 1's steps
+and 8 % of lap 2's (EKF-SLAM 97 % and 89 %, UKF-SLAM 97 % and 90 %); the excess is in the
+position (lap 2: 3.58 against 2 dof; heading 1.45 against 1). In lap 2 UHS's position
+sigma shrinks from 0.355 to 0.257 m while its error stays (0.437 to 0.418 m; EKF-SLAM's
+error 0.385 to 0.330 m for a sigma 0.355 to 0.285 m). Not the particles or the
+small-sample factor: each submap's moment-matched Gaussian is consistent against the
+truth relative to its true origin (NEES per dof 0.99 over 410 submaps of lap 1, 1.00
+over 420 of lap 2; without the factor 1.01 and 1.02). Nor the map's shape: the global
+map's joint NEES per dof stays 0.95-1.06. It is the map's common mode — the whole map
+offset from the truth together with the robot, which no observation of the map can
+correct: the NEES (2 dof) of the map's mean offset grows with the fusions from 2.3 to 5.9
+at the end of lap 1 and on to 9.0 through lap 2, where no landmark is new, and the share
+of landmarks inside their own 2σ ellipse falls from 95 % to 55 %; the robot, localised
+against that map, inherits it. HybridSLAM with UHS's specification does the same
+(offset NEES 2.2, 4.9, 8.2; 65 % inside 2σ), EKF-SLAM less and levelling off in lap 2
+(2.3, 3.6, 4.2; 76 %). This is the signature of a map update linearised at the current
+estimate gaining information along an unobservable direction (the known EKF-SLAM
+inconsistency); the hybrids apply it at every fusion to every re-observed landmark at
+once, and accumulate about twice EKF-SLAM's. Not tested: a fusion with first-estimate
+Jacobians or an observability constraint (a change to the algorithm, not the thesis').
 """
 
 

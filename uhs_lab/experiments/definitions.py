@@ -1048,7 +1048,21 @@ hybrids' fusion and for EKF-SLAM without track management) and known ids for eve
 filter. Deviation: the thesis' "highly nonlinear motion" is the road's curvature and the
 car model; its exact route is not stated. Deviation for compute: no iSAM2 yardstick (no
 claim reads it): its cost grows with the square of the steps (the particle sweep's notes:
-about a CPU-hour for the dense road's 23,660 steps), and the corridor has 79,059.
+about a CPU-hour for the dense road's 23,660 steps), and the corridor has 60,159.
+
+Measured so far (2026-12-18, incomplete: no claim is judged): this set-up is not the
+thesis' regime. The thesis gives FastSLAM's average RMS position error on its corridor as
+0.3 m with 1000 particles and 0.5 m with 100 (§5.1.2, Fig. 5.6; Fig. 5.8's axes end at 2
+m), its dead-reckoning error within Fig. 5.5's axes (6 m in x, 16 m in y). Here, under
+§5.1.1's mixture, every filter drifts by hundreds of metres: FastSLAM 1.0 with known ids
+RMSE 211-596 m over 10 seeds with 100 particles (mean 359 m), 227 and 369 m on two seeds
+with 1000; dead reckoning 2.4-2.5 km. Over the first 5,013 steps (375 m, seed 0) EKF-SLAM
+with known ids ends 57 m and 9.1° off (NEES 3,607) and UHS 48 m, against 1.0 m and 0.17°
+(NEES 3.0) under the env's default Gaussian noise; the mixture on the laser alone gives
+25 m, on the motion alone 12 m. The thesis does not state its corridor's noise; the one
+used is §5.1.1's, whose one-sided heavy tail (bearing errors to 17° at its 0.1 % tail)
+and 3° steering noise at 40 Hz drive the drift over 4.5 km. The remaining runs wait for a
+decision on the corridor's noise (a deviation to be named either way).
 """
 
 MISMATCH_NOTES = """\

@@ -1061,8 +1061,12 @@ with known ids ends 57 m and 9.1° off (NEES 3,607) and UHS 48 m, against 1.0 m 
 (NEES 3.0) under the env's default Gaussian noise; the mixture on the laser alone gives
 25 m, on the motion alone 12 m. The thesis does not state its corridor's noise; the one
 used is §5.1.1's, whose one-sided heavy tail (bearing errors to 17° at its 0.1 % tail)
-and 3° steering noise at 40 Hz drive the drift over 4.5 km. The remaining runs wait for a
-decision on the corridor's noise (a deviation to be named either way).
+and 3° steering noise at 40 Hz drive the drift over 4.5 km. Nor is the geometry the
+thesis': its corridor figures (Figs 5.4a, 5.5a) plot the whole route inside x 0-500 m, y
+140-320 m over about 1,800 s (2 m/s, the chapter's average speed), so its route must wind
+or double back within that box and re-observe its landmarks, while this corridor runs 4.4
+km in x and never returns. The remaining runs are held until the corridor's route and
+noise are settled (deviations to be named either way).
 """
 
 MISMATCH_NOTES = """\

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from filters.association import distances
-from filters.landmark_store import LandmarkStore
+from filters.landmark_store import LandmarkStore, SlotBounds
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import inverse_observe_jacobians, observe
 
@@ -81,18 +81,28 @@ class Existence:
     def negative_evidence(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
                           used: np.ndarray, max_range: float | None,
                           half_fov: float, z: np.ndarray | None = None,
-                          occlusion_radius: float = 0.0) -> None:
+                          occlusion_radius: float = 0.0,
+                          bounds: SlotBounds | None = None) -> None:
         """Log-odds down for landmarks in the footprint (``max_range`` [m], ``half_fov``
         [rad]) that were not seen this scan (``used (N, >= n_slots)``); the ones that fall
         below ``minimum`` are removed. With ``occlusion_radius`` [m] > 0 and the scan's
         detections ``z (K, 2)`` (range, bearing), a landmark behind a detection — farther
         than it, within ``atan(occlusion_radius / range)`` of its bearing — is in the
         detected object's shadow and gets no negative evidence (a laser beam stops at the
-        first thing it hits)."""
+        first thing it hits). ``bounds``: the store's :class:`SlotBounds`, current; with
+        them and a ``max_range``, only the slots some particle may hold in range are
+        looked at (the same result)."""
         lm = store.get_all(n_slots)
+        cols = None
+        if bounds is not None and max_range is not None:
+            cols = bounds.near(n_slots, poses, max_range)
+            lm = {k: v[:, cols] for k, v in lm.items()}
+            used = used[:, cols]
+        else:
+            used = used[:, :n_slots]
         dx = lm["means"][..., 0] - poses[:, None, 0]
         dy = lm["means"][..., 1] - poses[:, None, 1]
-        inside = lm["active"] & ~used[:, :n_slots]
+        inside = lm["active"] & ~used
         d2 = dx * dx + dy * dy
         if max_range is not None:
             inside &= d2 <= max_range**2
@@ -109,14 +119,18 @@ class Existence:
         if r.size == 0:
             return
         lo = lm["logodds"][r, s] - self.miss
-        store.set_many(r, s, logodds=lo, active=lo >= self.minimum)
+        store.set_many(r, s if cols is None else cols[s], logodds=lo,
+                       active=lo >= self.minimum)
 
     def merge_duplicates(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
-                         touched: np.ndarray, sensor_noise_cov: np.ndarray) -> None:
+                         touched: np.ndarray, sensor_noise_cov: np.ndarray,
+                         bounds: SlotBounds | None = None) -> None:
         """Remove the younger of two landmarks of a particle that are statistically the
         same point; only pairs involving a landmark touched this scan (``(N, k)`` slots)
         are checked. The pair's covariance is the sum of theirs plus the laser noise in
-        Cartesian at the landmark (``G_z R G_z^T``)."""
+        Cartesian at the landmark (``G_z R G_z^T``). ``bounds``: the store's
+        :class:`SlotBounds`, current; with them only the slots some particle may hold
+        near enough to pair are looked at (the same result)."""
         lm = store.get_all(n_slots)
         n, k = touched.shape
         r = np.arange(n)[:, None]
@@ -126,32 +140,43 @@ class Existence:
         _, gz = inverse_observe_jacobians(poses[:, None, :], z)
         s_t = sig_t + gz @ sensor_noise_cov @ np.swapaxes(gz, -1, -2)  # (N, k, 2, 2)
         tr_t = np.trace(s_t, axis1=-2, axis2=-1)
+        reach = distances(mu_t, poses).max(axis=1)
+        cols = None
+        if bounds is not None:
+            # the near test below, bounded per slot: |m - x| >= the slot box's distance
+            # from the particles' box, gap <= that - max reach, tr_t <= its maximum
+            radius = reach.max() + np.sqrt(self.merge_nis * np.maximum(
+                tr_t.max() + bounds.traces(n_slots), 0.0))
+            cols = np.union1d(bounds.near(n_slots, poses, radius), touched.ravel())
+            lm = {key: v[:, cols] for key, v in lm.items()}
+            touched_in = np.searchsorted(cols, touched)  # touched slots as columns of lm
+        else:
+            touched_in = touched
         tr_c = lm["covs"][..., 0, 0] + lm["covs"][..., 1, 1]  # (N, C); np.trace is slower
         # Exact bounds, cheapest first (the pair test is needed for a handful of pairs
         # on maps of thousands): d^T S^-1 d >= |d|^2 / trace(S) for S positive definite,
         # and |d| >= |m - x| - max_k |mu_k - x| from the particle's position x.
         dist = distances(lm["means"], poses)  # (N, C)
-        reach = distances(mu_t, poses).max(axis=1)
         gap = np.maximum(dist - reach[:, None], 0.0)
         near = lm["active"] & (gap * gap < self.merge_nis * (tr_t.max(axis=1)[:, None] + tr_c))
-        cols = np.flatnonzero(near.any(axis=0))
-        act_t = lm["active"][r, touched]  # (N, k)
+        cols_near = np.flatnonzero(near.any(axis=0))
+        act_t = lm["active"][r, touched_in]  # (N, k)
         # A touched landmark k and a column c pair up in no particle when their bounding
         # circles over the particles (centre, radius of the active entries) lie farther
         # apart than any pair's threshold allows: a (k, C') test instead of (N, k, C').
         ctr_t, rad_t = _bounding_circles(mu_t, act_t)
-        ctr_c, rad_c = _bounding_circles(lm["means"][:, cols], lm["active"][:, cols])
+        ctr_c, rad_c = _bounding_circles(lm["means"][:, cols_near], lm["active"][:, cols_near])
         sep = np.hypot(*np.moveaxis(ctr_t[:, None] - ctr_c[None], -1, 0))
         sep = np.maximum(sep - rad_t[:, None] - rad_c[None] - 1e-9, 0.0)  # rounding
         tr_t_max = np.where(act_t, tr_t, 0.0).max(axis=0)
-        tr_c_max = np.where(lm["active"][:, cols], tr_c[:, cols], 0.0).max(axis=0)
+        tr_c_max = np.where(lm["active"][:, cols_near], tr_c[:, cols_near], 0.0).max(axis=0)
         ks, cs = np.nonzero(sep * sep < self.merge_nis * (tr_t_max[:, None] + tr_c_max[None]))
-        other_q = cols[cs]  # (Q,) candidate pairs (touched index, column)
+        other_q = cols_near[cs]  # (Q,) candidate pairs (touched index, column)
         d = mu_t[:, ks] - lm["means"][:, other_q]  # (N, Q, 2)
         cand = (np.einsum("nqi,nqi->nq", d, d)
                 < self.merge_nis * (tr_t[:, ks] + tr_c[:, other_q]))
         cand &= lm["active"][:, other_q] & act_t[:, ks]
-        cand &= other_q[None, :] != touched[:, ks]  # not itself
+        cand &= other_q[None, :] != touched_in[:, ks]  # not itself
         rows, q = np.nonzero(cand)
         if rows.size == 0:
             return
@@ -161,9 +186,11 @@ class Existence:
         if not same.any():
             return
         rows, obs, other = rows[same], obs[same], other[same]
-        mine = touched[rows, obs]
+        mine = touched_in[rows, obs]
         # the younger (larger label) of the pair goes
         lab = lm["labels"]
         victim = np.where(lab[rows, other] > lab[rows, mine], other, mine)
+        if cols is not None:
+            victim = cols[victim]
         pairs = np.unique(np.stack([rows, victim], axis=1), axis=0)
         store.set_many(pairs[:, 0], pairs[:, 1], active=np.zeros(len(pairs), bool))

@@ -34,7 +34,7 @@ from filters.association import beyond_reach, distances, max_likelihood, reach_d
 from filters.base import Belief, SLAMFilter
 from filters.existence import Existence, inv2
 from filters.landmark_ekf import RangeBearingEKF
-from filters.landmark_store import DenseStore, LandmarkStore, TreeStore
+from filters.landmark_store import DenseStore, LandmarkStore, SlotBounds, TreeStore
 from filters.moments import sym
 from filters.resampling import (
     RESAMPLERS,
@@ -235,6 +235,7 @@ class FastSLAM(SLAMFilter):
             self.poses[:, 2] = wrap_angle(self.poses[:, 2])
         self.logw = np.full(n, -math.log(n))
         self.store = self._make_store()
+        self._bounds = SlotBounds()  # refreshed for the slots each scan writes
         self.n_slots = 0
         self._slot_of_id: dict[int, int] = {}
         self._next_label = 0
@@ -287,13 +288,15 @@ class FastSLAM(SLAMFilter):
         else:
             slots_per_obs, n_new_obs = self._update_ml(z, used)
         n_obs = slots_per_obs.shape[1]
+        self._bounds.refresh(self.store, np.unique(slots_per_obs))
         if self.existence and self.n_slots:
             ex = self.existence_model
+            bounds = self._bounds if self.prune_association else None
             ex.negative_evidence(self.store, self.n_slots, self.poses, used, self.max_range,
-                                 self.half_fov, z, self.occlusion_radius)
+                                 self.half_fov, z, self.occlusion_radius, bounds=bounds)
             if ex.merge_nis > 0 and n_obs:
                 ex.merge_duplicates(self.store, self.n_slots, self.poses, slots_per_obs,
-                                    self.sensor_noise_cov)
+                                    self.sensor_noise_cov, bounds=bounds)
         self.logw, w = normalise_log_weights(self.logw)
         self.last_ess = effective_sample_size(w)
         if self.last_ess < self.resample_threshold * n:
@@ -488,11 +491,15 @@ class FastSLAM(SLAMFilter):
             moved = np.hypot(pose[:, 0] - start[:, 0], pose[:, 1] - start[:, 1])
             if moved.max(initial=0.0) <= self.SCAN_SLACK:
                 return cols, sub
-        open_ = lm["active"]
         if self.max_range is not None and self.prune_association:
-            open_ = open_ & (distances(lm["means"], pose)
-                             <= reach_distance(self.max_range) + self.SCAN_SLACK)
-        cols = np.flatnonzero(open_.any(axis=0))
+            reach = reach_distance(self.max_range) + self.SCAN_SLACK
+            # the slots some particle may hold in reach, from the slots' bounds: the
+            # (N, C) distances then cover those only, not the whole map
+            pre = self._bounds.near(c, pose, reach)
+            open_ = lm["active"][:, pre] & (distances(lm["means"][:, pre], pose) <= reach)
+            cols = pre[open_.any(axis=0)]
+        else:
+            cols = np.flatnonzero(lm["active"].any(axis=0))
         sub = {k: lm[k][:, cols] for k in ("means", "covs", "active")}
         # the candidates' distances from the poses ``at`` (reused while they stay)
         sub["at"], sub["dist"] = pose[:, :2].copy(), distances(sub["means"], pose)

@@ -11,7 +11,7 @@ import uhs_gym
 from agents import WaypointController
 from filters import FastSLAM1, FastSLAM2, SLAMBelief
 from filters.fastslam import gauss_loglik
-from filters.landmark_store import DenseStore, TreeStore
+from filters.landmark_store import DenseStore, SlotBounds, TreeStore
 from filters.resampling import effective_sample_size, resample_indices
 from uhs_gym.metrics import map_metrics
 from uhs_gym.models import observe
@@ -223,6 +223,78 @@ def test_store_random_operations_agree():
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
     np.testing.assert_array_equal(d.get_particle(3, 150)["means"], t.get_particle(3, 150)["means"])
+
+
+@pytest.mark.parametrize("store_cls", [DenseStore, TreeStore])
+def test_slot_bounds_keep_every_slot_a_particle_holds_in_range(store_cls):
+    """Against brute force over random writes, deactivations and resamplings (each
+    write refreshing its slots, as FastSLAM does): ``near`` returns every slot that some
+    particle holds active within the radius of some point's box — and drops the others
+    when the bounds are fresh; ``traces`` bounds every active covariance's trace."""
+    rng = np.random.default_rng(1)
+    n, c = 15, 60
+    store, bounds = store_cls(n), SlotBounds()
+    store.ensure(c - 1)
+    dropped = 0
+    for step in range(200):
+        op = rng.integers(3)
+        if op == 0:
+            rows = np.unique(rng.integers(0, n, rng.integers(1, n)))
+            slots = rng.integers(0, c, rows.size)
+            a = rng.normal(size=(rows.size, 2, 2))
+            store.set(rows, slots, means=rng.uniform(-100, 100, (rows.size, 2)),
+                      covs=a @ np.swapaxes(a, 1, 2), active=rng.random(rows.size) < 0.9)
+            bounds.refresh(store, np.unique(slots))
+        elif op == 1:
+            store.resample(rng.integers(0, n, n))  # the bounds stay valid, looser
+        else:
+            rows = rng.integers(0, n, 3)
+            store.set(rows, rng.integers(0, c, 3), active=np.zeros(3, bool))
+        pts = rng.uniform(-100, 100, (4, 3))
+        radius = rng.uniform(1, 40)
+        lm = store.get_all(c)
+        d = np.hypot(lm["means"][..., None, 0] - pts[:, 0], lm["means"][..., None, 1] - pts[:, 1])
+        box_lo, box_hi = pts[:, :2].min(0), pts[:, :2].max(0)
+        inside_box = np.all((lm["means"] >= box_lo) & (lm["means"] <= box_hi), axis=-1)
+        truth = np.flatnonzero((lm["active"] & ((d <= radius).any(-1) | inside_box)).any(0))
+        got = bounds.near(c, pts, radius)
+        assert set(truth) <= set(got), step
+        dropped += c - len(got)
+        tr = lm["covs"][..., 0, 0] + lm["covs"][..., 1, 1]
+        assert np.all(np.where(lm["active"], tr, -np.inf) <= bounds.traces(c)[None] + 1e-12)
+    assert dropped > 0  # the bound does drop slots: a test that could not fail otherwise
+    fresh = SlotBounds()
+    fresh.refresh(store, np.arange(c))
+    lm = store.get_all(c)
+    box = fresh.near(c, np.array([[0.0, 0.0, 0.0]]), 0.0)  # the slots whose box holds 0
+    for s in range(c):
+        m = lm["means"][lm["active"][:, s], s]
+        holds = m.size and np.all(m.min(0) <= 0) and np.all(m.max(0) >= 0)
+        assert (s in box) == bool(holds)
+
+
+def test_slot_bounds_pruning_is_exact_on_a_longer_corridor(monkeypatch):
+    """FastSLAM 1.0 with ML association and negative evidence over 1,600 steps, where the
+    bounds drop slots behind the robot from the association, the negative evidence and
+    the duplicate merge: the same run as without any pruning, bit for bit."""
+    from filters.fastslam import FastSLAM
+
+    dropped = []
+    near = SlotBounds.near
+
+    def counting(self, limit, points, radius):
+        out = near(self, limit, points, radius)
+        dropped.append(limit - out.size)
+        return out
+
+    monkeypatch.setattr(SlotBounds, "near", counting)
+    fast, fast_belief = _ml_run("fastslam1", "likelihood", steps=1600)
+    assert max(dropped) > 0
+    monkeypatch.setattr(FastSLAM, "prune_association", False)
+    slow, slow_belief = _ml_run("fastslam1", "likelihood", steps=1600)
+    np.testing.assert_array_equal(fast.steps["est_pose"], slow.steps["est_pose"])
+    np.testing.assert_array_equal(fast_belief.landmark_means, slow_belief.landmark_means)
+    np.testing.assert_array_equal(fast_belief.particle_weights, slow_belief.particle_weights)
 
 
 def test_posterior_gaussian_is_the_moment_match_of_the_particles():

@@ -194,3 +194,12 @@ def test_example_07_a_short_uhs_run_checks_each_submap():
     assert lines[0].startswith("uhs/500: 1 seeds, 400 steps")
     assert any("submaps at fusion, lap 1: 2," in line for line in lines)
     assert any("inside 2 sigma" in line for line in lines)
+
+
+def test_bench_late_map_times_identical_scans_pruned_and_unpruned(capsys):
+    from uhs_lab.bench import bench_late_map
+
+    (row,) = bench_late_map([20], 120, scans=1)
+    out = capsys.readouterr().out
+    assert row[0] == 20 and row[1] > 0 and row[2] > 0
+    assert "estimates identical" in out and "landmarks mapped" in out

@@ -1,9 +1,10 @@
 """Landmark existence: the duplicate merge against a brute-force pair test."""
 
 import numpy as np
+import pytest
 
 from filters.existence import Existence, inv2
-from filters.landmark_store import DenseStore
+from filters.landmark_store import DenseStore, SlotBounds
 from uhs_gym.models.sensor import inverse_observe_jacobians, observe
 
 
@@ -25,9 +26,13 @@ def _brute_force_victims(lm, poses, touched, sensor_cov, merge_nis):
     return victims
 
 
-def test_merge_duplicates_removes_exactly_the_brute_force_pairs():
-    """The pruned merge (cheap exact bounds before the pair test) removes the same
-    landmarks as testing every pair; the field has near-duplicates and a far map."""
+@pytest.mark.parametrize("with_bounds", [False, True])
+@pytest.mark.parametrize("mixed", [False, True])
+def test_merge_duplicates_removes_exactly_the_brute_force_pairs(with_bounds, mixed):
+    """The pruned merge (cheap exact bounds before the pair test: bounding circles, or
+    the slots' boxes) removes the same landmarks as testing every pair; the field has
+    near-duplicates and a far map. ``mixed``: each particle touched its own slots (as
+    after ML association), so a touched landmark's circle over the particles is wide."""
     rng = np.random.default_rng(3)
     n, c, k = 12, 300, 6
     base = rng.uniform(-200, 200, size=(c, 2))
@@ -46,12 +51,19 @@ def test_merge_duplicates_removes_exactly_the_brute_force_pairs():
     store.set(rows, slots, means=means.reshape(-1, 2), covs=covs.reshape(-1, 2, 2),
               labels=labels.ravel(), active=active.ravel(), logodds=np.zeros(n * c))
     poses = np.column_stack([rng.normal(0, 0.2, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
-    touched = np.stack([rng.choice(c // 3, size=k, replace=False) for _ in range(n)])
+    if mixed:
+        touched = np.stack([rng.choice(c // 3, size=k, replace=False) for _ in range(n)])
+    else:
+        touched = np.tile(rng.choice(c // 3, size=k, replace=False), (n, 1))
     sensor_cov = np.diag([0.1**2, np.radians(1.0) ** 2])
     ex = Existence(merge_nis=4.0)
     expected = _brute_force_victims(store.get_all(c), poses, touched, sensor_cov, 4.0)
     assert len(expected) > 5  # the field does hold duplicates
     before = store.get_all(c)["active"].copy()
-    ex.merge_duplicates(store, c, poses, touched, sensor_cov)
+    bounds = None
+    if with_bounds:
+        bounds = SlotBounds()
+        bounds.refresh(store, np.arange(c))
+    ex.merge_duplicates(store, c, poses, touched, sensor_cov, bounds=bounds)
     removed = set(zip(*np.nonzero(before & ~store.get_all(c)["active"]), strict=True))
     assert removed == expected

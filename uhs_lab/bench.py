@@ -235,6 +235,73 @@ def bench_association(particles: list[int], steps: int) -> list[tuple[str, int, 
     return rows
 
 
+def _road_scan(filt, pose: np.ndarray, truth: np.ndarray, rng: np.random.Generator) -> None:
+    """One scan of the landmarks ``truth (L, 2)`` up to 100 m ahead of ``pose``, with a
+    0.1 m / 1° laser's noise."""
+    seen = truth[(truth[:, 0] > pose[0]) & (truth[:, 0] < pose[0] + 100.0)]
+    filt.update(observe(pose, seen) + rng.normal(0, [0.1, math.radians(1.0)], (len(seen), 2)))
+
+
+def bench_late_map(particles: list[int], landmarks: int, scans: int = 3
+                   ) -> list[tuple[int, float, float]]:
+    """FastSLAM 1.0's ML scan late on a long road: the filter drives straight between two
+    rows of landmarks 5 m apart (a 100-m 180° laser, a scan every 20 m, about 40
+    detections) until its map holds ``landmarks`` slots, most of them behind it; then
+    ``scans`` more scans are timed from copies of that state with the pruning (the
+    candidate columns, the range bound, the slot bounds) and without it, side by side,
+    and their estimates compared. ms per scan."""
+    import copy
+
+    from filters.fastslam import FastSLAM
+
+    rows = []
+    for n in particles:
+        rng = np.random.default_rng(0)
+        f = FastSLAM1(n_particles=n, association="ml", max_range=100.0, fov_deg=180.0,
+                      motion_noise_cov=np.diag([0.05**2, math.radians(0.5) ** 2]),
+                      sensor_noise_cov=np.diag([0.1**2, math.radians(1.0) ** 2]))
+        f.reset(np.zeros(3), seed=0)
+        xs = np.arange(landmarks // 2 + 40) * 5.0 + 2.5
+        truth = np.concatenate([np.stack([xs, np.full_like(xs, 6.0)], 1),
+                                np.stack([xs, np.full_like(xs, -6.0)], 1)])
+        pose = np.zeros(3)
+        t0 = time.perf_counter()
+        while f.n_slots < landmarks:
+            if pose[0] > xs[-1]:
+                raise RuntimeError(f"the road ended with {f.n_slots} slots mapped, "
+                                   f"fewer than {landmarks}")
+            for _ in range(4):  # 20 m at 10 m/s
+                f.predict([10.0, 0.0], 0.5)
+                pose = pose + np.array([5.0, 0.0, 0.0])
+            _road_scan(f, pose, truth, rng)
+        build = time.perf_counter() - t0
+        ms, est = {}, {}
+        for prune in (True, False):
+            g = copy.deepcopy(f)
+            rng = np.random.default_rng(1)
+            FastSLAM.prune_association = prune
+            try:
+                t0 = time.perf_counter()
+                p = pose.copy()
+                for _ in range(scans):
+                    for _ in range(4):
+                        g.predict([10.0, 0.0], 0.5)
+                    p = p + np.array([20.0, 0.0, 0.0])
+                    _road_scan(g, p, truth, rng)
+                ms[prune] = 1e3 * (time.perf_counter() - t0) / scans
+            finally:
+                FastSLAM.prune_association = True
+            est[prune] = g.belief().landmark_means
+        same = np.array_equal(est[True], est[False])
+        print(f"association  fastslam1  N={n:<5} late map ({f.n_slots} slots, "
+              f"{f.belief().n_landmarks} landmarks mapped in {build:.0f} s): "
+              f"{ms[True]:8.1f} ms/scan pruned, {ms[False]:8.1f} unpruned "
+              f"({ms[False] / ms[True]:.1f}x); estimates "
+              f"{'identical' if same else 'DIFFER'}", flush=True)
+        rows.append((n, ms[True], ms[False]))
+    return rows
+
+
 def bench_hybrid(sizes: list[int], steps: int, repeats: int) -> None:
     """HybridSLAM / UHS rows (N = 100): time per step including the amortised fusions,
     and a full ``loop`` run with UHS against real time, next to their targets."""
@@ -463,6 +530,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
     p.add_argument("--particles", nargs="+", type=int, default=[100, 1000],
                    help="particle counts N")
     p.add_argument("--steps", type=int, default=2000, help="corridor steps")
+    p.add_argument("--late-map", type=int, default=0, metavar="M",
+                   help="instead: the timed scans late on a road of M mapped landmarks")
     args = parser.parse_args(argv)
     if not args.threads:
         _single_thread(argv)
@@ -475,6 +544,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
         bench_rl(args.steps, args.repeats)
     elif args.what == "soak":
         bench_soak(args.filters, args.steps)
+    elif args.what == "association" and args.late_map:
+        bench_late_map(args.particles, args.late_map)
     elif args.what == "association":
         bench_association(args.particles, args.steps)
     elif args.what == "filters":

@@ -288,7 +288,8 @@ class FastSLAM(SLAMFilter):
         else:
             slots_per_obs, n_new_obs = self._update_ml(z, used)
         n_obs = slots_per_obs.shape[1]
-        self._bounds.refresh(self.store, np.unique(slots_per_obs))
+        if self.existence or self.association != "known":  # the bounds' only readers
+            self._bounds.refresh(self.store, np.unique(slots_per_obs))
         if self.existence and self.n_slots:
             ex = self.existence_model
             bounds = self._bounds if self.prune_association else None

@@ -203,3 +203,47 @@ def test_bench_late_map_times_identical_scans_pruned_and_unpruned(capsys):
     out = capsys.readouterr().out
     assert row[0] == 20 and row[1] > 0 and row[2] > 0
     assert "estimates identical" in out and "landmarks mapped" in out
+
+
+def test_example_08_worlds_and_the_steering_tail_against_the_mixture_density():
+    """The worlds hold what they say (the same covariance as the mixture, the mixture on
+    one side only); the share of steering errors beyond 30° matches the exponentially
+    modified Gaussian's tail, P(G + E > t) = Q(t/s) + exp(s^2/(2b^2) - t/b) Phi(t/s - s/b)
+    (weight 0.3, the other tail below 1e-15)."""
+    import math
+
+    import numpy as np
+    from scipy.stats import norm
+
+    mod = load_example("08_corridor_noise")
+    mix = mod.world_noise("mixture")
+    same = mod.world_noise("same_covariance")
+    for key in ("motion_noise", "sensor_noise"):
+        assert np.allclose(np.diag(same[key].cov), np.diag(mix[key].cov))
+        assert np.allclose(same[key].mean, 0.0) and not np.allclose(mix[key].mean, 0.0)
+    assert set(mod.world_noise("mixture_motion")) == {"motion_noise"}
+    assert set(mod.world_noise("mixture_laser")) == {"sensor_noise"}
+    assert mod.world_noise("default") == {}
+    with pytest.raises(ValueError, match="world must be one of"):
+        mod.world_noise("loud")
+    m = mix["motion_noise"]
+    s, b, w = float(m.sigma[1]), float(m.exp_scale[1]), float(m.weight)
+    t = math.radians(30.0) + float(m.mean[1])
+    emg_tail = norm.sf(t / s) + math.exp(s * s / (2 * b * b) - t / b) * norm.cdf(t / s - s / b)
+    gauss_tails = norm.sf(t / s) + norm.cdf((float(m.mean[1]) - math.radians(30.0)) / s)
+    expected = (1 - w) * gauss_tails + w * emg_tail
+    assert mod.steering_outlier_share(n=400_000) == pytest.approx(expected, rel=0.05)
+
+
+def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_replay():
+    mod = load_example("08_corridor_noise")
+    with pytest.raises(ValueError, match=r"labels .*known/ekf.*got 'known/ukf'"):
+        mod.corridor_run("known/ukf", 0, "mixture", 100)
+    with pytest.raises(ValueError, match="seeds 0-9"):
+        mod.corridor_run("known/ekf", 10, "mixture", 100)
+    with pytest.raises(ValueError, match="steps must be"):
+        mod.corridor_run("known/ekf", 0, "mixture", 1)
+    lines = mod.main(["--label", "known/ekf", "--seeds", "0", "--steps", "300",
+                      "--worlds", "mixture", "default"])
+    assert lines[0].startswith("known/ekf: 1 seeds, first 300 steps")
+    assert lines[3].startswith("mixture ") and lines[4].startswith("default ")

@@ -33,6 +33,43 @@ def test_corridor():
     # two lines of landmarks 5 m apart: along-road neighbour spacing is about 5 m
     assert 3.5 < np.median(nn_dist(s.landmarks)) < 5.5
     assert s.route_length > 4000
+    # the thesis' figures (5.4a, 5.5a) hold the route inside about 500 x 180 m: lanes 20 m
+    # apart, so every lane's landmarks are in the laser's view of its neighbours
+    lo, hi = s.landmarks.min(axis=0), s.landmarks.max(axis=0)
+    assert np.all(hi - lo <= [520, 180]) and np.all(hi - lo >= [480, 160])
+    route = np.vstack([s.start_pose[None, :2], s.waypoints])
+    assert 4400 < np.sum(np.hypot(*np.diff(route, axis=0).T)) < 4600
+    # every landmark stands half_width (6 m, jitter 0.5 m) from the road's centreline
+    seg = np.hypot(*np.diff(route, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    at = np.arange(0.0, cum[-1], 0.25)
+    dense = np.stack([np.interp(at, cum, route[:, 0]), np.interp(at, cum, route[:, 1])], 1)
+    d, _ = cKDTree(dense).query(s.landmarks)
+    assert d.min() > 4.5 and d.max() < 7.0
+    # about 200 landmarks in view (100 m, 180°) on the lanes: the scan keeps the nearest 64
+    from uhs_gym.envs import CarLikeSLAMEnv
+
+    env = CarLikeSLAMEnv(scenario="corridor")
+    obs, info = env.reset(seed=0)
+    ctrl = WaypointController.from_env(env)
+    for _ in range(1200):  # 90 m along the first lane, the lanes beside it in view
+        obs, _, _, _, info = env.step(ctrl.predict(obs)[0])
+    while not obs["scan"][0]:
+        obs, _, _, _, info = env.step(ctrl.predict(obs)[0])
+    w = env.unwrapped.world
+    d = np.hypot(s.landmarks[:, 0] - w.x, s.landmarks[:, 1] - w.y)
+    rel = np.arctan2(s.landmarks[:, 1] - w.y, s.landmarks[:, 0] - w.x) - w.phi
+    in_view = (d <= 100.0) & (np.cos(rel) >= 0)
+    kept = info["detected_ids"][info["detected_ids"] >= 0]
+    assert in_view.sum() > 150 and len(kept) == 64 == env.max_detections
+    assert d[kept].max() <= np.sort(d[in_view])[63] + 1e-9
+    # the sine road that runs away in x stays available
+    away = make_scenario("corridor", width=None)
+    assert np.ptp(away.landmarks[:, 0]) > 4000 and away.n_landmarks == 1800
+    with pytest.raises(ValueError, match="half_width"):
+        make_scenario("corridor", lane_spacing=10.0)
+    with pytest.raises(ValueError, match="width"):
+        make_scenario("corridor", width=30.0)
 
 
 def test_dense_road():
@@ -173,8 +210,9 @@ def test_controller_accel_mode_and_belief_pose_source():
 
 
 def test_every_preset_is_env_constructible_with_kmax_mostly_sufficient():
-    # K_max should rarely truncate a scan of the preset
-    for name in list_scenarios():
+    # K_max should rarely truncate a scan of the preset; the corridor's lanes put about
+    # 200 landmarks in view, of which the laser reports the nearest 64 (test_corridor)
+    for name in sorted(set(list_scenarios()) - {"corridor"}):
         env = uhs_gym.envs.CarLikeSLAMEnv(scenario=name)
         ctrl = WaypointController.from_env(env)
         obs, _ = env.reset(seed=0)

@@ -254,21 +254,69 @@ def _preset(fn: Callable[..., Scenario]) -> Callable[..., Scenario]:
     return fn
 
 
+def _serpentine(width: float, lane_spacing: float, length: float, step: float = 0.5
+                ) -> np.ndarray:
+    """A boustrophedon centreline from the origin heading east: straight lanes
+    ``width - lane_spacing`` long, ``lane_spacing`` apart, joined by half circles of radius
+    ``lane_spacing / 2`` (so the centreline spans ``width`` in x), cut at arc length
+    ``length``; a dense ``(P, 2)`` polyline, points ``step`` apart."""
+    r = lane_spacing / 2
+    straight = width - lane_spacing
+    pts = [np.zeros((1, 2))]
+    s, lane = 0.0, 0
+    while s < length:
+        y = lane * lane_spacing
+        x0, x1 = (0.0, straight) if lane % 2 == 0 else (straight, 0.0)
+        n = max(1, int(math.ceil(straight / step)))
+        pts.append(np.stack([np.linspace(x0, x1, n + 1)[1:], np.full(n, y)], axis=1))
+        sign = 1.0 if lane % 2 == 0 else -1.0  # east lanes turn left, west lanes right
+        n = max(2, int(math.ceil(math.pi * r / step)))
+        a = np.linspace(-math.pi / 2, math.pi / 2, n + 1)[1:]
+        pts.append(np.stack([x1 + sign * r * np.cos(a), y + r + r * np.sin(a)], axis=1))
+        s += straight + math.pi * r
+        lane += 1
+    poly = np.vstack(pts)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
+    keep = int(np.searchsorted(cum, length, side="right"))
+    end, _ = _arc_frame(poly, False, np.array([length]))
+    return np.vstack([poly[:keep], end])
+
+
 @_preset
 def corridor(seed: int = 0, n_landmarks: int = 1800, spacing: float = 5.0,
-             half_width: float = 6.0, amplitude: float = 60.0,
-             wavelength: float = 900.0) -> Scenario:
-    """Long winding road, landmarks lined up on both sides ``spacing`` metres apart
-    (1800 in the thesis, §5.1.2), 100 m front laser (180 deg)."""
+             half_width: float = 6.0, width: float | None = 500.0, lane_spacing: float = 20.0,
+             amplitude: float = 60.0, wavelength: float = 900.0) -> Scenario:
+    """A road of ``n_landmarks / 2 * spacing`` metres with landmarks lined up on both sides
+    ``spacing`` metres apart (1800 landmarks, 5 m: the thesis' 4.5-km corridor, §5.1.2),
+    100 m front laser (180 deg), 3 m/s.
+
+    ``width`` [m] (default 500): the road winds to and fro in lanes ``lane_spacing`` metres
+    apart inside a box ``width`` wide — the thesis' corridor figures (Figs 5.4a, 5.5a) hold
+    the whole route inside about 500 x 180 m, so the laser sees the lanes beside its own.
+    ``width=None``: one road running away in x, a sine of ``amplitude`` and ``wavelength``
+    [m] that never returns."""
     check_int("n_landmarks", n_landmarks, minimum=2, maximum=100_000)
+    check_positive("spacing", spacing, maximum=1000.0)
+    check_positive("half_width", half_width, maximum=1000.0)
     rng = np.random.default_rng(seed)
     length = n_landmarks / 2 * spacing
-    # centreline as a dense polyline y = A sin(2 pi x / lambda), then resampled by arc length
-    x = np.linspace(0.0, length, int(length) + 1)
-    centre = np.stack([x, amplitude * np.sin(2 * np.pi * x / wavelength)], axis=1)
-    s_total = _polyline_length(centre, False)
-    scale = length / s_total
-    centre[:, 0] *= scale  # shrink x so the road's arc length is ``length``
+    if width is None:
+        # centreline as a dense polyline y = A sin(2 pi x / lambda), resampled by arc length
+        x = np.linspace(0.0, length, int(length) + 1)
+        centre = np.stack([x, amplitude * np.sin(2 * np.pi * x / wavelength)], axis=1)
+        centre[:, 0] *= length / _polyline_length(centre, False)  # arc length ``length``
+        layout = "winding road"
+    else:
+        check_positive("lane_spacing", lane_spacing, maximum=1000.0)
+        if not half_width < lane_spacing / 2:
+            raise ValueError(f"half_width must be below lane_spacing / 2 = {lane_spacing / 2:g} "
+                             f"m (the landmarks inside a turn), got {half_width!r}")
+        check_positive("width", width, maximum=100_000.0)
+        if not width > 2 * lane_spacing:
+            raise ValueError(f"width must exceed 2 * lane_spacing = {2 * lane_spacing:g} m, "
+                             f"got {width!r}")
+        centre = _serpentine(float(width), float(lane_spacing), length)
+        layout = f"road to and fro, lanes {lane_spacing:g} m apart"
     n_side = n_landmarks // 2
     s = spacing * (np.arange(n_side) + 0.5)
     pts, normal = _arc_frame(centre, False, s)
@@ -278,14 +326,16 @@ def corridor(seed: int = 0, n_landmarks: int = 1800, spacing: float = 5.0,
     lms = np.vstack([left, right])
     if n_landmarks % 2:
         lms = np.vstack([lms, pts[-1:] + half_width * normal[-1:]])
-    wps, _ = _arc_frame(centre, False, np.arange(25.0, _polyline_length(centre, False), 25.0))
+    total = _polyline_length(centre, False)
+    wp_step = 25.0 if width is None else 5.0  # the turns need the denser route
+    wps, _ = _arc_frame(centre, False, np.arange(wp_step, total, wp_step))
     wps = np.vstack([wps, centre[-1:]])
     return Scenario(
         name="corridor", landmarks=lms, waypoints=wps,
         start_pose=np.array([0.0, 0.0, _heading(centre[0], centre[1])]),
         cruise_speed=3.0, sensor=SensorParams(max_range=100.0, fov_deg=180.0),
         max_detections=64, switch_distance=2.0,
-        description=f"winding road, {n_landmarks} landmarks {spacing:g} m apart on both sides",
+        description=f"{layout}, {n_landmarks} landmarks {spacing:g} m apart on both sides",
     )
 
 

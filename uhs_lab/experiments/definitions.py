@@ -391,8 +391,11 @@ def _nearby_specs(runs, scale):
     every filter told the true noise models, the thesis' particle counts; the whole set
     twice: unknown association for every filter (ML for the particle filters, NN for the
     hybrids' fusion, NN for EKF-SLAM) and known ids for every filter."""
+    # the route winds in lanes inside the thesis' box (Figs 5.4a, 5.5a): stated, so the
+    # runs on the road that ran away in x (before 2026-12-18) are never read as these
     kw = dict(scenario="corridor", scenario_kwargs={"n_landmarks": 1800 if scale == "full"
-                                                    else 200},
+                                                    else 200, "width": 500.0,
+                                                    "lane_spacing": 20.0},
               env_kwargs={"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R},
               max_steps=_steps(scale, None, 500))
     entries = []
@@ -1039,34 +1042,29 @@ told, not whether they are particle filters.
 """
 
 NEARBY_NOTES = """\
-Set-up: the thesis' corridor (1,800 landmarks 5 m apart on both sides of a 4.5-km
-winding road, 100-m 180° laser, 3 m/s) under the thesis' non-Gaussian noise (the mixture
-of §5.1.1), every filter told the true noise; FastSLAM 1.0 (the thesis' FastSLAM,
-Appendix B) and 2.0 with 100 and 1000 particles, HybridSLAM and UHS with 100, EKF-SLAM.
-Two sets of runs: unknown association for every filter (ML for FastSLAM, NN for the
-hybrids' fusion and for EKF-SLAM without track management) and known ids for every
-filter. Deviation: the thesis' "highly nonlinear motion" is the road's curvature and the
-car model; its exact route is not stated. Deviation for compute: no iSAM2 yardstick (no
-claim reads it): its cost grows with the square of the steps (the particle sweep's notes:
-about a CPU-hour for the dense road's 23,660 steps), and the corridor has 60,159.
+Set-up: the thesis' corridor: 1,800 landmarks 5 m apart (jitter 0.5 m) on both sides of
+a 4.5-km road, 100-m 180° laser (the nearest 64 detections a scan), 3 m/s, under the
+thesis' non-Gaussian noise (the mixture of §5.1.1), every filter told the true noise;
+FastSLAM 1.0 (the thesis' FastSLAM, Appendix B) and 2.0 with 100 and 1000 particles,
+HybridSLAM and UHS with 100, EKF-SLAM. Two sets of runs: unknown association for every
+filter (ML for FastSLAM, NN for the hybrids' fusion and for EKF-SLAM without track
+management) and known ids for every filter.
 
-Measured so far (2026-12-18, incomplete: no claim is judged): this set-up is not the
-thesis' regime. The thesis gives FastSLAM's average RMS position error on its corridor as
-0.3 m with 1000 particles and 0.5 m with 100 (§5.1.2, Fig. 5.6; Fig. 5.8's axes end at 2
-m), its dead-reckoning error within Fig. 5.5's axes (6 m in x, 16 m in y). Here, under
-§5.1.1's mixture, every filter drifts by hundreds of metres: FastSLAM 1.0 with known ids
-RMSE 211-596 m over 10 seeds with 100 particles (mean 359 m), 227 and 369 m on two seeds
-with 1000; dead reckoning 2.4-2.5 km. Over the first 5,013 steps (375 m, seed 0) EKF-SLAM
-with known ids ends 57 m and 9.1° off (NEES 3,607) and UHS 48 m, against 1.0 m and 0.17°
-(NEES 3.0) under the env's default Gaussian noise; the mixture on the laser alone gives
-25 m, on the motion alone 12 m. The thesis does not state its corridor's noise; the one
-used is §5.1.1's, whose one-sided heavy tail (bearing errors to 17° at its 0.1 % tail)
-and 3° steering noise at 40 Hz drive the drift over 4.5 km. Nor is the geometry the
-thesis': its corridor figures (Figs 5.4a, 5.5a) plot the whole route inside x 0-500 m, y
-140-320 m over about 1,800 s (2 m/s, the chapter's average speed), so its route must wind
-or double back within that box and re-observe its landmarks, while this corridor runs 4.4
-km in x and never returns. The remaining runs are held until the corridor's route and
-noise are settled (deviations to be named either way).
+Deviations. (1) The route: the thesis does not state it; its corridor figures (Figs
+5.4a, 5.5a) hold the whole route inside x 0-500 m, y 140-320 m over about 1,800 s, so
+here the road winds to and fro in lanes 20 m apart (half circles of 10 m radius at the
+ends) inside a box 500 m wide: 8.8 lanes, landmarks inside 512 x 173 m, the laser seeing
+the lanes beside its own — nearby landmarks on every side, re-observed lane after lane.
+Chosen from the figures' box and the landmarks' count and spacing before any run on it,
+not fitted to a result. Until 2026-12-18 the road ran 4.4 km in x and never returned;
+on it, under the same mixture, FastSLAM 1.0 with known ids ended 211-596 m off (RMSE,
+10 seeds, 100 particles) and dead reckoning 2.4-2.5 km, where the thesis reports 0.3 m
+(1000 particles) and 0.5 m (100) (§5.1.2, Fig. 5.6). Those runs are kept in the store
+but are not this experiment's. (2) The noise: the thesis does not state the corridor's;
+the one used is §5.1.1's, as for every non-Gaussian claim here. (3) The thesis' "highly
+nonlinear motion" is the turns and the car model. (4) For compute: no iSAM2 yardstick (no
+claim reads it): its cost grows with the square of the steps (the particle sweep's notes:
+about a CPU-hour for the dense road's 23,660 steps), and the corridor has about 60,000.
 """
 
 MISMATCH_NOTES = """\

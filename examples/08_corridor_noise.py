@@ -1,0 +1,154 @@
+"""What the §5.1.1 mixture does on the corridor (thesis §5.1.2, issue #13's diagnosis).
+
+Replays a ``nearby_landmarks`` configuration (its run spec: the same filter, options,
+route and seeds; every filter told the true noise) over the first ``--steps`` steps
+under five worlds:
+
+* ``mixture``: the experiment's — the exponential + Gaussian mixture of §5.1.1 on the
+  odometry and on the laser;
+* ``mixture_motion`` / ``mixture_laser``: the mixture on one of them, the env's default
+  Gaussian on the other;
+* ``same_covariance``: zero-mean Gaussian noise with the mixture's covariance on both
+  (what separates ``mixture`` from it is the mixture's shape, not its size);
+* ``default``: the env's default Gaussian noise.
+
+For each: the position and heading error at the last step against the truth, the
+filter's own heading sigma there, and how often the mixture's odometry reports a
+steering angle more than 30° from the true one (the car steers within 30°). A run of
+2,500 steps of EKF-SLAM costs a few CPU-seconds. Run from the project root::
+
+    python examples/08_corridor_noise.py --label known/ekf --seeds 0-9
+    python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from uhs_gym.models.noise import Gaussian, Mixture
+from uhs_lab import make_slam_env, run_episode
+from uhs_lab.experiments import EXPERIMENTS
+from uhs_lab.experiments.definitions import MIXTURE, MIXTURE_R
+
+WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default")
+STEER_LIMIT = math.radians(30.0)  #: the car's steering limit (VehicleParams.max_steer)
+
+
+def _mixture(spec: dict) -> Mixture:
+    return Mixture(**{k: v for k, v in spec.items() if k != "kind"})
+
+
+def world_noise(world: str) -> dict:
+    """The env's noise keyword arguments of ``world`` (one of :data:`WORLDS`)."""
+    motion, laser = _mixture(MIXTURE), _mixture(MIXTURE_R)
+    same = {"motion_noise": Gaussian(sigma=np.sqrt(np.diag(motion.cov))),
+            "sensor_noise": Gaussian(sigma=np.sqrt(np.diag(laser.cov)))}
+    table = {"mixture": {"motion_noise": motion, "sensor_noise": laser},
+             "mixture_motion": {"motion_noise": motion},
+             "mixture_laser": {"sensor_noise": laser},
+             "same_covariance": same, "default": {}}
+    if world not in table:
+        raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
+    return table[world]
+
+
+def steering_outlier_share(n: int = 1_000_000, seed: int = 0) -> float:
+    """Share of odometry readings whose steering error (about its mean, which the
+    filters are told) exceeds the car's 30° steering limit, under the mixture."""
+    m = _mixture(MIXTURE)
+    err = m.sample(np.random.default_rng(seed), n)[:, 1] - m.mean[1]
+    return float(np.mean(np.abs(err) > STEER_LIMIT))
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    world: str
+    seed: int
+    position_error: float  # [m] at the last step
+    heading_error: float  # [rad] at the last step, wrapped
+    heading_sigma: float  # [rad] the filter's own, at the last step
+    steps: int
+
+
+def corridor_run(label: str, seed: int, world: str, steps: int) -> Run:
+    """Replay ``nearby_landmarks``' configuration ``label`` at ``seed`` for ``steps``
+    steps in ``world``."""
+    exp = EXPERIMENTS["nearby_landmarks"]
+    specs = [s for s in exp.specs(exp.runs, "full") if s.label == label and s.seed == seed]
+    if not specs:
+        labels = sorted({s.label for s in exp.specs(exp.runs, "full")})
+        raise ValueError(f"label and seed must name a run of nearby_landmarks (labels "
+                         f"{labels}, seeds 0-{exp.runs - 1}), got {label!r}, {seed}")
+    if not (isinstance(steps, int) and steps >= 2):
+        raise ValueError(f"steps must be an integer >= 2, got {steps!r}")
+    spec = specs[0]
+    env_kwargs = {k: v for k, v in spec.env_kwargs.items()
+                  if k not in ("motion_noise", "sensor_noise")}
+    env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
+                        scenario_kwargs=spec.scenario_kwargs,
+                        filter_options=dict(spec.filter_options), info_joint_cov=False,
+                        **env_kwargs, **world_noise(world))
+    try:
+        rec = run_episode(env, seed=spec.seed, max_steps=steps)
+    finally:
+        env.close()
+    st = rec.steps
+    err = st["est_pose"][-1] - st["true_pose"][-1]
+    return Run(world, seed, float(np.hypot(err[0], err[1])),
+               float(abs(math.remainder(err[2], 2 * math.pi))),
+               float(st["pose_std"][-1, 2]), len(st["time"]))
+
+
+def summarise(label: str, runs: list[Run]) -> list[str]:
+    steps = runs[0].steps
+    lines = [f"{label}: {len({r.seed for r in runs})} seeds, first {steps} steps "
+             f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise",
+             f"odometry steering errors beyond the car's 30° limit under the mixture: "
+             f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
+             f"{'world':16s} {'position error [m]':>28s} {'heading error [rad]':>26s} "
+             f"{'own sigma [rad]':>16s}"]
+    for world in dict.fromkeys(r.world for r in runs):
+        rs = [r for r in runs if r.world == world]
+        p = np.array([r.position_error for r in rs])
+        h = np.array([r.heading_error for r in rs])
+        s = np.array([r.heading_sigma for r in rs])
+        lines.append(f"{world:16s} median {np.median(p):7.2f} ({p.min():.2f}-{p.max():.2f})"
+                     f"   median {np.median(h):.3f} (max {h.max():.3f})   "
+                     f"median {np.median(s):.4f}")
+    return lines
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out.extend(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def main(argv=None) -> list[str]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--label", default="known/ekf", help="a configuration of nearby_landmarks")
+    ap.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,3,5")
+    ap.add_argument("--steps", type=int, default=2500, help="steps from the start")
+    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
+    args = ap.parse_args(argv)
+    try:
+        seeds = _seeds(args.seeds)
+    except ValueError:
+        ap.error(f"--seeds must be integers and ranges like 0-9, got {args.seeds!r}")
+    with threadpool_limits(1):
+        runs = [corridor_run(args.label, s, w, args.steps) for w in args.worlds
+                for s in seeds]
+    lines = summarise(args.label, runs)
+    print("\n".join(lines), flush=True)
+    return lines
+
+
+if __name__ == "__main__":
+    main()

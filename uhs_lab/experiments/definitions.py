@@ -1042,29 +1042,63 @@ told, not whether they are particle filters.
 """
 
 NEARBY_NOTES = """\
-Set-up: the thesis' corridor: 1,800 landmarks 5 m apart (jitter 0.5 m) on both sides of
-a 4.5-km road, 100-m 180° laser (the nearest 64 detections a scan), 3 m/s, under the
+Set-up: the thesis' corridor: 1,800 landmarks 5 m apart (jitter 0.5 m) on both sides of a
+4.5-km road, 100-m 180° laser (the nearest 64 detections a scan), 3 m/s, under the
 thesis' non-Gaussian noise (the mixture of §5.1.1), every filter told the true noise;
 FastSLAM 1.0 (the thesis' FastSLAM, Appendix B) and 2.0 with 100 and 1000 particles,
 HybridSLAM and UHS with 100, EKF-SLAM. Two sets of runs: unknown association for every
 filter (ML for FastSLAM, NN for the hybrids' fusion and for EKF-SLAM without track
 management) and known ids for every filter.
 
-Deviations. (1) The route: the thesis does not state it; its corridor figures (Figs
-5.4a, 5.5a) hold the whole route inside x 0-500 m, y 140-320 m over about 1,800 s, so
-here the road winds to and fro in lanes 20 m apart (half circles of 10 m radius at the
-ends) inside a box 500 m wide: 8.8 lanes, landmarks inside 512 x 173 m, the laser seeing
-the lanes beside its own — nearby landmarks on every side, re-observed lane after lane.
+Deviations. (1) The route: the thesis does not state it; its corridor figures (Figs 5.4a,
+5.5a) hold the whole route inside x 0-500 m, y 140-320 m over about 1,800 s, so here the
+road winds to and fro in lanes 20 m apart (half circles of 10 m radius at the ends)
+inside a box 500 m wide: 8.8 lanes, landmarks inside 512 x 173 m, the laser seeing the
+lanes beside its own — nearby landmarks on every side, re-observed lane after lane.
 Chosen from the figures' box and the landmarks' count and spacing before any run on it,
-not fitted to a result. Until 2026-12-18 the road ran 4.4 km in x and never returned;
-on it, under the same mixture, FastSLAM 1.0 with known ids ended 211-596 m off (RMSE,
-10 seeds, 100 particles) and dead reckoning 2.4-2.5 km, where the thesis reports 0.3 m
-(1000 particles) and 0.5 m (100) (§5.1.2, Fig. 5.6). Those runs are kept in the store
-but are not this experiment's. (2) The noise: the thesis does not state the corridor's;
-the one used is §5.1.1's, as for every non-Gaussian claim here. (3) The thesis' "highly
-nonlinear motion" is the turns and the car model. (4) For compute: no iSAM2 yardstick (no
-claim reads it): its cost grows with the square of the steps (the particle sweep's notes:
-about a CPU-hour for the dense road's 23,660 steps), and the corridor has about 60,000.
+not fitted to a result. Until 2026-12-18 the road ran 4.4 km in x and never returned; on
+it, under the same mixture, FastSLAM 1.0 with known ids ended 211-596 m off (RMSE, 10
+seeds, 100 particles) and dead reckoning 2.4-2.5 km, where the thesis reports 0.3 m (1000
+particles) and 0.5 m (100) (§5.1.2, Fig. 5.6). Those runs are kept in the store but are
+not this experiment's. (2) The noise: the thesis does not state the corridor's; the one
+used is §5.1.1's, as for every non-Gaussian claim here. (3) The thesis' "highly nonlinear
+motion" is the turns and the car model. (4) For compute: no iSAM2 yardstick (no claim
+reads it): its cost grows with the square of the steps (the particle sweep's notes: about
+a CPU-hour for the dense road's 23,660 steps), and the corridor has about 60,000. (5) The
+laser reports the nearest 64 of the landmarks in view (217 in the median scan, 79-300);
+the thesis states no count, and every one would multiply a scan's cost.
+
+Measured so far (2026-12-18; interim, no claim judged). On the lanes, under the mixture,
+seed 0 with known ids: FastSLAM 1.0 (1000) RMSE 36.1 m, 0.134 rad; UHS (100) 227 m: the
+same rotation of the whole estimate (0.11-0.16 rad about the start, the error growing and
+shrinking with the distance from it, lane after lane) until step 35,600, where its
+heading sigma jumps to 0.49 rad and the estimate does not recover. The thesis gives 0.3 m
+(FastSLAM, 1000) and 0.5 m (100) with UHS (100) as good (Figs 5.6-5.8). A run costs 15-21
+CPU-minutes (UHS, FastSLAM 1000); the 140 runs about 40 CPU-hours.
+
+Why (`examples/08_corridor_noise.py`, first 2,500 steps = 188 m, 10 seeds, every filter
+told the true noise; position error at the end, median and range): EKF-SLAM 14.8 m
+(4.1-27.2) under the mixture, 2.1 m with the mixture on the odometry only, 6.3 m on the
+laser only, 2.7 m under zero-mean Gaussian noise of the mixture's covariance, 1.3 m under
+the env's default noise; FastSLAM 1.0 (100, the true density in its proposal and weights)
+7.4 / 1.4 / 4.5 / 2.9 / 0.9 m. Under the mixture the heading is 0.085 rad off (EKF;
+FastSLAM 0.069) against its own sigma of 0.008 (0.007): a common rotation of robot and
+map, which re-observation cannot correct. What the mixture adds beyond its covariance is
+its one-sided tail at 40 Hz: 0.83 % of the odometry's steering readings are more than 30°
+(the car's steering limit) from the true angle (up to 59° in 5,000 steps) — seed 0's second reading
+reports 57° on a straight road, and before the first scan (the mixture on the odometry
+alone) EKF-SLAM's heading is 0.055 rad off (sigma 0.027), then every landmark is mapped
+on it — and the laser's bearing errors reach 10° and 17° (its 1 % and 0.1 % tails): 8 and
+15 m at 48 m, the 64th-nearest landmark's median range. A Gaussian filter linearises at
+the reading; FastSLAM 1.0 told the density turns its particles too (after that reading:
+median heading 0.065 rad, 10-90 % 0.032-0.089, the truth 0) — with no prior on the true
+steering (the car's 20°/s rate limit is in no filter's model) the reading minus a draw of
+the noise is mostly a turn. Those are the thesis' claims about EKF-SLAM under
+non-Gaussian noise (§5.1.1), here on every filter; they are not a test of §5.1.2, whose
+dead reckoning stays within Fig. 5.5's axes (6 m in x, 16 m in y over the run, so its
+noise is far smaller or zero-mean) while this one's is 546 m RMSE. Decision taken: the
+experiment keeps §5.1.1's noise (changing it after these runs would be a correction
+chosen on results); its verdicts, when the runs exist, will be read with this diagnosis.
 """
 
 MISMATCH_NOTES = """\

@@ -1076,29 +1076,31 @@ heading sigma jumps to 0.49 rad and the estimate does not recover. The thesis gi
 (FastSLAM, 1000) and 0.5 m (100) with UHS (100) as good (Figs 5.6-5.8). A run costs 15-21
 CPU-minutes (UHS, FastSLAM 1000); the 140 runs about 40 CPU-hours.
 
-Why (`examples/08_corridor_noise.py`, first 2,500 steps = 188 m, 10 seeds, every filter
-told the true noise; position error at the end, median and range): EKF-SLAM 14.8 m
-(4.1-27.2) under the mixture, 2.1 m with the mixture on the odometry only, 6.3 m on the
-laser only, 2.7 m under zero-mean Gaussian noise of the mixture's covariance, 1.3 m under
-the env's default noise; FastSLAM 1.0 (100, the true density in its proposal and weights)
-7.4 / 1.4 / 4.5 / 2.9 / 0.9 m. Under the mixture the heading is 0.085 rad off (EKF;
-FastSLAM 0.069) against its own sigma of 0.008 (0.007): a common rotation of robot and
-map, which re-observation cannot correct. What the mixture adds beyond its covariance is
-its one-sided tail at 40 Hz: 0.83 % of the odometry's steering readings are more than 30°
-(the car's steering limit) from the true angle (up to 59° in 5,000 steps) — seed 0's second reading
-reports 57° on a straight road, and before the first scan (the mixture on the odometry
-alone) EKF-SLAM's heading is 0.055 rad off (sigma 0.027), then every landmark is mapped
-on it — and the laser's bearing errors reach 10° and 17° (its 1 % and 0.1 % tails): 8 and
-15 m at 48 m, the 64th-nearest landmark's median range. A Gaussian filter linearises at
-the reading; FastSLAM 1.0 told the density turns its particles too (after that reading:
-median heading 0.065 rad, 10-90 % 0.032-0.089, the truth 0) — with no prior on the true
-steering (the car's 20°/s rate limit is in no filter's model) the reading minus a draw of
-the noise is mostly a turn. Those are the thesis' claims about EKF-SLAM under
-non-Gaussian noise (§5.1.1), here on every filter; they are not a test of §5.1.2, whose
-dead reckoning stays within Fig. 5.5's axes (6 m in x, 16 m in y over the run, so its
-noise is far smaller or zero-mean) while this one's is 546 m RMSE. Decision taken: the
-experiment keeps §5.1.1's noise (changing it after these runs would be a correction
-chosen on results); its verdicts, when the runs exist, will be read with this diagnosis.
+Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
+2,500 steps = 188 m, 10 seeds, every filter told the true noise; position error at the
+end, median and range): EKF-SLAM 14.8 m (4.1-27.2) under the mixture, 2.1 m with the
+mixture on the odometry only, 6.3 m on the laser only, 2.7 m under zero-mean Gaussian
+noise of the mixture's covariance, 1.3 m under the env's default noise; FastSLAM 1.0
+(100, the true density in its proposal and weights) 7.4 / 1.4 / 4.5 / 2.9 / 0.9 m; UHS
+(100, 5 seeds) 8.9 / 2.2 / 5.8 / 1.3 / 0.7 m. Under the mixture the heading is 0.085 rad
+off (EKF; FastSLAM 0.069) against its own sigma of 0.008 (0.007; UHS 0.055 against
+0.016): a common rotation of robot and map, which re-observation cannot correct. What the
+mixture adds beyond its covariance is its one-sided tail at 40 Hz: 0.83 % of the
+odometry's steering readings are more than 30° (the car's steering limit) from the true
+angle (up to 59° in 5,000 steps) — seed 0's second reading reports 57° on a straight
+road, and before the first scan (the mixture on the odometry alone) EKF-SLAM's heading is
+0.055 rad off (sigma 0.027), then every landmark is mapped on it — and the laser's
+bearing errors reach 10° and 17° (its 1 % and 0.1 % tails): 8 and 15 m at 48 m, the
+64th-nearest landmark's median range. A Gaussian filter linearises at the reading;
+FastSLAM 1.0 told the density turns its particles too (after that reading: median heading
+0.065 rad, 10-90 % 0.032-0.089, the truth 0) — with no prior on the true steering (the
+car's 20°/s rate limit is in no filter's model) the reading minus a draw of the noise is
+mostly a turn. Those are the thesis' claims about EKF-SLAM under non-Gaussian noise
+(§5.1.1), here on every filter; they are not a test of §5.1.2, whose dead reckoning stays
+within Fig. 5.5's axes (6 m in x, 16 m in y over the run, so its noise is far smaller or
+zero-mean) while this one's is 546 m RMSE. Decision taken: the experiment keeps §5.1.1's
+noise (changing it after these runs would be a correction chosen on results); its
+verdicts, when the runs exist, will be read with this diagnosis.
 """
 
 MISMATCH_NOTES = """\

@@ -1069,12 +1069,18 @@ laser reports the nearest 64 of the landmarks in view (217 in the median scan, 7
 the thesis states no count, and every one would multiply a scan's cost.
 
 Measured so far (2026-12-18; interim, no claim judged). On the lanes, under the mixture,
-seed 0 with known ids: FastSLAM 1.0 (1000) RMSE 36.1 m, 0.134 rad; UHS (100) 227 m: the
-same rotation of the whole estimate (0.11-0.16 rad about the start, the error growing and
-shrinking with the distance from it, lane after lane) until step 35,600, where its
-heading sigma jumps to 0.49 rad and the estimate does not recover. The thesis gives 0.3 m
-(FastSLAM, 1000) and 0.5 m (100) with UHS (100) as good (Figs 5.6-5.8). A run costs 15-21
-CPU-minutes (UHS, FastSLAM 1000); the 140 runs about 40 CPU-hours.
+seed 0 with known ids: FastSLAM 1.0 (1000) RMSE 36.1 m, 0.134 rad; FastSLAM 2.0 (1000)
+15.7 m, 0.055 rad; UHS (100) 227 m: the same rotation of the whole estimate (0.11-0.16
+rad about the start, the error growing and shrinking with the distance from it, lane
+after lane) until step 35,600, where its heading sigma jumps to 0.49 rad and the estimate
+does not recover. With unknown association (seed 0): FastSLAM 1.0 (100) 28.2 m with 699
+spurious landmarks, UHS (100) 245 m with 2,858. The thesis gives 0.3 m (FastSLAM, 1000)
+and 0.5 m (100) with UHS (100) as good (Figs 5.6-5.8). A run takes 15-22 minutes here
+(wall time, two or three runners on the two cores: UHS with known ids, FastSLAM 1.0 with
+100 with unknown association, FastSLAM with 1000 with known ids), 61 for UHS with unknown
+association (its global map grown by the spurious landmarks), about an hour for
+HybridSLAM with known ids and, by extrapolation, for EKF-SLAM (quadratic in the 1,800
+landmarks): the 140 runs about 40 CPU-hours.
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise; position error at the

@@ -334,12 +334,18 @@ def _compose_and_marginalise(form: FusionForm, st: _Stack,
     x_out[:3] = new_mean[:3]
     x_out[3: ng] = st.z[keep_m]
     x_out[ng:] = new_mean[3:]
+    # rows of the new block: the pose (0:3) and the new landmarks (ng:); the kept
+    # landmarks are the contiguous 3:ng, so every block is a slice copy (no gather)
     P_out = np.empty((n_out, n_out))
-    new_rows = np.concatenate([np.arange(3), np.arange(ng, n_out)])
-    P_out[np.ix_(new_rows, new_rows)] = p_nn
-    P_out[np.ix_(new_rows, keep_m)] = p_nm
-    P_out[np.ix_(keep_m, new_rows)] = p_nm.T
-    P_out[3:ng, 3:ng] = st.P[np.ix_(keep_m, keep_m)]
+    P_out[:3, :3] = p_nn[:3, :3]
+    P_out[:3, ng:] = p_nn[:3, 3:]
+    P_out[ng:, :3] = p_nn[3:, :3]
+    P_out[ng:, ng:] = p_nn[3:, 3:]
+    P_out[:3, 3:ng] = p_nm[:3]
+    P_out[ng:, 3:ng] = p_nm[3:]
+    P_out[3:ng, :3] = p_nm[:3].T
+    P_out[3:ng, ng:] = p_nm[3:].T
+    P_out[3:ng, 3:ng] = st.P[3:ng, 3:ng]
     return x_out, 0.5 * (P_out + P_out.T)
 
 

@@ -252,8 +252,6 @@ def bench_late_map(particles: list[int], landmarks: int, scans: int = 3
     and their estimates compared. ms per scan."""
     import copy
 
-    from filters.fastslam import FastSLAM
-
     rows = []
     for n in particles:
         rng = np.random.default_rng(0)
@@ -278,19 +276,16 @@ def bench_late_map(particles: list[int], landmarks: int, scans: int = 3
         ms, est = {}, {}
         for prune in (True, False):
             g = copy.deepcopy(f)
+            g.prune_association = prune  # this copy only (the class default stays)
             rng = np.random.default_rng(1)
-            FastSLAM.prune_association = prune
-            try:
-                t0 = time.perf_counter()
-                p = pose.copy()
-                for _ in range(scans):
-                    for _ in range(4):
-                        g.predict([10.0, 0.0], 0.5)
-                    p = p + np.array([20.0, 0.0, 0.0])
-                    _road_scan(g, p, truth, rng)
-                ms[prune] = 1e3 * (time.perf_counter() - t0) / scans
-            finally:
-                FastSLAM.prune_association = True
+            t0 = time.perf_counter()
+            p = pose.copy()
+            for _ in range(scans):
+                for _ in range(4):
+                    g.predict([10.0, 0.0], 0.5)
+                p = p + np.array([20.0, 0.0, 0.0])
+                _road_scan(g, p, truth, rng)
+            ms[prune] = 1e3 * (time.perf_counter() - t0) / scans
             est[prune] = g.belief().landmark_means
         same = np.array_equal(est[True], est[False])
         print(f"association  fastslam1  N={n:<5} late map ({f.n_slots} slots, "

@@ -221,6 +221,25 @@ def test_only_computes_the_configurations_named_by_prefix(tmp_path, monkeypatch)
     assert labels == {"ukf"}
 
 
+def test_only_prefixes_match_whole_label_parts():
+    # the gotcha this guards: "known/fastslam1/100" used to select ".../1000" too
+    labels = ("known/fastslam1/100", "known/fastslam1/1000", "unknown/fastslam1/100",
+              "uhs/60", "uhs/60/nospread", "uhsx/60")
+    specs = [RunSpec(experiment="t", label=lab, scenario="clusters", filter="ekf", seed=0,
+                     max_steps=60) for lab in labels]
+
+    def picked(*only):
+        return [labels[i] for i in sweep._selected(specs, only)]
+
+    assert picked("known/fastslam1/100") == ["known/fastslam1/100"]
+    assert picked("known") == ["known/fastslam1/100", "known/fastslam1/1000"]
+    assert picked("uhs") == picked("uhs/") == ["uhs/60", "uhs/60/nospread"]
+    assert picked("uhs/60/nospread", "uhsx") == ["uhs/60/nospread", "uhsx/60"]
+    for bad in ("known/fastslam1/10", "uh", "/", ""):
+        with pytest.raises(ValueError, match="only must name label prefixes"):
+            picked(bad)
+
+
 def test_code_version_hashes_the_result_sources():
     root = Path(store_mod.__file__).resolve().parents[2]
     for rel in store_mod.RESULT_SOURCES:

@@ -196,8 +196,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
                    "with runs missing)")
     p.add_argument("--only", nargs="+", metavar="PREFIX", default=None,
                    help="compute only the configurations whose label starts with one of "
-                   "these prefixes (e.g. uhs/ isam2); the other stored runs are tabled as "
-                   "with --stored-only")
+                   "these prefixes, whole parts between '/' (e.g. uhs isam2/60; "
+                   "known/fastslam1/100 does not select known/fastslam1/1000); the other "
+                   "stored runs are tabled as with --stored-only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_experiment)
     p = sub.add_parser("report", help="figures and REPORT.md from a results folder",

@@ -242,18 +242,27 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
     return [rows[i] for i in sorted(rows)]
 
 
+def label_matches(label: str, prefix: str) -> bool:
+    """Whether ``prefix`` names the leading ``/``-separated parts of ``label`` whole:
+    ``known/fastslam1/100`` matches itself and ``known/fastslam1/100/nospread``, not
+    ``known/fastslam1/1000``; ``uhs`` and ``uhs/`` match ``uhs/60``, not ``uhsx``."""
+    head = prefix.rstrip("/")
+    return bool(head) and (label == head or label.startswith(head + "/"))
+
+
 def _selected(specs: list[RunSpec], only: tuple[str, ...] | None) -> list[int]:
-    """Indices of the specs to compute: all, or those whose label starts with a prefix
-    of ``only`` (each prefix must match some label)."""
+    """Indices of the specs to compute: all, or those whose label starts with the whole
+    parts named by a prefix of ``only`` (:func:`label_matches`; each prefix must match
+    some label)."""
     if only is None:
         return list(range(len(specs)))
     only = tuple(only)
     labels = {s.label for s in specs}
-    unmatched = [p for p in only if not any(lab.startswith(p) for lab in labels)]
+    unmatched = [p for p in only if not any(label_matches(lab, p) for lab in labels)]
     if not only or unmatched:
-        raise ValueError(f"only must name label prefixes of these runs (labels: "
-                         f"{sorted(labels)}), got {list(only)}")
-    return [i for i, s in enumerate(specs) if s.label.startswith(only)]
+        raise ValueError(f"only must name label prefixes of these runs, whole parts "
+                         f"between '/' (labels: {sorted(labels)}), got {list(only)}")
+    return [i for i, s in enumerate(specs) if any(label_matches(s.label, p) for p in only)]
 
 
 def _write_results(store: ResultsStore, specs: list[RunSpec], rows: dict[int, dict],

@@ -70,6 +70,15 @@ def _kalman_noise_free(z_mean, z_cov, nu, s, p_zy, jitter=1e-12):
     return z_mean, 0.5 * (z_cov + z_cov.T)
 
 
+def _touched(o: np.ndarray, pairs_cols: list) -> tuple[np.ndarray, list]:
+    """The stack columns the constraints touch, ``(x_o, m_0, l_0, m_1, l_1, ...)``, and
+    the pairs' columns within that sub-stack."""
+    cols = np.concatenate([o] + [np.concatenate([mc, lc]) for mc, lc in pairs_cols])
+    sub = [(4 * k + 3 + np.arange(2), 4 * k + 5 + np.arange(2))
+           for k in range(len(pairs_cols))]
+    return cols, sub
+
+
 class FusionForm(ABC):
     """How the fusion linearises: the identity constraints and the composition.
 
@@ -115,8 +124,11 @@ class LinearFusion(FusionForm):
         return c, h
 
     def gate_terms(self, z, P, o, pairs_cols):
-        c, h = self._constraint(z, o, pairs_cols)
-        return c, h @ P @ h.T
+        # H is zero outside x_o and the paired landmarks: H P H^T from their block only
+        # (O(p^2), not O(p n^2) on the whole stack, as the update needs for P_Zc)
+        cols, sub = _touched(o, pairs_cols)
+        c, h = self._constraint(z[cols], np.arange(3), sub)
+        return c, h @ P[np.ix_(cols, cols)] @ h.T
 
     def update_terms(self, z, P, o, pairs_cols):
         c, h = self._constraint(z, o, pairs_cols)
@@ -150,7 +162,7 @@ class UnscentedFusion(FusionForm):
     def _moments(self, z, P, o, pairs_cols):
         """Unscented moments of the constraints over the variables they touch:
         ``(c, S, cross-covariance with those variables, their columns, their covariance)``."""
-        cols = np.concatenate([o] + [np.concatenate([mc, lc]) for mc, lc in pairs_cols])
+        cols, _ = _touched(o, pairs_cols)
         p = len(pairs_cols)
 
         def fn(pts):
@@ -378,11 +390,9 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
     st = _Stack(np.concatenate([x_g, x_l]), P, ng)
 
     def joint_nis(hyp: list[tuple[int, int]]) -> float:
-        # the constraints touch x_o and the paired landmarks only: their sub-Gaussian
-        cols = np.concatenate([st.o] + [np.concatenate([st.mcols(i), st.lcols(j)])
-                                        for i, j in hyp])
-        sub = [(4 * k + 3 + np.arange(2), 4 * k + 5 + np.arange(2)) for k in range(len(hyp))]
-        c, s = strategy.gate_terms(st.z[cols], st.P[np.ix_(cols, cols)], np.arange(3), sub)
+        # both forms read only the touched block of the stack (_touched)
+        c, s = strategy.gate_terms(st.z, st.P, st.o,
+                                   [(st.mcols(i), st.lcols(j)) for i, j in hyp])
         return float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
 
     pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,

@@ -331,3 +331,23 @@ def test_hybrids_with_jcbb_fusion_map_an_unlabelled_field_like_nearest_neighbour
     assert out["jcbb"]["position_rmse"] < 0.5
     assert out["jcbb"]["position_rmse"] <= 1.25 * out["nn"]["position_rmse"] + 0.02
     assert out["jcbb"]["spurious"] <= out["nn"]["spurious"]
+
+
+def test_linear_gate_terms_from_the_touched_block_equal_the_whole_stack_constraint():
+    """The gate's ``(c, S)`` read from the block of ``x_o`` and the paired landmarks
+    equal the update's, built with the Jacobian of the whole stack (``H P H^T``), for
+    one pair and for several (their cross terms included)."""
+    from filters.fusion import LinearFusion, _Stack
+
+    rng = np.random.default_rng(11)
+    ng, nl = 3 + 2 * 12, 3 + 2 * 7
+    P = np.zeros((ng + nl,) * 2)
+    P[:ng, :ng], P[ng:, ng:] = _random_gaussian(rng, ng, 0.3), _random_gaussian(rng, nl, 0.2)
+    st = _Stack(rng.normal(0.0, 5.0, ng + nl), P, ng)
+    form = LinearFusion()
+    for pairs in ([(4, 2)], [(0, 0), (7, 3), (11, 6)]):
+        cols = [(st.mcols(i), st.lcols(j)) for i, j in pairs]
+        c, s = form.gate_terms(st.z, st.P, st.o, cols)
+        c_u, s_u, _ = form.update_terms(st.z, st.P, st.o, cols)
+        np.testing.assert_allclose(c, c_u, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(s, s_u, rtol=1e-10, atol=1e-12)

@@ -24,6 +24,7 @@ from scipy.stats import t as student_t
 import filters
 from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.experiments.runner import RunSpec
+from uhs_lab.experiments.sweep import label_matches
 
 Rows = list[dict]
 
@@ -37,7 +38,8 @@ CLASSIC = {"track_management": False}
 @dataclass(frozen=True)
 class Claim:
     """A thesis claim and how to judge it: ``judge(rows) -> (measured, verdict)``;
-    ``needs``: the label prefixes its judgement reads (empty: every label of the
+    ``needs``: the label prefixes its judgement reads, whole parts between ``/``
+    (:func:`~uhs_lab.experiments.sweep.label_matches`; empty: every label of the
     experiment) — an interim report judges it once those configurations are complete."""
 
     text: str
@@ -47,7 +49,7 @@ class Claim:
     def waits_for(self, incomplete: Iterable[str]) -> list[str]:
         """The ``incomplete`` labels this claim's judgement reads."""
         return [lab for lab in incomplete
-                if not self.needs or any(lab.startswith(p) for p in self.needs)]
+                if not self.needs or any(label_matches(lab, p) for p in self.needs)]
 
 
 @dataclass(frozen=True)

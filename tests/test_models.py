@@ -30,7 +30,8 @@ coord = st.floats(-200, 200, allow_nan=False)
 heading = st.one_of(st.floats(-math.pi, math.pi), st.floats(math.pi - 1e-3, math.pi),
                     st.floats(-math.pi, -math.pi + 1e-3))
 speed = st.floats(0.0, 5.0)
-steer = st.floats(-math.radians(30), math.radians(30))
+# inside the 30° limit: at the limit itself the saturated model has a kink
+steer = st.floats(-math.radians(29.9), math.radians(29.9))
 
 
 def num_jac(f, x, eps=1e-6, angle_rows=()):
@@ -217,3 +218,39 @@ def test_scalar_motion_with_jacobians_equals_the_vectorised_model():
             np.testing.assert_allclose(new, motion(pose, u, 0.025, veh), rtol=0, atol=1e-14)
             np.testing.assert_allclose(fx, fx2, rtol=0, atol=1e-14)
             np.testing.assert_allclose(fu, fu2, rtol=0, atol=1e-14)
+
+
+def test_steering_beyond_the_limit_acts_as_the_limit_never_past_the_pole():
+    """A reading minus a noise draw can lie far beyond the wheels' limit (the §5.1.1
+    mixture's steering tail reached 101° in one corridor run); the model there is the
+    model at the limit — never past the encoder correction's pole at atan(L / H) = 76°,
+    where 1 - tan(alpha) H / L changes sign and the car would run backwards — and its
+    steering derivative is zero (finite differences agree), in every implementation."""
+    from uhs_gym.models.vehicle import motion_with_jacobians_scalar, saturate_steering
+
+    pole = math.atan(VEH.wheelbase / VEH.encoder_offset)
+    pose = np.array([1.0, -2.0, 3.1])
+    for a in (0.6, 1.3431, pole + 0.01, 1.77, -1.3431):
+        lim = math.copysign(VEH.max_steer, a)
+        assert saturate_steering(a, VEH) == lim
+        at_limit = motion(pose, np.array([3.4, lim]), 0.025, VEH)
+        np.testing.assert_array_equal(motion(pose, np.array([3.4, a]), 0.025, VEH), at_limit)
+        np.testing.assert_array_equal(motion_scalar(*pose, 3.4, a, 0.025, VEH), at_limit)
+        # forward progress along the heading stays that of the limit (positive, bounded)
+        step = at_limit[:2] - pose[:2]
+        assert 0 < step @ [math.cos(3.1), math.sin(3.1)] < 3.4 * 0.025 * 1.5
+        u = np.array([3.4, a])
+        fx, fu = motion_jacobians(pose, u, 0.025, VEH)
+        nfu = num_jac(lambda q: motion(pose, q, 0.025, VEH), u, angle_rows=(2,))
+        np.testing.assert_allclose(fu, nfu, atol=1e-9)
+        assert np.all(fu[:, 1] == 0.0)
+        new, fx_s, fu_s = motion_with_jacobians_scalar(*pose, *u, 0.025, VEH)
+        np.testing.assert_allclose(new, at_limit, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fu_s, fu, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fx_s, fx, rtol=0, atol=1e-14)
+    # inside the limit nothing changes: the exact formula of the thesis' model
+    a = math.radians(29.0)
+    v = 2.0 / (1 - math.tan(a) * 0.75 / 3.0)
+    w = v * math.tan(a) / 3.0
+    np.testing.assert_allclose(motion(np.zeros(3), np.array([2.0, a]), 0.1, VEH),
+                               [0.1 * (v - w * 0.4), 0.1 * w * 4.0, 0.1 * w])

@@ -340,3 +340,14 @@ def test_ray_backend_is_bit_identical_to_the_process_pool(tmp_path):
             for k in da.files:
                 if k != "step_seconds":
                     np.testing.assert_array_equal(da[k], db[k], err_msg=k)
+
+
+def test_report_names_the_code_versions_of_an_experiments_runs():
+    from uhs_lab.experiments.report import code_versions_text
+
+    assert "every run made by this code" in code_versions_text(
+        [{"code_version": "abc"}] * 3, "abc")
+    text = code_versions_text([{"code_version": "abc"}, {"code_version": "old1"},
+                               {"code_version": "old1"}, {"code_version": "old2"}], "abc")
+    assert "3 of 4 runs were made by earlier code versions" in text
+    assert "`old1` 2, `old2` 1" in text and "`abc`, 1 runs" in text

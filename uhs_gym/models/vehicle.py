@@ -75,10 +75,25 @@ class VehicleParams:
 
     @classmethod
     def acfr(cls, **overrides) -> VehicleParams:
-        """The ACFR / Victoria Park utility car."""
-        base = dict(wheelbase=2.83, laser_forward=3.78, laser_lateral=0.50, encoder_offset=0.76)
+        """The ACFR / Victoria Park utility car. Its recorded steering reaches 33.9°
+        (Victoria Park) and 35.7° (the car park), so its limit is taken as 40°."""
+        base = dict(wheelbase=2.83, laser_forward=3.78, laser_lateral=0.50, encoder_offset=0.76,
+                    max_steer=math.radians(40.0))
         base.update(overrides)
         return cls(**base)
+
+
+def saturate_steering(alpha, vehicle: VehicleParams):
+    """The steering angle the car can have: ``alpha`` [rad] held to ``+-max_steer``.
+
+    The motion model is only defined there: ``1 - tan(alpha) H / L`` (the encoder
+    correction's divisor) is kept positive over ``+-max_steer`` by
+    :class:`VehicleParams`' validation and reaches zero at ``atan(L / H)`` (76° for the
+    default car), past which the model drives the car backwards at any speed. A filter
+    evaluates the model at a *reading* minus a noise draw, which a heavy-tailed steering
+    noise carries far beyond the wheels' limit; the wheels cannot follow it there.
+    """
+    return np.clip(alpha, -vehicle.max_steer, vehicle.max_steer)
 
 
 def centre_speed(v_e, alpha, vehicle: VehicleParams):
@@ -90,7 +105,8 @@ def motion(pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams) -
     """Propagate poses ``(..., 3)`` by controls ``(..., 2)`` over ``dt`` seconds (DESIGN §2).
 
     Broadcasts over leading dimensions: ``(N, 3)`` particle poses with one ``(2,)``
-    control, or ``(N, 3)`` with ``(N, 2)`` sampled controls.
+    control, or ``(N, 3)`` with ``(N, 2)`` sampled controls. A steering angle beyond
+    ``+-max_steer`` acts as the limit (:func:`saturate_steering`).
     """
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
@@ -98,7 +114,7 @@ def motion(pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams) -
         return _unicycle(pose, u, dt)
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     phi = pose[..., 2]
-    tan_a = np.tan(u[..., 1])
+    tan_a = np.tan(saturate_steering(u[..., 1], vehicle))
     v = u[..., 0] / (1.0 - tan_a * (vehicle.encoder_offset / L))
     w = v * tan_a / L
     c, s = np.cos(phi), np.sin(phi)
@@ -113,7 +129,8 @@ def motion_jacobians(
     pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians of :func:`motion`: ``F_x (..., 3, 3)`` w.r.t. the pose, ``F_u (..., 3, 2)``
-    w.r.t. the control ``(v_e, alpha)``."""
+    w.r.t. the control ``(v_e, alpha)`` (zero w.r.t. ``alpha`` beyond ``+-max_steer``,
+    where the saturated model does not depend on it)."""
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
     if vehicle.model == "unicycle":
@@ -121,7 +138,8 @@ def motion_jacobians(
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     h_over_l = vehicle.encoder_offset / L
     phi = pose[..., 2]
-    v_e, alpha = u[..., 0], u[..., 1]
+    v_e, alpha = u[..., 0], saturate_steering(u[..., 1], vehicle)
+    inside = np.abs(u[..., 1]) <= vehicle.max_steer  # beyond the limit alpha is constant
     tan_a = np.tan(alpha)
     sec2 = 1.0 + tan_a * tan_a
     d = 1.0 - tan_a * h_over_l
@@ -135,9 +153,9 @@ def motion_jacobians(
     fx[..., 1, 2] = dt * (v * c - w * (a * s + b * c))
     # d v / d(v_e, alpha) and d w / d(v_e, alpha)
     dv_dve = 1.0 / d
-    dv_da = v_e * sec2 * h_over_l / (d * d)
+    dv_da = np.where(inside, v_e * sec2 * h_over_l / (d * d), 0.0)
     dw_dve = tan_a / (L * d)
-    dw_da = v_e * sec2 / (L * d * d)
+    dw_da = np.where(inside, v_e * sec2 / (L * d * d), 0.0)
     fu = np.zeros(shape + (3, 2))
     for j, (dv, dw) in enumerate(((dv_dve, dw_dve), (dv_da, dw_da))):
         fu[..., 0, j] = dt * (dv * c - dw * (a * s + b * c))
@@ -154,7 +172,7 @@ def motion_scalar(
         return (x + dt * v_e * math.cos(phi), y + dt * v_e * math.sin(phi),
                 wrap_angle(phi + dt * alpha))
     L = vehicle.wheelbase
-    tan_a = math.tan(alpha)
+    tan_a = math.tan(min(max(alpha, -vehicle.max_steer), vehicle.max_steer))
     v = v_e / (1.0 - tan_a * vehicle.encoder_offset / L)
     w = v * tan_a / L
     c, s = math.cos(phi), math.sin(phi)
@@ -178,7 +196,8 @@ def motion_with_jacobians_scalar(
         return tuple(motion(pose, u, dt, vehicle).tolist()), fx, fu
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     h_over_l = vehicle.encoder_offset / L
-    tan_a = math.tan(alpha)
+    inside = abs(alpha) <= vehicle.max_steer  # beyond the limit alpha is constant
+    tan_a = math.tan(min(max(alpha, -vehicle.max_steer), vehicle.max_steer))
     sec2 = 1.0 + tan_a * tan_a
     d = 1.0 - tan_a * h_over_l
     v = v_e / d
@@ -189,8 +208,8 @@ def motion_with_jacobians_scalar(
     fx = np.array([[1.0, 0.0, dt * (-v * s - w * pc)],
                    [0.0, 1.0, dt * (v * c - w * ps)],
                    [0.0, 0.0, 1.0]])
-    dv = (1.0 / d, v_e * sec2 * h_over_l / (d * d))
-    dw = (tan_a / (L * d), v_e * sec2 / (L * d * d))
+    dv = (1.0 / d, v_e * sec2 * h_over_l / (d * d) if inside else 0.0)
+    dw = (tan_a / (L * d), v_e * sec2 / (L * d * d) if inside else 0.0)
     fu = np.array([[dt * (dv[j] * c - dw[j] * ps) for j in (0, 1)],
                    [dt * (dv[j] * s + dw[j] * pc) for j in (0, 1)],
                    [dt * dw[0], dt * dw[1]]])

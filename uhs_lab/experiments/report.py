@@ -14,6 +14,7 @@ import numpy as np
 from uhs_gym.metrics import chi2_band, monte_carlo_summary
 from uhs_lab.experiments.definitions import EXPERIMENTS
 from uhs_lab.experiments.digest import read_digest, recorded_share, share_record, write_digest
+from uhs_lab.experiments.store import code_version
 from uhs_lab.experiments.sweep import read_coverage, read_table
 
 
@@ -654,6 +655,23 @@ def _absent_text(absent: list[dict], sub: list[dict], in_band: dict[str, float],
                if kept else "Figures over time and maps: not drawn."))
 
 
+def code_versions_text(sub: list[dict], current: str) -> str:
+    """Which code made an experiment's runs: this code's version, or the earlier ones a
+    ``--reuse-stale`` call took (their results can differ from this code's)."""
+    counts: dict[str, int] = defaultdict(int)
+    for r in sub:
+        counts[str(r.get("code_version") or "unknown")] += 1
+    if set(counts) == {current}:
+        return f"Code: every run made by this code (version `{current}`)."
+    older = ", ".join(f"`{v}` {n}" for v, n in sorted(counts.items(), key=lambda kv: -kv[1])
+                      if v != current)
+    mine = counts.get(current, 0)
+    return (f"**Code: {len(sub) - mine} of {len(sub)} runs were made by earlier code "
+            f"versions** ({older}; this code is `{current}`, {mine} runs), reused with "
+            "`--reuse-stale`: where a later change altered results they are not this "
+            "code's (see the results folder's README).")
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
@@ -696,6 +714,7 @@ def write_report(out: str | Path) -> Path:
              "independent particles (`spread_correction`, on by default in the hybrids). It "
              "was added after NEES results were seen, so every consistency claim reports the "
              "hybrids with and without it (labels ending `/nospread`).", ""]
+    current = code_version()
     verdicts = []
     digest, new_digest = read_digest(out), {}
     coverage = read_coverage(out)
@@ -747,7 +766,7 @@ def write_report(out: str | Path) -> Path:
         lines += ["", f"{len(sub)} runs, {'/'.join(map(str, seeds))} seeds per configuration, "
                   f"{cpu_text} (one core per run). *RMSE / smoother*: the "
                   "per-seed ratio to the iSAM2 smoother in the same world and seed, mean ± "
-                  "95 % half-width."]
+                  "95 % half-width.", "", code_versions_text(sub, current)]
         lines += _trajectory_table(sub)
         lines += _dataset_summary(sub)
         errors = [r for r in sub if r.get("status") == "error"]

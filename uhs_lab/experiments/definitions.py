@@ -1070,7 +1070,21 @@ a CPU-hour for the dense road's 23,660 steps), and the corridor has about 60,000
 laser reports the nearest 64 of the landmarks in view (217 in the median scan, 79-300);
 the thesis states no count, and every one would multiply a scan's cost.
 
-Measured so far (2026-12-18; interim, no claim judged). On the lanes, under the mixture,
+The steering fix (2026-12-18, a correction found from this experiment's results, named
+here): the car model now holds a steering angle beyond the wheels' ±30° to the limit
+(`uhs_gym.models.vehicle.saturate_steering`). Before, every filter evaluated it at the
+odometry reading minus a noise draw (or its mean) wherever that lay; under the mixture
+the steering reading reaches 101° in seed 0's run and passes 76° eight times — the pole
+of the encoder correction 1 / (1 - tan(alpha) H / L), past which the model drives the
+car backwards at tens of m/s. UHS's seed-0 run below had its four heading-uncertainty
+spikes and its final 2.8-rad heading flip on exactly those steps (10,150, 21,565, 28,746,
+35,568); at 10,150 one 77° reading moved every particle 3.3 m sideways and 0.83 rad in
+one 25-ms step. With the fix the same run (known ids, seed 0) ends with RMSE 27.5 m,
+0.098 rad (was 227 m), its heading sigma never above 0.033 rad; what remains is the
+common rotation of robot and map (0.07-0.11 rad along the run) described below.
+
+Measured before the fix (2026-12-18; interim, no claim judged; these runs are an earlier
+code version and are not this experiment's). On the lanes, under the mixture,
 seed 0 with known ids: FastSLAM 1.0 (1000) RMSE 36.1 m, 0.134 rad; FastSLAM 2.0 (1000)
 15.7 m, 0.055 rad; UHS (100) 227 m: the same rotation of the whole estimate (0.11-0.16
 rad about the start, the error growing and shrinking with the distance from it, lane
@@ -1085,30 +1099,30 @@ HybridSLAM with known ids and, by extrapolation, for EKF-SLAM (quadratic in the 
 landmarks): the 140 runs about 40 CPU-hours.
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
-2,500 steps = 188 m, 10 seeds, every filter told the true noise; position error at the
-end, median and range): EKF-SLAM 14.8 m (4.1-27.2) under the mixture, 2.1 m with the
-mixture on the odometry only, 6.3 m on the laser only, 2.7 m under zero-mean Gaussian
-noise of the mixture's covariance, 1.3 m under the env's default noise; FastSLAM 1.0
-(100, the true density in its proposal and weights) 7.4 / 1.4 / 4.5 / 2.9 / 0.9 m; UHS
-(100, 5 seeds) 8.9 / 2.2 / 5.8 / 1.3 / 0.7 m. Under the mixture the heading is 0.085 rad
-off (EKF; FastSLAM 0.069) against its own sigma of 0.008 (0.007; UHS 0.055 against
-0.016): a common rotation of robot and map, which re-observation cannot correct. What the
-mixture adds beyond its covariance is its one-sided tail at 40 Hz: 0.83 % of the
-odometry's steering readings are more than 30° (the car's steering limit) from the true
-angle (up to 59° in 5,000 steps) — seed 0's second reading reports 57° on a straight
-road, and before the first scan (the mixture on the odometry alone) EKF-SLAM's heading is
-0.055 rad off (sigma 0.027), then every landmark is mapped on it — and the laser's
-bearing errors reach 10° and 17° (its 1 % and 0.1 % tails): 8 and 15 m at 48 m, the
-64th-nearest landmark's median range. A Gaussian filter linearises at the reading;
-FastSLAM 1.0 told the density turns its particles too (after that reading: median heading
-0.065 rad, 10-90 % 0.032-0.089, the truth 0) — with no prior on the true steering (the
-car's 20°/s rate limit is in no filter's model) the reading minus a draw of the noise is
-mostly a turn. Those are the thesis' claims about EKF-SLAM under non-Gaussian noise
-(§5.1.1), here on every filter; they are not a test of §5.1.2, whose dead reckoning stays
-within Fig. 5.5's axes (6 m in x, 16 m in y over the run, so its noise is far smaller or
-zero-mean) while this one's is 546 m RMSE. Decision taken: the experiment keeps §5.1.1's
-noise (changing it after these runs would be a correction chosen on results); its
-verdicts, when the runs exist, will be read with this diagnosis.
+2,500 steps = 188 m, 10 seeds, every filter told the true noise, after the steering fix;
+position error at the end, median and range): EKF-SLAM 13.0 m (4.1-27.3) under the
+mixture, 2.3 m with the mixture on the odometry only, 6.3 m on the laser only, 2.7 m
+under zero-mean Gaussian noise of the mixture's covariance, 1.3 m under the env's default
+noise; FastSLAM 1.0 (100, the true density in its proposal and weights) 7.3 / 2.0 / 4.5 /
+2.4 / 0.9 m; UHS (100, 5 seeds) 8.7 / 2.2 / 5.8 / 1.3 / 0.7 m (before the fix: EKF 14.8 /
+2.1 / 6.3 / 2.7 / 1.3, FastSLAM 7.4 / 1.4 / 4.5 / 2.9 / 0.9, UHS 8.9 / 2.2 / 5.8 / 1.3 /
+0.7 m: over 188 m the readings past the pole are too rare to matter; the fix removes the
+catastrophes of a whole run). Under the mixture the heading is 0.078 rad off (EKF;
+FastSLAM 0.063, UHS 0.054) against its own sigma of 0.009 (0.007; UHS 0.014): a common
+rotation of robot and map, which re-observation cannot correct. What the mixture adds
+beyond its covariance: the laser's bearing errors reach 10° and 17° (its 1 % and 0.1 %
+tails): 8 and 15 m at 48 m, the 64th-nearest landmark's median range — on the laser
+alone the filters end 4.5-6.3 m off; and the steering's one-sided tail at 40 Hz: 0.83 %
+of the odometry's readings are more than 30° (the car's limit) from the true angle.
+A Gaussian filter linearises at the reading (now held to 30°); FastSLAM 1.0 told the
+density samples the reading minus a draw of the noise, mostly a turn — with no prior on
+the true steering beyond its limit (the car's 20°/s rate limit is in no filter's model).
+Those are the thesis' claims about EKF-SLAM under non-Gaussian noise (§5.1.1), here on
+every filter; they are not a test of §5.1.2, whose dead reckoning stays within Fig.
+5.5's axes (6 m in x, 16 m in y over the run, so its noise is far smaller or zero-mean)
+while this one's is 505 m RMSE (546 m before the fix). Decision taken: the experiment
+keeps §5.1.1's noise (changing it after these runs would be a correction chosen on
+results); its verdicts, when the runs exist, will be read with this diagnosis.
 """
 
 MISMATCH_NOTES = """\

@@ -1035,12 +1035,24 @@ thesis' road and noise magnitudes are not stated; these are the project's.
 Diagnosis of the nominal case (30 seeds): the thesis' mixture is one-sided, so its mean
 (0.27 m/s on the 2-m/s speed and 2.7° on the steering; 0.09 m and 0.9° on the laser) is
 a bias the nominal model leaves out. The filters that sample their motion from the
-nominal model are hit hardest — HybridSLAM 58.4 m, FastSLAM 1.0 44.7 m (NIS/dof 698: its
-weights see the biased laser through a 0.1-m model), UHS 31.2 m — against EKF/UKF-SLAM
-11.4 / 10.4 m and FastSLAM 2.0 5.0 m, whose proposal is drawn towards the observations.
-Told the true noise (mean included) the same filters reach 1.4 / 7.2 / 1.1 m and
-1.0 / 3.8 / 0.8 m: what separates the filters in the mixture world is the model they are
-told, not whether they are particle filters.
+nominal model are hit hardest — HybridSLAM 57.5 m, FastSLAM 1.0 39.0 m (NIS/dof 706: its
+weights see the biased laser through a 0.1-m model), UHS 33.2 m — against EKF/UKF-SLAM
+11.0 / 11.0 m and FastSLAM 2.0 5.2 m, whose proposal is drawn towards the observations.
+Told the true noise (mean included) UHS, FastSLAM 1.0 and 2.0 reach 0.74 / 1.36 /
+0.64 m and EKF/UKF-SLAM 0.83 / 0.82 m: what separates the filters in the mixture world is
+the model they are told, not whether they are particle filters.
+
+The steering fix (2026-12-18; named, found on `nearby_landmarks`): the car model now
+holds a steering angle beyond the wheels' ±30° to the limit; the mixture's steering
+reading here reaches 69° (seed 0: 151 readings past 30°). Before it, the true-noise
+runs were UHS 1.14, FastSLAM 1.0 7.2, FastSLAM 2.0 3.8, EKF 1.03 and UKF-SLAM 3.83 ±
+4.13 m (the model evaluated near the encoder correction's pole: its divisor at 69° is
+0.35), and the nominal ones HybridSLAM 58.4, FastSLAM 1.0 44.7, UHS 31.2, EKF/UKF 11.4 /
+10.4 m; the verdicts were the same (the true-noise one inconclusive, 914 seeds; now 56).
+The Gaussian world is unchanged for EKF/UKF-SLAM and iSAM2 (no reading passes 30°) and
+moves within its intervals for the particle filters. Runs not yet made with the fix:
+HybridSLAM told the true noise (2 of 30) and iSAM2 in the true-noise world; no claim
+reads them.
 """
 
 NEARBY_NOTES = """\
@@ -1266,11 +1278,14 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "nominal Gaussian or the true noise",
                _gauss_specs, notes=GAUSS_NOTES, runs=30, claims=
                (Claim("EKF-SLAM is fragile under non-Gaussian (exponential + Gaussian) noise "
-                      "when it assumes Gaussian noise", _judge_gauss_ekf),
+                      "when it assumes Gaussian noise", _judge_gauss_ekf,
+                      needs=("ekf/gaussian", "ekf/mixture/nominal")),
                 Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
-                      "filter told the true noise", _judge_gauss_equal("true")),
+                      "filter told the true noise", _judge_gauss_equal("true"),
+                      needs=tuple(f"{f}/mixture/true" for f in ("uhs", "ekf", "ukf"))),
                 Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every "
-                      "filter told the nominal Gaussian", _judge_gauss_equal("nominal")))),
+                      "filter told the nominal Gaussian", _judge_gauss_equal("nominal"),
+                      needs=tuple(f"{f}/mixture/nominal" for f in ("uhs", "ekf", "ukf"))))),
     Experiment("nearby_landmarks", "5.1.2",
                "the whole corridor of nearby landmarks under the thesis' non-Gaussian noise "
                "(every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "

@@ -1086,7 +1086,7 @@ The steering fix (2026-12-18, a correction found from this experiment's results,
 here): the car model now holds a steering angle beyond the wheels' ±30° to the limit
 (`uhs_gym.models.vehicle.saturate_steering`). Before, every filter evaluated it at the
 odometry reading minus a noise draw (or its mean) wherever that lay; under the mixture
-the steering reading reaches 101° in seed 0's run and passes 76° eight times — the pole
+the steering reading reaches 101° in seed 0's run and passes 76° seven times — the pole
 of the encoder correction 1 / (1 - tan(alpha) H / L), past which the model drives the
 car backwards at tens of m/s. UHS's seed-0 run below had its four heading-uncertainty
 spikes and its final 2.8-rad heading flip on exactly those steps (10,150, 21,565, 28,746,

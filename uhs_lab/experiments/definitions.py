@@ -1039,15 +1039,16 @@ nominal model are hit hardest — HybridSLAM 57.5 m, FastSLAM 1.0 39.0 m (NIS/do
 weights see the biased laser through a 0.1-m model), UHS 33.2 m — against EKF/UKF-SLAM
 11.0 / 11.0 m and FastSLAM 2.0 5.2 m, whose proposal is drawn towards the observations.
 Told the true noise (mean included) UHS, FastSLAM 1.0 and 2.0 reach 0.74 / 1.36 /
-0.64 m, HybridSLAM 2.91 m, EKF/UKF-SLAM 0.83 / 0.82 m and iSAM2 0.51 m: what separates the filters in the mixture world is
-the model they are told, not whether they are particle filters.
+0.64 m, HybridSLAM 2.91 m, EKF/UKF-SLAM 0.83 / 0.82 m and iSAM2 0.51 m: what separates
+the filters in the mixture world is the model they are told, not whether they are
+particle filters.
 
 The steering fix (2026-12-18; named, found on `nearby_landmarks`): the car model now
 holds a steering angle beyond the wheels' ±30° to the limit; the mixture's steering
 reading here reaches 69° (seed 0: 151 readings past 30°). Before it, the true-noise
 runs were UHS 1.14, FastSLAM 1.0 1.45, FastSLAM 2.0 0.80, HybridSLAM 7.25, EKF 1.03,
-UKF-SLAM 3.83 ± 4.13 and iSAM2 0.60 m (the model evaluated near the encoder correction's pole: its divisor at 69° is
-0.35), and the nominal ones HybridSLAM 58.4, FastSLAM 1.0 44.7, UHS 31.2, EKF/UKF 11.4 /
+UKF-SLAM 3.83 ± 4.13 and iSAM2 0.60 m (the model evaluated near the encoder
+correction's pole: its divisor at 69° is 0.35), and the nominal ones HybridSLAM 58.4, FastSLAM 1.0 44.7, UHS 31.2, EKF/UKF 11.4 /
 10.4 m; the verdicts were the same (the true-noise one inconclusive, 914 seeds; now 56).
 The Gaussian world is unchanged for EKF/UKF-SLAM and iSAM2 (no reading passes 30°) and
 moves within its intervals for the particle filters.

@@ -351,3 +351,22 @@ def test_report_names_the_code_versions_of_an_experiments_runs():
                                {"code_version": "old1"}, {"code_version": "old2"}], "abc")
     assert "3 of 4 runs were made by earlier code versions" in text
     assert "`old1` 2, `old2` 1" in text and "`abc`, 1 runs" in text
+
+
+def test_a_verdict_names_earlier_code_only_for_the_runs_its_claim_reads():
+    from uhs_lab.experiments.definitions import Claim
+    from uhs_lab.experiments.report import claim_code_note
+
+    rows = ([{"label": "a/ekf", "code_version": "new"}] * 2
+            + [{"label": "a/uhs", "code_version": "old"}] * 2
+            + [{"label": "b/uhs", "code_version": "new"}] * 3)
+
+    def judge(rows):
+        return "", "holds"
+
+    assert claim_code_note(Claim("b", judge, needs=("b/",)), rows, "new") == ""
+    assert claim_code_note(Claim("a", judge, needs=("a/uhs",)), rows, "new") == \
+        "on runs of earlier code: 2 of 2"
+    # "a/" reads both a-labels; the whole experiment (no needs) reads all seven runs
+    assert "mixed code: 2 of 4" in claim_code_note(Claim("a", judge, needs=("a",)), rows, "new")
+    assert "mixed code: 2 of 7" in claim_code_note(Claim("all", judge), rows, "new")

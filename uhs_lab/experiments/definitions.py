@@ -46,10 +46,14 @@ class Claim:
     judge: Callable[[Rows], tuple[str, str]]
     needs: tuple[str, ...] = ()
 
+    def reads(self, labels: Iterable[str]) -> list[str]:
+        """The ``labels`` this claim's judgement reads."""
+        return [lab for lab in labels
+                if not self.needs or any(label_matches(lab, p) for p in self.needs)]
+
     def waits_for(self, incomplete: Iterable[str]) -> list[str]:
         """The ``incomplete`` labels this claim's judgement reads."""
-        return [lab for lab in incomplete
-                if not self.needs or any(label_matches(lab, p) for p in self.needs)]
+        return self.reads(incomplete)
 
 
 @dataclass(frozen=True)

@@ -585,10 +585,26 @@ def _dataset_summary(sub: list[dict]) -> list[str]:
     return lines
 
 
+def claim_code_note(claim, sub: list[dict], current: str) -> str:
+    """Which code made the runs a judged ``claim`` reads, when not all of them are this
+    code's (``""`` then): the verdict of a partly recomputed experiment can rest on runs
+    of earlier code, or on a mix of both."""
+    labels = set(claim.reads(dict.fromkeys(r["label"] for r in sub)))
+    read = [r for r in sub if r["label"] in labels]
+    older = sum(str(r.get("code_version") or "") != current for r in read)
+    if not read or not older:
+        return ""
+    if older == len(read):
+        return f"on runs of earlier code: {older} of {len(read)}"
+    return f"on runs of mixed code: {older} of {len(read)} by earlier code"
+
+
 def _claims_table(exp, sub: list[dict], in_band: dict[str, float],
-                  incomplete: dict) -> tuple[list[str], list[tuple[str, str, str]]]:
-    """The claims' table lines and ``(experiment, claim, verdict)`` of ``exp`` on its
-    rows ``sub``; a claim that reads an ``incomplete`` configuration is not judged."""
+                  incomplete: dict, current: str = ""
+                  ) -> tuple[list[str], list[tuple[str, str, str]]]:
+    """The claims' table lines and ``(experiment, claim, shown verdict)`` of ``exp`` on its
+    rows ``sub``; a claim that reads an ``incomplete`` configuration is not judged. With
+    ``current`` (this code's version), a verdict resting on earlier code's runs says so."""
     kind = "claim" if exp.section == "—" else "thesis claim"
     lines = ["", f"| {kind} | measured | verdict |", "|---|---|---|"]
     verdicts = []
@@ -605,8 +621,10 @@ def _claims_table(exp, sub: list[dict], in_band: dict[str, float],
                     [dict(r, nees_in_band=in_band.get(r["label"])) for r in sub])
             except Exception as exc:  # missing configurations in a partial run
                 measured, verdict = f"not judged ({type(exc).__name__}: {exc})", "—"
-        lines.append(f"| {claim.text} | {measured} | **{verdict}** |")
-        verdicts.append((exp.name, claim.text, verdict))
+        note = claim_code_note(claim, sub, current) if current and not waiting else ""
+        shown = f"**{verdict}**" + (f" ({note})" if note else "")
+        lines.append(f"| {claim.text} | {measured} | {shown} |")
+        verdicts.append((exp.name, claim.text, shown))
     return lines, verdicts
 
 
@@ -792,13 +810,13 @@ def write_report(out: str | Path) -> Path:
         if exp and smoke:
             lines += ["", "**Smoke test** (`--scale small`: shortened runs, reduced particle "
                       "counts and seeds): the claims are not judged."]
-            verdicts += [(name, claim.text, SMOKE) for claim in exp.claims]
+            verdicts += [(name, claim.text, f"**{SMOKE}**") for claim in exp.claims]
         elif exp:
-            table, judged = _claims_table(exp, sub, in_band, incomplete)
+            table, judged = _claims_table(exp, sub, in_band, incomplete, current)
             lines += table
             verdicts += judged
         lines.append("")
-    lines += ["## Summary of claims", ""] + [f"* {n}: {t} — **{v}**" for n, t, v in verdicts]
+    lines += ["## Summary of claims", ""] + [f"* {n}: {t} — {v}" for n, t, v in verdicts]
     write_digest(out, new_digest)
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")

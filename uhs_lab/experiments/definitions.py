@@ -425,6 +425,11 @@ def _nearby_specs(runs, scale):
     return _specs("nearby_landmarks", runs, entries)
 
 
+def _nearby_needs(assoc: str) -> tuple[str, ...]:
+    """The configurations :func:`_judge_nearby` reads for one association."""
+    return tuple(f"{assoc}/{f}" for f in ("uhs/100", "fastslam1/1000", "fastslam2/1000", "ekf"))
+
+
 def _judge_nearby(assoc: str):
     """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
     tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
@@ -459,6 +464,13 @@ def _mismatch_specs(runs, scale):
     cheap = [e for e in entries if not e[0].endswith("/5000")]
     return (_specs("noise_mismatch", _cheap_seeds(runs, scale), cheap)
             + _specs("noise_mismatch", runs, costly))
+
+
+#: what the two §5.1.3 judges read
+MISMATCH_NEEDS = tuple(f"{v}/{f}/200" for v in ("zero_motion", "zero_sensor")
+                       for f in ("uhs", "fastslam1", "fastslam2"))
+MISMATCH_LARGE_NEEDS = tuple(f"{v}/{f}" for v in ("zero_motion", "zero_sensor")
+                             for f in ("uhs/200", "fastslam1/5000"))
 
 
 def _judge_mismatch(rows):
@@ -1296,16 +1308,18 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "filter, and known ids for every filter", _nearby_specs, notes=NEARBY_NOTES,
                claims=(Claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and "
                       "EKF-SLAM with unknown association fails (every filter with unknown "
-                      "association)", _judge_nearby("unknown")),
+                      "association)", _judge_nearby("unknown"),
+                      needs=_nearby_needs("unknown")),
                 Claim("the same with known ids for every filter (the association removed "
-                      "from the comparison)", _judge_nearby("known")))),
+                      "from the comparison)", _judge_nearby("known"),
+                      needs=_nearby_needs("known")))),
     Experiment("noise_mismatch", "5.1.3",
                "the whole dense road, zero motion noise / 0.1 m laser and the reverse",
                _mismatch_specs, notes=MISMATCH_NOTES, claims=
                (Claim("§5.1.3: UHS copes with both noise extremes better than FastSLAM with "
-                      "the same particles (200)", _judge_mismatch),
+                      "the same particles (200)", _judge_mismatch, needs=MISMATCH_NEEDS),
                 Claim("§5.1.3: UHS with 200 particles matches FastSLAM with 5000 (within "
-                      "10 %)", _judge_mismatch_large))),
+                      "10 %)", _judge_mismatch_large, needs=MISMATCH_LARGE_NEEDS))),
     Experiment("particle_sweep", "5.1.4",
                "RMSE and run time vs particles (1-5000) on the dense road (Figs 5.13-5.14)",
                _sweep_specs, notes=SWEEP_NOTES, claims=

@@ -229,7 +229,7 @@ def test_only_prefixes_match_whole_label_parts():
                      max_steps=60) for lab in labels]
 
     def picked(*only):
-        return [labels[i] for i in sweep._selected(specs, only)]
+        return [labels[i] for i in sweep.selected(specs, only)]
 
     assert picked("known/fastslam1/100") == ["known/fastslam1/100"]
     assert picked("known") == ["known/fastslam1/100", "known/fastslam1/1000"]
@@ -370,3 +370,58 @@ def test_a_verdict_names_earlier_code_only_for_the_runs_its_claim_reads():
     # "a/" reads both a-labels; the whole experiment (no needs) reads all seven runs
     assert "mixed code: 2 of 4" in claim_code_note(Claim("a", judge, needs=("a",)), rows, "new")
     assert "mixed code: 2 of 7" in claim_code_note(Claim("all", judge), rows, "new")
+
+
+def test_plan_counts_this_codes_missing_runs_and_estimates_them_from_earlier_ones(tmp_path):
+    from uhs_lab.experiments.definitions import Claim
+    from uhs_lab.experiments.plan import plan_experiment, plan_text
+    from uhs_lab.experiments.sweep import write_table
+
+    specs = [RunSpec(experiment="t", label=lab, scenario="clusters", filter="ekf", seed=s,
+                     max_steps=60) for lab in ("a/ekf", "b/ekf", "c/ekf") for s in range(3)]
+    key = {(s.label, s.seed): s.key() for s in specs}
+    runs = tmp_path / "runs"
+    runs.mkdir()
+
+    def entry(label, seed, code, seconds, status="ok"):
+        k = key[(label, seed)]
+        row = dict(key=k, entry=f"{k}-{code}", experiment="t", label=label, seed=seed,
+                   status=status, code_version=code, run_seconds=seconds)
+        (runs / f"{k}-{code}.json").write_text(json.dumps(row))
+        return row
+
+    entry("a/ekf", 0, "new", 4.0)      # stored by this code: not missing
+    entry("a/ekf", 1, "old", 10.0)     # a recomputation: its own earlier time
+    entry("b/ekf", 0, "new", 2.0, "error")  # a failed run is computed again
+    # a fresh clone has the committed table and no runs/ entry for this one
+    write_table([dict(key=key[("c/ekf", 0)], entry=f"{key[('c/ekf', 0)]}-new",
+                      experiment="t", label="c/ekf", seed=0, status="ok",
+                      code_version="new", run_seconds=1.0)], tmp_path)
+    claims = (Claim("reads b", lambda rows: ("", ""), needs=("b",)),
+              Claim("reads c", lambda rows: ("", ""), needs=("c",)))
+    p = plan_experiment("t", specs, tmp_path, claims, code="new")
+    got = {lp.label: (lp.planned, lp.missing, lp.seconds, lp.estimated) for lp in p.labels}
+    # a/ekf seed 2: the mean of the label's stored run times, (4 + 10) / 2
+    assert got["a/ekf"] == (3, 2, 10.0 + 7.0, 2)
+    # b/ekf: the failed run's time for seed 0, that time for the others too
+    assert got["b/ekf"] == (3, 3, 6.0, 3)
+    assert got["c/ekf"] == (3, 2, 2.0, 2)
+    assert p.missing == 7 and p.claims == {"reads b": ("b/ekf",), "reads c": ("c/ekf",)}
+    assert p.claim_cost("reads b") == (3, 6.0)
+    text = plan_text(p)
+    assert "7 of 9 planned runs to compute with this code (new)" in text
+    assert "waits for 3 runs of 1 configurations" in text
+    done = plan_experiment("t", specs[:1], tmp_path, claims, code="new")
+    assert done.missing == 0 and done.claims == {}
+    assert "all 1 planned runs stored by this code" in plan_text(done)
+
+
+def test_plan_cli_runs_nothing_and_names_a_bad_prefix(tmp_path, capsys):
+    assert cli.main(["experiment", "loop_closing", "double_loop", "--plan", "--out",
+                     str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "loop_closing: 120 of 120 planned runs to compute" in out and "total:" in out
+    assert "claim: §5.2.1" in out and not (tmp_path / "results.csv").exists()
+    assert cli.main(["experiment", "loop_closing", "--plan", "--only", "nope", "--out",
+                     str(tmp_path)]) == 2
+    assert "only must name label prefixes" in capsys.readouterr().err

@@ -83,6 +83,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         print(f"error: experiment names must be among {sorted(EXPERIMENTS)} or 'all', "
               f"got {unknown}", file=sys.stderr)
         return 2
+    if args.plan:
+        return _plan(names, args)
     status = 0
     for name in names:
         rows = run_experiment(name, runs=args.runs, jobs=args.jobs, out=args.out,
@@ -106,6 +108,28 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
                   f"{r.get('label')} seed {r.get('seed')}: {r.get('error')}", file=sys.stderr)
             status = 1
     return status
+
+
+def _plan(names: list[str], args: argparse.Namespace) -> int:
+    """``experiment --plan``: what is left to compute, per configuration and claim."""
+    from uhs_lab.experiments import EXPERIMENTS, experiment_specs
+    from uhs_lab.experiments.plan import plan_experiment, plan_text
+    from uhs_lab.experiments.sweep import selected
+
+    total = 0.0
+    for name in names:
+        specs = experiment_specs(name, args.runs, args.scale)
+        try:
+            specs = [specs[i] for i in selected(specs, args.only)]
+        except ValueError as exc:
+            print(f"error: {name}: {exc}", file=sys.stderr)
+            return 2
+        p = plan_experiment(name, specs, args.out, EXPERIMENTS[name].claims)
+        total += p.seconds
+        print(plan_text(p))
+    if len(names) > 1:
+        print(f"total: about {total / 3600:.1f} CPU-hours (one core per run)")
+    return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -199,6 +223,10 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
                    "these prefixes, whole parts between '/' (e.g. uhs isam2/60; "
                    "known/fastslam1/100 does not select known/fastslam1/1000); the other "
                    "stored runs are tabled as with --stored-only")
+    p.add_argument("--plan", action="store_true",
+                   help="run nothing: print, per configuration and per claim, the runs "
+                   "this code has not stored yet and their CPU time estimated from "
+                   "earlier runs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_experiment)
     p = sub.add_parser("report", help="figures and REPORT.md from a results folder",

@@ -15,6 +15,23 @@ from uhs_lab.experiments.store import ResultsStore, code_version
 from uhs_lab.experiments.sweep import BACKENDS, read_table, run_one, run_specs
 
 
+def experiment_specs(name: str, runs: int | None = None, scale: str = "full") -> list[RunSpec]:
+    """The specs of experiment ``name`` (see :data:`EXPERIMENTS`): ``runs`` seeds per
+    configuration (default: the experiment's own at full scale, 1 at small scale)."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
+    if scale not in ("small", "full"):
+        raise ValueError(f"scale must be 'small' or 'full', got {scale!r}")
+    if runs is None:
+        runs = EXPERIMENTS[name].runs if scale == "full" else 1
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    specs = EXPERIMENTS[name].specs(runs, scale)
+    if scale == "small":  # the report gives a smoke test's tables no verdicts
+        specs = [replace(s, params={**s.params, "scale": "small"}) for s in specs]
+    return specs
+
+
 def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
                    out: str | Path = "results",
                    scale: str = "full", progress: bool = True, *, backend: str = "local",
@@ -24,21 +41,14 @@ def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
     """Run experiment ``name`` (see :data:`EXPERIMENTS`) and return the table rows;
     ``runs``: seeds per configuration (default: the experiment's own ``runs`` at full
     scale, 1 at small scale); the keyword options are those of :func:`run_specs`."""
-    if name not in EXPERIMENTS:
-        raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
-    if scale not in ("small", "full"):
-        raise ValueError(f"scale must be 'small' or 'full', got {scale!r}")
-    if runs is None:
-        runs = EXPERIMENTS[name].runs if scale == "full" else 1
-    if runs < 1 or jobs < 1:
-        raise ValueError(f"runs and jobs must be >= 1, got {runs}, {jobs}")
-    specs = EXPERIMENTS[name].specs(runs, scale)
-    if scale == "small":  # the report gives a smoke test's tables no verdicts
-        specs = [replace(s, params={**s.params, "scale": "small"}) for s in specs]
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    specs = experiment_specs(name, runs, scale)
     return run_specs(specs, out, jobs, progress,
                      backend=backend, address=address, retry=retry, reuse_stale=reuse_stale,
                      data_dir=data_dir, compute=compute, only=only)
 
 
 __all__ = ["BACKENDS", "EXPERIMENTS", "Claim", "Experiment", "ResultsStore", "RunSpec",
-           "code_version", "execute", "read_table", "run_one", "run_specs", "run_experiment"]
+           "code_version", "execute", "experiment_specs", "read_table", "run_one", "run_specs",
+           "run_experiment"]

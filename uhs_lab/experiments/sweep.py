@@ -171,26 +171,26 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
     compute only the runs whose label starts with one of these prefixes (the others as
     with ``compute=False``; the coverage still counts every spec as planned).
     """
-    selected = _selected(specs, only) if compute else []
+    chosen = selected(specs, only) if compute else []
     keys = [s.key() for s in specs]
     rows: dict[int, dict[str, Any]] = {}
     restore_table(out)
     # the runs not computed by this call are tabled as stored: failed runs are results
     # here, not runs to redo
     keep = ResultsStore(out, retry_failed=False, reuse_stale=reuse_stale)
-    for i in sorted(set(range(len(specs))) - set(selected)):
+    for i in sorted(set(range(len(specs))) - set(chosen)):
         if (row := keep.load(keys[i])) is not None:
             rows[i] = row
-    if not selected:
+    if not chosen:
         _write_results(keep, specs, rows, out, reuse_stale)
         return [rows[i] for i in sorted(rows)]
     store = ResultsStore(out, retry_failed=retry, reuse_stale=reuse_stale)
     data = None if data_dir is None else str(Path(data_dir).expanduser().resolve())
-    pending = deque(selected)
+    pending = deque(chosen)
     deferred: list[int] = []
     inflight: dict[Any, tuple[int, Any]] = {}
     counts = {"computed": 0, "stored": 0, "failed": 0}
-    bar = tqdm(total=len(selected), disable=not progress, unit="run", dynamic_ncols=True)
+    bar = tqdm(total=len(chosen), disable=not progress, unit="run", dynamic_ncols=True)
 
     def finish(i: int, row: dict[str, Any]) -> None:
         rows[i] = row
@@ -250,7 +250,7 @@ def label_matches(label: str, prefix: str) -> bool:
     return bool(head) and (label == head or label.startswith(head + "/"))
 
 
-def _selected(specs: list[RunSpec], only: tuple[str, ...] | None) -> list[int]:
+def selected(specs: list[RunSpec], only: tuple[str, ...] | None) -> list[int]:
     """Indices of the specs to compute: all, or those whose label starts with the whole
     parts named by a prefix of ``only`` (:func:`label_matches`; each prefix must match
     some label)."""

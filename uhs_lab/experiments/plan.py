@@ -1,0 +1,150 @@
+"""What is left to compute: the runs of an experiment that this code has not stored yet,
+and their CPU time estimated from earlier runs (``python -m uhs_lab experiment --plan``).
+
+A study too big for one sitting (the thesis' corridor is about 40 CPU-hours on two cores)
+is run in pieces; the plan says which configurations, and which claims, still wait, and
+roughly what they cost, before a core is spent. It reads the store and the committed
+``results.csv`` and writes nothing.
+
+The estimate of a missing run is, in order: the run time of the same spec stored by
+another code version (a recomputation after a change), else the mean run time of the
+stored runs of its label, else unknown. Run times are wall seconds on one core of the
+machine that made them; on a shared machine they vary by a factor of about two.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uhs_lab.experiments.runner import RunSpec
+from uhs_lab.experiments.store import code_version
+from uhs_lab.experiments.sweep import read_table
+
+
+@dataclass(frozen=True)
+class LabelPlan:
+    """One configuration: its planned and missing runs, and their estimated cost [s]
+    (``estimated``: how many of the missing runs have an estimate)."""
+
+    label: str
+    planned: int
+    missing: int
+    seconds: float
+    estimated: int
+
+
+@dataclass(frozen=True)
+class ExperimentPlan:
+    """The configurations of one experiment (spec order) and the claims' waits:
+    ``claims`` maps a claim's text to the labels with runs missing that it reads."""
+
+    name: str
+    code: str
+    labels: tuple[LabelPlan, ...]
+    claims: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    @property
+    def missing(self) -> int:
+        return sum(lp.missing for lp in self.labels)
+
+    @property
+    def seconds(self) -> float:
+        return sum(lp.seconds for lp in self.labels)
+
+    def claim_cost(self, text: str) -> tuple[int, float]:
+        """Missing runs and estimated seconds of the configurations ``text`` waits for."""
+        waits = {lp.label: lp for lp in self.labels if lp.label in self.claims[text]}
+        return (sum(lp.missing for lp in waits.values()),
+                sum(lp.seconds for lp in waits.values()))
+
+
+def known_rows(out: str | Path) -> list[dict[str, Any]]:
+    """Every run row in ``out``: the store's entries and the committed table's rows (a
+    fresh clone has only the latter), any code version, one per entry."""
+    out = Path(out)
+    rows: dict[str, dict[str, Any]] = {}
+    if (out / "results.csv").exists():
+        for r in read_table(out):
+            rows[str(r.get("entry") or r["key"])] = r
+    for path in sorted((out / "runs").glob("*.json")) if (out / "runs").is_dir() else ():
+        try:
+            r = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            continue  # the store moves a corrupt entry aside when it reads it
+        if isinstance(r, dict) and "key" in r:
+            rows[path.stem] = r
+    return list(rows.values())
+
+
+def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
+                    code: str | None = None) -> ExperimentPlan:
+    """The plan of experiment ``name`` over its ``specs`` against the runs in ``out``:
+    a spec is missing unless ``code`` (default: this code) stored it without failing.
+    ``claims``: the experiment's :class:`~uhs_lab.experiments.definitions.Claim` s (those
+    reading none of the specs' labels are left out)."""
+    code = code or code_version()
+    by_key: dict[str, list[dict]] = defaultdict(list)
+    by_label: dict[str, list[float]] = defaultdict(list)
+    for r in known_rows(out):
+        by_key[str(r["key"])].append(r)
+        if r.get("experiment") == name and r.get("run_seconds") is not None:
+            by_label[str(r.get("label"))].append(float(r["run_seconds"]))
+    totals: dict[str, list[float]] = {}
+    for s in specs:
+        t = totals.setdefault(s.label, [0, 0, 0.0, 0])  # planned, missing, seconds, est.
+        t[0] += 1
+        stored = by_key.get(s.key(), [])
+        if any(r.get("code_version") == code and r.get("status") == "ok" for r in stored):
+            continue
+        t[1] += 1
+        earlier = [float(r["run_seconds"]) for r in stored if r.get("run_seconds") is not None]
+        same_label = by_label.get(s.label)
+        if earlier:
+            t[2] += max(earlier)
+        elif same_label:
+            t[2] += sum(same_label) / len(same_label)
+        else:
+            continue
+        t[3] += 1
+    labels = tuple(LabelPlan(lab, int(p), int(m), float(sec), int(e))
+                   for lab, (p, m, sec, e) in totals.items())
+    waiting = [lp.label for lp in labels if lp.missing]
+    # a claim that reads none of the planned labels (excluded by --only) is not listed
+    return ExperimentPlan(name, code, labels,
+                          {c.text: tuple(c.reads(waiting)) for c in claims
+                           if c.reads(totals)})
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} CPU-h" if seconds >= 3600 else f"{seconds / 60:.0f} CPU-min"
+
+
+def plan_text(p: ExperimentPlan) -> str:
+    """The plan as the CLI prints it: a line per configuration with runs missing, then
+    what each claim waits for."""
+    planned = sum(lp.planned for lp in p.labels)
+    if not p.missing:
+        return f"{p.name}: all {planned} planned runs stored by this code ({p.code})"
+    unknown = sum(lp.missing - lp.estimated for lp in p.labels)
+    lines = [f"{p.name}: {p.missing} of {planned} planned runs to compute with this code "
+             f"({p.code}), about {_hours(p.seconds)}"
+             + (f" (+ {unknown} runs with no earlier run to estimate from)" if unknown else "")]
+    width = max(len(lp.label) for lp in p.labels)
+    for lp in p.labels:
+        if lp.missing:
+            cost = "?" if not lp.estimated else _hours(lp.seconds) + (
+                "" if lp.estimated == lp.missing else
+                f" + {lp.missing - lp.estimated} runs not estimated")
+            lines.append(f"  {lp.label:<{width}}  {lp.missing:4d} of {lp.planned:<4d} {cost}")
+    for text, waits in p.claims.items():
+        n, sec = p.claim_cost(text)
+        blind = sum(lp.missing - lp.estimated for lp in p.labels if lp.label in waits)
+        cost = f"about {_hours(sec)}" + (f" + {blind} runs not estimated" if blind else "")
+        lines.append(f"  claim: {text}\n    " + (
+            f"waits for {n} runs of {len(waits)} configurations, {cost}"
+            if waits else "judged on this code's runs"))
+    return "\n".join(lines)

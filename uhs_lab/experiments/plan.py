@@ -120,7 +120,9 @@ def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
 
 
 def _hours(seconds: float) -> str:
-    return f"{seconds / 3600:.1f} CPU-h" if seconds >= 3600 else f"{seconds / 60:.0f} CPU-min"
+    if seconds >= 3600:
+        return f"{seconds / 3600:.1f} CPU-h"
+    return f"{seconds / 60:.0f} CPU-min" if seconds >= 60 else f"{seconds:.0f} CPU-s"
 
 
 def plan_text(p: ExperimentPlan) -> str:

@@ -1331,15 +1331,15 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("loop_closing", "5.2.1", "loop closing: NEES/NIS and sigma bounds over time",
                _loop_specs, runs=30,
                claims=(Claim("§5.2.1: UHS stays consistent through loop closure (NEES and "
-                             "NIS, Figs 5.18-5.19)", _judge_loop),)),
+                             "NIS, Figs 5.18-5.19)", _judge_loop, needs=("uhs/200",)),)),
     Experiment("loop_size", "5.2.2",
                "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 particles",
                _loop_size_specs, notes=LOOP_SIZE_NOTES, runs=30, claims=
                (Claim("§5.2.2: UHS stays consistent up to 1000 m², HS to 500 m², FastSLAM to "
                       "200 m² — UHS up to a larger area than HS and FastSLAM",
-                      _judge_loop_size),
+                      _judge_loop_size, needs=tuple(f for f, _, _ in LOOP_FILTERS)),
                 Claim("Fig. 5.21: UHS's position RMSE is below FastSLAM's at every area",
-                      _judge_loop_size_rmse))),
+                      _judge_loop_size_rmse, needs=("uhs", "fastslam1")))),
     Experiment("loop_size_extension", "5.2.2 (extension)",
                "the project's extension: square loops of 60-200 m side at a fixed landmark "
                "density per metre of route", _loop_extension_specs, runs=30, claims=
@@ -1349,21 +1349,26 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "the domestic map and the few-landmark clusters, every filter (300 "
                "particles), known ids", _map_specs, notes=MAP_NOTES, runs=30,
                claims=(Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of "
-                      "≈0.35 m and ≈0.02 rad", _judge_domestic),
+                      "≈0.35 m and ≈0.02 rad", _judge_domestic,
+                      needs=("domestic/uhs",)),
                 Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate "
-                      "than EKF/UKF-SLAM, FastSLAM and HS", _judge_clusters))),
+                      "than EKF/UKF-SLAM, FastSLAM and HS", _judge_clusters,
+                      needs=tuple(f"clusters/{f}" for f in
+                                  ("uhs", "ekf", "ukf", "fastslam1", "hybrid"))))),
     Experiment("landmark_distribution", "5.4", "uniform vs random landmark fields, unknown "
                "association for every filter", _dist_specs, notes=DIST_NOTES, runs=30,
                claims=(Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform "
-                      "field and ≈±0.40 m on the random one", _judge_dist_errors),
+                      "field and ≈±0.40 m on the random one", _judge_dist_errors,
+                      needs=("uniform/uhs", "random/uhs")),
                 Claim("Fig. 5.41: about 60 % (FastSLAM), 30 % (HS) and 15 % (UHS) of the "
                       "estimates lie outside the 2σ threshold — UHS below HS below FastSLAM",
-                      _judge_dist_ambiguity))),
+                      _judge_dist_ambiguity, needs=tuple(
+                          f"random/{f}" for f in ("fastslam1", "fastslam2", "hybrid", "uhs"))))),
     Experiment("double_loop", "5.4.2.2", "double loop: UHS and FastSLAM with 500 particles, "
                "EKF/UKF-SLAM", _double_specs, notes=DOUBLE_NOTES, runs=30,
                claims=(Claim("§5.4.2.2: UHS (500 particles) stays consistent through the "
                              "double loop with an RMSE of ≈0.3 m and ≈0.02 rad, and EKF-SLAM "
-                             "fails", _judge_double),)),
+                             "fails", _judge_double, needs=("uhs/500", "ekf")),)),
     Experiment("real_acfr", "—", "every filter on the ACFR car park (known and unknown "
                "association), against kinematic GPS and surveyed beacons", _real_acfr_specs,
                notes=ACFR_NOTES, claims=(

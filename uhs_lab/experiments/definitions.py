@@ -1344,7 +1344,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "the project's extension: square loops of 60-200 m side at a fixed landmark "
                "density per metre of route", _loop_extension_specs, runs=30, claims=
                (Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM "
-                      "(the project's extension of §5.2.2)", _judge_loop_extension),)),
+                      "(the project's extension of §5.2.2)", _judge_loop_extension,
+                      needs=tuple(f for f, _, _ in LOOP_FILTERS)),)),
     Experiment("map_evolution", "5.3",
                "the domestic map and the few-landmark clusters, every filter (300 "
                "particles), known ids", _map_specs, notes=MAP_NOTES, runs=30,

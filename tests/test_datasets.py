@@ -287,14 +287,10 @@ def test_uhs_on_acfr_unknown_association_closes_the_last_loop(acfr_calibrated):
 
 
 @needs_acfr
-@pytest.mark.xfail(strict=True, reason=(
-    "a known miss since the steering saturation (2026-12-18): HybridSLAM's FastSLAM 1.0 "
-    "submaps draw the calibrated 4.5-degree steering noise, and draws past the car's 40 "
-    "degrees now act as 40; seed 0 ends 1.075x EKF-SLAM (seeds 0-4: mean 1.054x, was "
-    "1.021x before the fix; UHS unchanged, 0.982x) — #14's 1.05x target is missed by "
-    "HybridSLAM"))
 def test_hybridslam_on_acfr_unknown_association_closes_the_last_loop(acfr_calibrated):
-    """The same target for HybridSLAM (see the xfail reason: missed, measured)."""
+    """The same target for HybridSLAM. (While the model was held at the car's 40°, its
+    FastSLAM 1.0 submaps' 4.5° steering draws past 40° acted as 40° and it missed: seed 0
+    1.075x EKF-SLAM. The model is now held only where it breaks, 61.8° for this car.)"""
     _hybrid_on_acfr_unknown_association(acfr_calibrated, "HybridSLAM")
 
 

@@ -30,8 +30,8 @@ coord = st.floats(-200, 200, allow_nan=False)
 heading = st.one_of(st.floats(-math.pi, math.pi), st.floats(math.pi - 1e-3, math.pi),
                     st.floats(-math.pi, -math.pi + 1e-3))
 speed = st.floats(0.0, 5.0)
-# inside the 30° limit: at the limit itself the saturated model has a kink
-steer = st.floats(-math.radians(29.9), math.radians(29.9))
+# the wheels' 30° limit and beyond it, inside the model's hold at 63.4° (a kink there)
+steer = st.floats(-math.radians(60.0), math.radians(60.0))
 
 
 def num_jac(f, x, eps=1e-6, angle_rows=()):
@@ -220,25 +220,31 @@ def test_scalar_motion_with_jacobians_equals_the_vectorised_model():
             np.testing.assert_allclose(fu, fu2, rtol=0, atol=1e-14)
 
 
-def test_steering_beyond_the_limit_acts_as_the_limit_never_past_the_pole():
+def test_steering_is_held_only_where_the_model_breaks_never_past_the_pole():
     """A reading minus a noise draw can lie far beyond the wheels' limit (the §5.1.1
-    mixture's steering tail reached 101° in one corridor run); the model there is the
-    model at the limit — never past the encoder correction's pole at atan(L / H) = 76°,
-    where 1 - tan(alpha) H / L changes sign and the car would run backwards — and its
-    steering derivative is zero (finite differences agree), in every implementation."""
+    mixture's steering tail reached 101° in one corridor run). Past the model's hold
+    (the encoder correction reaching 2: 63.4° for this car) the model is the model there
+    — never past the correction's pole at atan(L / H) = 76°, where 1 - tan(alpha) H / L
+    changes sign and the car would run backwards — and its steering derivative is zero
+    (finite differences agree), in every implementation. Between the wheels' 30° and the
+    hold the model is the exact formula: a noisy reading at full lock is not biased."""
     from uhs_gym.models.vehicle import motion_with_jacobians_scalar, saturate_steering
 
     pole = math.atan(VEH.wheelbase / VEH.encoder_offset)
+    hold = VEH.model_steer_limit
+    assert VEH.max_steer < hold < pole
+    assert 1.0 / (1.0 - math.tan(hold) * VEH.encoder_offset / VEH.wheelbase) == \
+        pytest.approx(2.0)
     pose = np.array([1.0, -2.0, 3.1])
-    for a in (0.6, 1.3431, pole + 0.01, 1.77, -1.3431):
-        lim = math.copysign(VEH.max_steer, a)
+    for a in (1.2, 1.3431, pole + 0.01, 1.77, -1.3431):
+        lim = math.copysign(hold, a)
         assert saturate_steering(a, VEH) == lim
         at_limit = motion(pose, np.array([3.4, lim]), 0.025, VEH)
         np.testing.assert_array_equal(motion(pose, np.array([3.4, a]), 0.025, VEH), at_limit)
         np.testing.assert_array_equal(motion_scalar(*pose, 3.4, a, 0.025, VEH), at_limit)
-        # forward progress along the heading stays that of the limit (positive, bounded)
+        # forward progress along the heading stays that of the hold (positive, bounded)
         step = at_limit[:2] - pose[:2]
-        assert 0 < step @ [math.cos(3.1), math.sin(3.1)] < 3.4 * 0.025 * 1.5
+        assert 0 < step @ [math.cos(3.1), math.sin(3.1)] < 3.4 * 0.025 * 2.0
         u = np.array([3.4, a])
         fx, fu = motion_jacobians(pose, u, 0.025, VEH)
         nfu = num_jac(lambda q: motion(pose, q, 0.025, VEH), u, angle_rows=(2,))
@@ -248,9 +254,30 @@ def test_steering_beyond_the_limit_acts_as_the_limit_never_past_the_pole():
         np.testing.assert_allclose(new, at_limit, rtol=0, atol=1e-14)
         np.testing.assert_allclose(fu_s, fu, rtol=0, atol=1e-14)
         np.testing.assert_allclose(fx_s, fx, rtol=0, atol=1e-14)
-    # inside the limit nothing changes: the exact formula of the thesis' model
-    a = math.radians(29.0)
+    # beyond the wheels' limit, inside the hold: the formula itself, and its derivative
+    a = math.radians(34.0)
     v = 2.0 / (1 - math.tan(a) * 0.75 / 3.0)
     w = v * math.tan(a) / 3.0
     np.testing.assert_allclose(motion(np.zeros(3), np.array([2.0, a]), 0.1, VEH),
                                [0.1 * (v - w * 0.4), 0.1 * w * 4.0, 0.1 * w])
+    u = np.array([2.0, a])
+    nfu = num_jac(lambda q: motion(pose, q, 0.1, VEH), u, angle_rows=(2,))
+    np.testing.assert_allclose(motion_jacobians(pose, u, 0.1, VEH)[1], nfu, atol=1e-8)
+
+
+def test_readings_at_full_lock_reach_the_model_unbiased():
+    """At full lock half of the noisy readings lie beyond the wheels' limit. The model
+    sees them as they are: the mean steering it is evaluated at is the true 30°
+    (Monte Carlo, 3° noise), where holding them to the wheels' limit would bias it by
+    -sigma / sqrt(2 pi) = -1.2° (the mean of min(n, 0)) toward a wider turn."""
+    from uhs_gym.models.vehicle import saturate_steering
+
+    sigma = math.radians(3.0)
+    n = np.random.default_rng(7).normal(0.0, sigma, 200_000)
+    held = saturate_steering(VEH.max_steer + n, VEH)
+    se = sigma / math.sqrt(n.size)
+    assert abs(held.mean() - VEH.max_steer - n.mean()) < 1e-12  # nothing held at 3° noise
+    assert abs(held.mean() - VEH.max_steer) < 4 * se
+    wheel_held = np.minimum(VEH.max_steer + n, VEH.max_steer)
+    assert wheel_held.mean() - VEH.max_steer == pytest.approx(
+        -sigma / math.sqrt(2 * math.pi), abs=4 * se)

@@ -25,7 +25,9 @@ class VehicleParams:
         laser_forward: ``a``, laser offset ahead of the rear axle [m].
         laser_lateral: ``b``, laser lateral offset [m].
         encoder_offset: ``H``, lateral offset of the encoder wheel from the axle centre [m].
-        max_steer: steering limit ``|alpha| <= max_steer`` [rad].
+        max_steer: steering limit ``|alpha| <= max_steer`` [rad] of the car (the
+            simulator's true steering); the motion model itself is evaluated up to the
+            wider :attr:`model_steer_limit`.
         max_steer_rate: steering-rate limit [rad/s].
         max_speed: top encoder speed [m/s]; speeds are in ``[0, max_speed]``.
         max_accel: acceleration limit used by the ``"accel"`` action mode [m/s^2].
@@ -67,6 +69,21 @@ class VehicleParams:
                 f"wheelbase={self.wheelbase!r} makes 1 - tan(max_steer) H / L = {1 - worst:.3f}; "
                 "it must stay above 0.05"
             )
+        # where the model's closed form is held (see saturate_steering): the encoder
+        # correction 1 / (1 - tan(alpha) H / L) reaches 2, tan(alpha) at most 2 (63.4°),
+        # never inside the wheels' own range
+        ratio = self.wheelbase / (2.0 * abs(self.encoder_offset)) if self.encoder_offset \
+            else math.inf
+        object.__setattr__(self, "_model_steer_limit",
+                           max(self.max_steer, math.atan(min(2.0, ratio))))
+
+    @property
+    def model_steer_limit(self) -> float:
+        """The steering angle [rad] up to which the motion model is evaluated: where the
+        encoder correction ``1 / (1 - tan(alpha) H / L)`` reaches 2 (its pole is at
+        ``atan(L / |H|)``), at most ``atan(2)`` (63.4°), and never below ``max_steer``;
+        63.4° for the default car, 61.8° for :meth:`acfr`."""
+        return self._model_steer_limit
 
     @classmethod
     def unicycle(cls, **overrides) -> VehicleParams:
@@ -84,16 +101,25 @@ class VehicleParams:
 
 
 def saturate_steering(alpha, vehicle: VehicleParams):
-    """The steering angle the car can have: ``alpha`` [rad] held to ``+-max_steer``.
+    """``alpha`` [rad] held to ``+-vehicle.model_steer_limit``, where the model is held.
 
-    The motion model is only defined there: ``1 - tan(alpha) H / L`` (the encoder
-    correction's divisor) is kept positive over ``+-max_steer`` by
-    :class:`VehicleParams`' validation and reaches zero at ``atan(L / H)`` (76° for the
-    default car), past which the model drives the car backwards at any speed. A filter
-    evaluates the model at a *reading* minus a noise draw, which a heavy-tailed steering
-    noise carries far beyond the wheels' limit; the wheels cannot follow it there.
+    A filter evaluates the model at a *reading* minus a noise draw (or its mean), which a
+    heavy-tailed steering noise carries far past the wheels' limit: ``1 - tan(alpha) H /
+    L`` (the encoder correction's divisor) reaches zero at ``atan(L / H)`` (76° for the
+    default car), past which the model drives the car backwards at any speed. The hold
+    is not at the wheels' ``max_steer``: when the car is at full lock, half of the noisy
+    readings lie beyond it, and holding those to the limit biases the reading toward a
+    wider turn (about -1.3° at full lock with a 3° noise); between the two limits the
+    model is its smooth continuation.
     """
-    return np.clip(alpha, -vehicle.max_steer, vehicle.max_steer)
+    lim = vehicle.model_steer_limit
+    return np.clip(alpha, -lim, lim)
+
+
+def _held(alpha: float, vehicle: VehicleParams) -> float:
+    """:func:`saturate_steering` for one float (the scalar hot paths)."""
+    lim = vehicle.model_steer_limit
+    return min(max(alpha, -lim), lim)
 
 
 def centre_speed(v_e, alpha, vehicle: VehicleParams):
@@ -106,7 +132,7 @@ def motion(pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams) -
 
     Broadcasts over leading dimensions: ``(N, 3)`` particle poses with one ``(2,)``
     control, or ``(N, 3)`` with ``(N, 2)`` sampled controls. A steering angle beyond
-    ``+-max_steer`` acts as the limit (:func:`saturate_steering`).
+    ``+-model_steer_limit`` is held there (:func:`saturate_steering`).
     """
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
@@ -129,8 +155,8 @@ def motion_jacobians(
     pose: np.ndarray, u: np.ndarray, dt: float, vehicle: VehicleParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians of :func:`motion`: ``F_x (..., 3, 3)`` w.r.t. the pose, ``F_u (..., 3, 2)``
-    w.r.t. the control ``(v_e, alpha)`` (zero w.r.t. ``alpha`` beyond ``+-max_steer``,
-    where the saturated model does not depend on it)."""
+    w.r.t. the control ``(v_e, alpha)`` (zero w.r.t. ``alpha`` beyond
+    ``+-model_steer_limit``, where the held model does not depend on it)."""
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(u, dtype=float)
     if vehicle.model == "unicycle":
@@ -139,7 +165,7 @@ def motion_jacobians(
     h_over_l = vehicle.encoder_offset / L
     phi = pose[..., 2]
     v_e, alpha = u[..., 0], saturate_steering(u[..., 1], vehicle)
-    inside = np.abs(u[..., 1]) <= vehicle.max_steer  # beyond the limit alpha is constant
+    inside = np.abs(u[..., 1]) <= vehicle.model_steer_limit  # beyond it alpha is held
     tan_a = np.tan(alpha)
     sec2 = 1.0 + tan_a * tan_a
     d = 1.0 - tan_a * h_over_l
@@ -172,7 +198,7 @@ def motion_scalar(
         return (x + dt * v_e * math.cos(phi), y + dt * v_e * math.sin(phi),
                 wrap_angle(phi + dt * alpha))
     L = vehicle.wheelbase
-    tan_a = math.tan(min(max(alpha, -vehicle.max_steer), vehicle.max_steer))
+    tan_a = math.tan(_held(alpha, vehicle))
     v = v_e / (1.0 - tan_a * vehicle.encoder_offset / L)
     w = v * tan_a / L
     c, s = math.cos(phi), math.sin(phi)
@@ -196,8 +222,8 @@ def motion_with_jacobians_scalar(
         return tuple(motion(pose, u, dt, vehicle).tolist()), fx, fu
     L, a, b = vehicle.wheelbase, vehicle.laser_forward, vehicle.laser_lateral
     h_over_l = vehicle.encoder_offset / L
-    inside = abs(alpha) <= vehicle.max_steer  # beyond the limit alpha is constant
-    tan_a = math.tan(min(max(alpha, -vehicle.max_steer), vehicle.max_steer))
+    inside = abs(alpha) <= vehicle.model_steer_limit  # beyond it alpha is held
+    tan_a = math.tan(_held(alpha, vehicle))
     sec2 = 1.0 + tan_a * tan_a
     d = 1.0 - tan_a * h_over_l
     v = v_e / d

@@ -1059,8 +1059,11 @@ Told the true noise (mean included) UHS, FastSLAM 1.0 and 2.0 reach 0.74 / 1.36 
 the filters in the mixture world is the model they are told, not whether they are
 particle filters.
 
-The steering fix (2026-12-18; named, found on `nearby_landmarks`): the car model now
-holds a steering angle beyond the wheels' ±30° to the limit; the mixture's steering
+The steering fix (2026-12-18; named, found on `nearby_landmarks`): the car model is held
+beyond its own domain (`VehicleParams.model_steer_limit`, 63.4°; from 2026-12-18 to
+2026-12-19 it was held at the wheels' ±30°, which biased readings at full lock, and the
+figures below were made with that hold — see the results folder's
+`steering_hold_diagnosis.txt`); the mixture's steering
 reading here reaches 69° (seed 0: 151 readings past 30°). Before it, the true-noise runs
 were UHS 1.14, FastSLAM 1.0 1.45, FastSLAM 2.0 0.80, HybridSLAM 7.25, EKF 1.03, UKF-SLAM
 3.83 ± 4.13 and iSAM2 0.60 m (the model evaluated near the encoder correction's pole:
@@ -1098,8 +1101,10 @@ laser reports the nearest 64 of the landmarks in view (217 in the median scan, 7
 the thesis states no count, and every one would multiply a scan's cost.
 
 The steering fix (2026-12-18, a correction found from this experiment's results, named
-here): the car model now holds a steering angle beyond the wheels' ±30° to the limit
-(`uhs_gym.models.vehicle.saturate_steering`). Before, every filter evaluated it at the
+here): the car model is held where it breaks (`uhs_gym.models.vehicle.saturate_steering`
+at `VehicleParams.model_steer_limit`, 63.4°; on 2026-12-18 it was held at the wheels'
+±30°, which biased readings at full lock, and the run below was made with that hold —
+the results folder's `steering_hold_diagnosis.txt`). Before, every filter evaluated it at the
 odometry reading minus a noise draw (or its mean) wherever that lay; under the mixture
 the steering reading reaches 101° in seed 0's run and passes 76° seven times — the pole
 of the encoder correction 1 / (1 - tan(alpha) H / L), past which the model drives the

@@ -132,9 +132,11 @@ def plan_text(p: ExperimentPlan) -> str:
     if not p.missing:
         return f"{p.name}: all {planned} planned runs stored by this code ({p.code})"
     unknown = sum(lp.missing - lp.estimated for lp in p.labels)
+    cost = "cost unknown (no earlier run to estimate from)" if unknown == p.missing else \
+        f"about {_hours(p.seconds)}" + (
+            f" (+ {unknown} runs with no earlier run to estimate from)" if unknown else "")
     lines = [f"{p.name}: {p.missing} of {planned} planned runs to compute with this code "
-             f"({p.code}), about {_hours(p.seconds)}"
-             + (f" (+ {unknown} runs with no earlier run to estimate from)" if unknown else "")]
+             f"({p.code}), {cost}"]
     width = max(len(lp.label) for lp in p.labels)
     for lp in p.labels:
         if lp.missing:
@@ -145,7 +147,8 @@ def plan_text(p: ExperimentPlan) -> str:
     for text, waits in p.claims.items():
         n, sec = p.claim_cost(text)
         blind = sum(lp.missing - lp.estimated for lp in p.labels if lp.label in waits)
-        cost = f"about {_hours(sec)}" + (f" + {blind} runs not estimated" if blind else "")
+        cost = "cost unknown" if blind == n else \
+            f"about {_hours(sec)}" + (f" + {blind} runs not estimated" if blind else "")
         lines.append(f"  claim: {text}\n    " + (
             f"waits for {n} runs of {len(waits)} configurations, {cost}"
             if waits else "judged on this code's runs"))

@@ -1051,26 +1051,29 @@ thesis' road and noise magnitudes are not stated; these are the project's.
 Diagnosis of the nominal case (30 seeds): the thesis' mixture is one-sided, so its mean
 (0.27 m/s on the 2-m/s speed and 2.7° on the steering; 0.09 m and 0.9° on the laser) is
 a bias the nominal model leaves out. The filters that sample their motion from the
-nominal model are hit hardest — HybridSLAM 57.5 m, FastSLAM 1.0 39.0 m (NIS/dof 706: its
-weights see the biased laser through a 0.1-m model), UHS 33.2 m — against EKF/UKF-SLAM
-11.0 / 11.0 m and FastSLAM 2.0 5.2 m, whose proposal is drawn towards the observations.
-Told the true noise (mean included) UHS, FastSLAM 1.0 and 2.0 reach 0.74 / 1.36 /
-0.64 m, HybridSLAM 2.91 m, EKF/UKF-SLAM 0.83 / 0.82 m and iSAM2 0.51 m: what separates
-the filters in the mixture world is the model they are told, not whether they are
-particle filters.
+nominal model are hit hardest — HybridSLAM 58.1 m, FastSLAM 1.0 46.5 m (its weights see
+the biased laser through a 0.1-m model), UHS 32.4 m — against EKF/UKF-SLAM 11.35 /
+11.41 m and FastSLAM 2.0 5.0 m, whose proposal is drawn towards the observations. Told
+the true noise (mean included) UHS, FastSLAM 1.0 and 2.0 reach 0.84 / 1.35 / 0.81 m,
+HybridSLAM 3.59 m, EKF/UKF-SLAM 0.93 / 0.95 m and iSAM2 0.58 m: what separates the
+filters in the mixture world is the model they are told, not whether they are particle
+filters.
 
-The steering fix (2026-12-18; named, found on `nearby_landmarks`): the car model is held
-beyond its own domain (`VehicleParams.model_steer_limit`, 63.4°; from 2026-12-18 to
-2026-12-19 it was held at the wheels' ±30°, which biased readings at full lock, and the
-figures below were made with that hold — see the results folder's
-`steering_hold_diagnosis.txt`); the mixture's steering
-reading here reaches 69° (seed 0: 151 readings past 30°). Before it, the true-noise runs
-were UHS 1.14, FastSLAM 1.0 1.45, FastSLAM 2.0 0.80, HybridSLAM 7.25, EKF 1.03, UKF-SLAM
-3.83 ± 4.13 and iSAM2 0.60 m (the model evaluated near the encoder correction's pole:
-its divisor at 69° is 0.35), and the nominal ones HybridSLAM 58.4, FastSLAM 1.0 44.7,
-UHS 31.2, EKF/UKF 11.4 / 10.4 m; the verdicts were the same (the true-noise one
-inconclusive, 914 seeds; now 56). The Gaussian world is unchanged for EKF/UKF-SLAM and
-iSAM2 (no reading passes 30°) and moves within its intervals for the particle filters.
+The steering hold (corrections found from results, named; the results folder's
+`steering_hold_diagnosis.txt`): the mixture's steering reading here reaches 69° (seed 0:
+151 readings past 30°). Until 2026-12-18 the model had no hold and was evaluated near the
+encoder correction's pole (its divisor at 69° is 0.35): told the true noise UHS 1.14,
+FastSLAM 1.0 1.45, FastSLAM 2.0 0.80, HybridSLAM 7.25, EKF 1.03, UKF-SLAM 3.83 ± 4.13 and
+iSAM2 0.60 m; told the nominal noise HybridSLAM 58.4, FastSLAM 1.0 44.7, UHS 31.2,
+EKF/UKF 11.4 / 10.4 m. On 2026-12-18 it was held at the wheels' ±30°, which biased the
+readings at full lock: told the true noise UHS 0.74, FastSLAM 1.0 1.36, FastSLAM 2.0
+0.64, HybridSLAM 2.91, EKF/UKF 0.83 / 0.82, iSAM2 0.51 m; nominal HybridSLAM 57.5,
+FastSLAM 1.0 39.0, UHS 33.2, EKF/UKF 11.0 / 11.0 m. Since 2026-12-19 it is held
+where the model breaks (`VehicleParams.model_steer_limit`, 63.4°); with it (30 seeds):
+EKF-SLAM 0.212 m in the Gaussian world and 11.35 m under the mixture told the nominal
+noise (UKF 11.41, UHS 32.4 m); told the true noise UHS 0.838 ± 0.264, EKF 0.929 ± 0.336,
+UKF 0.952 ± 0.349 m (UHS − EKF −0.091 ± 0.136: inconclusive, 62 seeds). The three
+verdicts are the same under all three holds.
 """
 
 NEARBY_NOTES = """\

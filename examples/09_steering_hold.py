@@ -38,8 +38,7 @@ TABLE = Path(__file__).parent / "results" / "thesis_ch5" / "results.csv"
 
 def steering_log(scenario: str, kwargs: dict, seed: int = 0) -> np.ndarray:
     """``(steps, 4)``: true steering, reading, the wheels' and the model's limit [rad]."""
-    world_cls = next(c for c in vars(simulation).values()
-                     if isinstance(c, type) and hasattr(c, "odometry"))
+    world_cls = simulation.World
     original, rows = world_cls.odometry, []
 
     def logged(self, rng):

@@ -1149,7 +1149,8 @@ beyond its covariance: the laser's bearing errors reach 10° and 17° (its 1 % a
 tails): 8 and 15 m at 48 m, the 64th-nearest landmark's median range — on the laser
 alone the filters end 4.5-6.3 m off; and the steering's one-sided tail at 40 Hz: 0.83 %
 of the odometry's readings are more than 30° (the car's limit) from the true angle.
-A Gaussian filter linearises at the reading (now held to 30°); FastSLAM 1.0 told the
+A Gaussian filter linearises at the reading (held where the model breaks, 63.4°;
+these 188-m figures were measured with the hold at 30°); FastSLAM 1.0 told the
 density samples the reading minus a draw of the noise, mostly a turn — with no prior on
 the true steering beyond its limit (the car's 20°/s rate limit is in no filter's model).
 Those are the thesis' claims about EKF-SLAM under non-Gaussian noise (§5.1.1), here on

@@ -1133,6 +1133,20 @@ association (its global map grown by the spurious landmarks), about an hour for
 HybridSLAM with known ids and, by extrapolation, for EKF-SLAM (quadratic in the 1,800
 landmarks): the 140 runs about 40 CPU-hours.
 
+Measured with this code (from 2026-12-20; interim until every configuration has its 10
+seeds, see the table). Known ids, 10 seeds: UHS (100) and EKF-SLAM both end tens of metres
+off — the same common rotation — with NEES in the thousands while their NIS per dof is
+1.0: innovations consistent scan by scan, the whole estimate rotated. Unknown
+association: FastSLAM 1.0 and 2.0 end about 20 m off with about 600 spurious landmarks,
+EKF-SLAM (seed 0) 91 m with 3,924. FastSLAM 2.0 (100) with known ids is the exception:
+2.6 m mean (0.4-11.8, 10 seeds), near the thesis' figures; its proposal draws the pose
+from the observations, not yet diagnosed further. Run times, one runner a core: FastSLAM
+2.0 (100, known ids) 2 minutes, UHS (100, known ids) 5, EKF-SLAM (known ids) 6-7,
+FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11, EKF-SLAM
+(unknown) 34, FastSLAM 1.0 (1000, unknown) about 57. The estimate of an hour for
+EKF-SLAM (known ids) above was an extrapolation and is wrong by about ten times: it
+updates at the 7,438 scans, not at the 59,505 steps, and its map grows along the run.
+
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, after the steering fix;
 position error at the end, median and range): EKF-SLAM 13.0 m (4.1-27.3) under the
@@ -1156,7 +1170,8 @@ the true steering beyond its limit (the car's 20°/s rate limit is in no filter'
 Those are the thesis' claims about EKF-SLAM under non-Gaussian noise (§5.1.1), here on
 every filter; they are not a test of §5.1.2, whose dead reckoning stays within Fig.
 5.5's axes (6 m in x, 16 m in y over the run, so its noise is far smaller or zero-mean)
-while this one's is 505 m RMSE (546 m before the fix). Decision taken: the experiment
+while this one's is 330-495 m RMSE (10 seeds with this code; seed 0 505 m with the
+hold at 30°, 546 m with no hold). Decision taken: the experiment
 keeps §5.1.1's noise (changing it after these runs would be a correction chosen on
 results); its verdicts, when the runs exist, will be read with this diagnosis.
 """

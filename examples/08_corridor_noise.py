@@ -15,10 +15,17 @@ under five worlds:
 For each: the position and heading error at the last step against the truth, the
 filter's own heading sigma there, and how often the mixture's odometry reports a
 steering angle more than 30° from the true one (the car steers within 30°). A run of
-2,500 steps of EKF-SLAM costs a few CPU-seconds. Run from the project root::
+2,500 steps of EKF-SLAM costs a few CPU-seconds.
+
+``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
+start heading (the truth is unchanged): whether the estimate can return to the truth,
+i.e. whether the map's rotation about the start is observable at all. Run from the
+project root::
 
     python examples/08_corridor_noise.py --label known/ekf --seeds 0-9
     python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4
+    python examples/08_corridor_noise.py --label known/fastslam2/100 --seeds 0-4 \
+        --worlds mixture --steps 4000 --prior-heading-offset 3
 """
 
 from __future__ import annotations
@@ -70,14 +77,16 @@ class Run:
     world: str
     seed: int
     position_error: float  # [m] at the last step
-    heading_error: float  # [rad] at the last step, wrapped
+    heading_error: float  # [rad] at the last step, wrapped, signed (estimate - truth)
     heading_sigma: float  # [rad] the filter's own, at the last step
     steps: int
 
 
-def corridor_run(label: str, seed: int, world: str, steps: int) -> Run:
+def corridor_run(label: str, seed: int, world: str, steps: int,
+                 prior_heading_offset: float = 0.0) -> Run:
     """Replay ``nearby_landmarks``' configuration ``label`` at ``seed`` for ``steps``
-    steps in ``world``."""
+    steps in ``world``, the filter's prior ``prior_heading_offset`` [rad] off the true
+    start heading."""
     exp = EXPERIMENTS["nearby_landmarks"]
     specs = [s for s in exp.specs(exp.runs, "full") if s.label == label and s.seed == seed]
     if not specs:
@@ -86,6 +95,8 @@ def corridor_run(label: str, seed: int, world: str, steps: int) -> Run:
                          f"{labels}, seeds 0-{exp.runs - 1}), got {label!r}, {seed}")
     if not (isinstance(steps, int) and steps >= 2):
         raise ValueError(f"steps must be an integer >= 2, got {steps!r}")
+    if not math.isfinite(prior_heading_offset):
+        raise ValueError(f"prior_heading_offset must be finite, got {prior_heading_offset!r}")
     spec = specs[0]
     env_kwargs = {k: v for k, v in spec.env_kwargs.items()
                   if k not in ("motion_noise", "sensor_noise")}
@@ -93,6 +104,8 @@ def corridor_run(label: str, seed: int, world: str, steps: int) -> Run:
                         scenario_kwargs=spec.scenario_kwargs,
                         filter_options=dict(spec.filter_options), info_joint_cov=False,
                         **env_kwargs, **world_noise(world))
+    if prior_heading_offset:
+        _offset_prior(env.get_wrapper_attr("filter"), prior_heading_offset)
     try:
         rec = run_episode(env, seed=spec.seed, max_steps=steps)
     finally:
@@ -100,25 +113,41 @@ def corridor_run(label: str, seed: int, world: str, steps: int) -> Run:
     st = rec.steps
     err = st["est_pose"][-1] - st["true_pose"][-1]
     return Run(world, seed, float(np.hypot(err[0], err[1])),
-               float(abs(math.remainder(err[2], 2 * math.pi))),
+               float(math.remainder(err[2], 2 * math.pi)),
                float(st["pose_std"][-1, 2]), len(st["time"]))
 
 
-def summarise(label: str, runs: list[Run]) -> list[str]:
+def _offset_prior(slam_filter, offset: float) -> None:
+    """Make ``slam_filter``'s resets start ``offset`` [rad] off the given heading (the
+    wrapper resets it at the true start pose)."""
+    reset = slam_filter.reset
+
+    def offset_reset(pose0, cov0=None, seed=None):
+        pose0 = np.array(pose0, dtype=float)
+        pose0[2] += offset
+        reset(pose0, cov0, seed=seed)
+
+    slam_filter.reset = offset_reset
+
+
+def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0) -> list[str]:
     steps = runs[0].steps
     lines = [f"{label}: {len({r.seed for r in runs})} seeds, first {steps} steps "
-             f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise",
+             f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise"
+             + (f", the prior {math.degrees(prior_heading_offset):+.1f}° off the true heading"
+                if prior_heading_offset else ""),
              f"odometry steering errors beyond the car's 30° limit under the mixture: "
              f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
-             f"{'world':16s} {'position error [m]':>28s} {'heading error [rad]':>26s} "
-             f"{'own sigma [rad]':>16s}"]
+             f"{'world':16s} {'position error [m]':>28s} {'|heading error| [rad]':>26s} "
+             f"{'signed, mean':>13s} {'own sigma [rad]':>16s}"]
     for world in dict.fromkeys(r.world for r in runs):
         rs = [r for r in runs if r.world == world]
         p = np.array([r.position_error for r in rs])
-        h = np.array([r.heading_error for r in rs])
+        signed = np.array([r.heading_error for r in rs])
+        h = np.abs(signed)
         s = np.array([r.heading_sigma for r in rs])
         lines.append(f"{world:16s} median {np.median(p):7.2f} ({p.min():.2f}-{p.max():.2f})"
-                     f"   median {np.median(h):.3f} (max {h.max():.3f})   "
+                     f"   median {np.median(h):.3f} (max {h.max():.3f})   {signed.mean():+.3f}   "
                      f"median {np.median(s):.4f}")
     return lines
 
@@ -137,15 +166,18 @@ def main(argv=None) -> list[str]:
     ap.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,3,5")
     ap.add_argument("--steps", type=int, default=2500, help="steps from the start")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
+    ap.add_argument("--prior-heading-offset", type=float, default=0.0, metavar="DEG",
+                    help="start the filter's prior DEG degrees off the true heading")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
     except ValueError:
         ap.error(f"--seeds must be integers and ranges like 0-9, got {args.seeds!r}")
+    offset = math.radians(args.prior_heading_offset)
     with threadpool_limits(1):
-        runs = [corridor_run(args.label, s, w, args.steps) for w in args.worlds
+        runs = [corridor_run(args.label, s, w, args.steps, offset) for w in args.worlds
                 for s in seeds]
-    lines = summarise(args.label, runs)
+    lines = summarise(args.label, runs, offset)
     print("\n".join(lines), flush=True)
     return lines
 

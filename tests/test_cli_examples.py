@@ -247,3 +247,51 @@ def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_repl
                       "--worlds", "mixture", "default"])
     assert lines[0].startswith("known/ekf: 1 seeds, first 300 steps")
     assert lines[3].startswith("mixture ") and lines[4].startswith("default ")
+
+
+def test_example_08_prior_offset_rotates_ekf_slam_exactly_about_the_start():
+    """The map's rotation about the start is unobservable: EKF-SLAM started with its prior
+    heading ``d`` off returns, step by step, its unrotated estimate rotated by ``d`` about
+    the start pose (every measurement is relative), while the truth is unchanged."""
+    import math
+
+    import numpy as np
+
+    from uhs_lab import make_slam_env, run_episode
+
+    mod = load_example("08_corridor_noise")
+    spec = next(s for s in mod.EXPERIMENTS["nearby_landmarks"].specs(1, "full")
+                if s.label == "known/ekf")
+    kwargs = {k: v for k, v in spec.env_kwargs.items()
+              if k not in ("motion_noise", "sensor_noise")}
+
+    def replay(offset):
+        env = make_slam_env(spec.scenario, filter=spec.filter,
+                            scenario_kwargs=spec.scenario_kwargs,
+                            filter_options=dict(spec.filter_options), info_joint_cov=False,
+                            **kwargs, **mod.world_noise("mixture"))
+        f = env.get_wrapper_attr("filter")
+        starts = []
+        reset = f.reset
+        f.reset = lambda pose0, cov0=None, seed=None: (starts.append(np.array(pose0)),
+                                                        reset(pose0, cov0, seed=seed))
+        if offset:
+            mod._offset_prior(f, offset)
+        steps = run_episode(env, seed=0, max_steps=200).steps
+        env.close()
+        return steps, starts[0]
+
+    d = 0.05
+    base, start = replay(0.0)
+    rotated, start_rotated = replay(d)
+    assert np.array_equal(base["true_pose"], rotated["true_pose"])
+    assert np.allclose(start_rotated, start + [0.0, 0.0, d])
+    c, s = math.cos(d), math.sin(d)
+    expected_xy = (base["est_pose"][:, :2] - start[:2]) @ np.array([[c, s], [-s, c]]) + start[:2]
+    assert np.allclose(rotated["est_pose"][:, :2], expected_xy, atol=1e-9)
+    dphi = np.remainder(rotated["est_pose"][:, 2] - base["est_pose"][:, 2] - d + np.pi,
+                        2 * np.pi) - np.pi
+    assert np.abs(dphi).max() < 1e-9
+    assert not np.allclose(rotated["est_pose"], base["est_pose"], atol=1e-3)  # it moved
+    with pytest.raises(ValueError, match="prior_heading_offset must be finite"):
+        mod.corridor_run("known/ekf", 0, "mixture", 100, float("nan"))

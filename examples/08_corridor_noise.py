@@ -19,19 +19,24 @@ steering angle more than 30° from the true one (the car steers within 30°). A 
 
 ``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
 start heading (the truth is unchanged): whether the estimate can return to the truth,
-i.e. whether the map's rotation about the start is observable at all. Run from the
-project root::
+i.e. whether the map's rotation about the start is observable at all.
+``--filter-options JSON`` overrides the configuration's filter options (e.g. UHS's
+``{"submap_steps": 1000000, "min_ess": 0}``: one submap, never fused — its local
+FastSLAM 2.0 alone). Run from the project root::
 
     python examples/08_corridor_noise.py --label known/ekf --seeds 0-9
     python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4
     python examples/08_corridor_noise.py --label known/fastslam2/100 --seeds 0-4 \
         --worlds mixture --steps 4000 --prior-heading-offset 3
+    python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4 \
+        --worlds mixture --steps 4000 --filter-options '{"submap_steps": 1000000, "min_ess": 0}'
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -83,10 +88,10 @@ class Run:
 
 
 def corridor_run(label: str, seed: int, world: str, steps: int,
-                 prior_heading_offset: float = 0.0) -> Run:
+                 prior_heading_offset: float = 0.0, filter_options: dict | None = None) -> Run:
     """Replay ``nearby_landmarks``' configuration ``label`` at ``seed`` for ``steps``
     steps in ``world``, the filter's prior ``prior_heading_offset`` [rad] off the true
-    start heading."""
+    start heading, ``filter_options`` overriding the configuration's."""
     exp = EXPERIMENTS["nearby_landmarks"]
     specs = [s for s in exp.specs(exp.runs, "full") if s.label == label and s.seed == seed]
     if not specs:
@@ -102,8 +107,8 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
                   if k not in ("motion_noise", "sensor_noise")}
     env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
                         scenario_kwargs=spec.scenario_kwargs,
-                        filter_options=dict(spec.filter_options), info_joint_cov=False,
-                        **env_kwargs, **world_noise(world))
+                        filter_options=dict(spec.filter_options, **(filter_options or {})),
+                        info_joint_cov=False, **env_kwargs, **world_noise(world))
     if prior_heading_offset:
         _offset_prior(env.get_wrapper_attr("filter"), prior_heading_offset)
     try:
@@ -130,12 +135,14 @@ def _offset_prior(slam_filter, offset: float) -> None:
     slam_filter.reset = offset_reset
 
 
-def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0) -> list[str]:
+def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
+              filter_options: dict | None = None) -> list[str]:
     steps = runs[0].steps
     lines = [f"{label}: {len({r.seed for r in runs})} seeds, first {steps} steps "
              f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise"
              + (f", the prior {math.degrees(prior_heading_offset):+.1f}° off the true heading"
-                if prior_heading_offset else ""),
+                if prior_heading_offset else "")
+             + (f", filter options {json.dumps(filter_options)}" if filter_options else ""),
              f"odometry steering errors beyond the car's 30° limit under the mixture: "
              f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
              f"{'world':16s} {'position error [m]':>28s} {'|heading error| [rad]':>26s} "
@@ -168,16 +175,24 @@ def main(argv=None) -> list[str]:
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
     ap.add_argument("--prior-heading-offset", type=float, default=0.0, metavar="DEG",
                     help="start the filter's prior DEG degrees off the true heading")
+    ap.add_argument("--filter-options", default="{}", metavar="JSON",
+                    help="a JSON object overriding the configuration's filter options")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
     except ValueError:
         ap.error(f"--seeds must be integers and ranges like 0-9, got {args.seeds!r}")
+    try:
+        options = json.loads(args.filter_options)
+    except json.JSONDecodeError:
+        options = None
+    if not isinstance(options, dict):
+        ap.error(f"--filter-options must be a JSON object, got {args.filter_options!r}")
     offset = math.radians(args.prior_heading_offset)
     with threadpool_limits(1):
-        runs = [corridor_run(args.label, s, w, args.steps, offset) for w in args.worlds
-                for s in seeds]
-    lines = summarise(args.label, runs, offset)
+        runs = [corridor_run(args.label, s, w, args.steps, offset, options)
+                for w in args.worlds for s in seeds]
+    lines = summarise(args.label, runs, offset, options)
     print("\n".join(lines), flush=True)
     return lines
 

@@ -243,6 +243,11 @@ def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_repl
         mod.corridor_run("known/ekf", 10, "mixture", 100)
     with pytest.raises(ValueError, match="steps must be"):
         mod.corridor_run("known/ekf", 0, "mixture", 1)
+    with pytest.raises(ValueError, match=r"does not take option\(s\) \['bogus'\]"):
+        mod.corridor_run("known/ekf", 0, "mixture", 50, filter_options={"bogus": 1})
+    for bad in ("[1]", "{submap"):
+        with pytest.raises(SystemExit):
+            mod.main(["--filter-options", bad])
     lines = mod.main(["--label", "known/ekf", "--seeds", "0", "--steps", "300",
                       "--worlds", "mixture", "default"])
     assert lines[0].startswith("known/ekf: 1 seeds, first 300 steps")

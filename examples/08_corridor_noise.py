@@ -20,6 +20,10 @@ steering angle more than 30° from the true one (the car steers within 30°). A 
 ``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
 start heading (the truth is unchanged): whether the estimate can return to the truth,
 i.e. whether the map's rotation about the start is observable at all.
+``--stored-runs FOLDER`` instead reads the experiment's stored runs with traces there
+(``examples/results/thesis_ch5``): per configuration and seed, the heading error at
+step 10,000 (the first lanes), its median and 95th-percentile change after it, and the
+particle filters' median effective sample size (held between scans).
 ``--filter-options JSON`` overrides the configuration's filter options (e.g. UHS's
 ``{"submap_steps": 1000000, "min_ess": 0}``: one submap, never fused — its local
 FastSLAM 2.0 alone). Run from the project root::
@@ -30,6 +34,7 @@ FastSLAM 2.0 alone). Run from the project root::
         --worlds mixture --steps 4000 --prior-heading-offset 3
     python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4 \
         --worlds mixture --steps 4000 --filter-options '{"submap_steps": 1000000, "min_ess": 0}'
+    python examples/08_corridor_noise.py --stored-runs examples/results/thesis_ch5
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from uhs_gym.models.noise import Gaussian, Mixture
 from uhs_lab import make_slam_env, run_episode
 from uhs_lab.experiments import EXPERIMENTS
 from uhs_lab.experiments.definitions import MIXTURE, MIXTURE_R
+from uhs_lab.experiments.store import ResultsStore
 
 WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default")
 STEER_LIMIT = math.radians(30.0)  #: the car's steering limit (VehicleParams.max_steer)
@@ -159,6 +165,35 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
     return lines
 
 
+LOCK_STEP = 10_000  #: the first lanes: where the stored runs' rotation is acquired
+
+
+def stored_rotation(folder: str) -> list[str]:
+    """Per stored ``nearby_landmarks`` run with traces in ``folder`` (this code's): the
+    heading error [deg] at :data:`LOCK_STEP`, its median after, the 95th percentile of
+    its change after, and the median effective sample size (particle filters)."""
+    store = ResultsStore(folder)
+    rows = [r for r in store.rows() if r.get("experiment") == "nearby_landmarks"
+            and r.get("status") == "ok" and store.has_traces(r)]
+    lines = [f"stored nearby_landmarks runs with traces in {folder} (code {store.code}): "
+             f"{len(rows)}",
+             f"{'configuration':22s} {'seed':>4s} {'at 10k [deg]':>12s} {'median after':>12s} "
+             f"{'95% change':>10s} {'median ESS':>12s} {'RMSE [m]':>9s}"]
+    for r in sorted(rows, key=lambda r: (r["label"], r["seed"])):
+        with np.load(store.runs / f"{r['entry']}.npz") as d:
+            err = np.degrees(d["orientation_error"])
+            ess = d["ess"][np.isfinite(d["ess"])]  # held between scans: the median is theirs
+            ess = float(np.median(ess)) if ess.size else math.nan
+        if len(err) <= LOCK_STEP:
+            continue
+        after = err[LOCK_STEP:]
+        change = np.percentile(np.abs(after - err[LOCK_STEP]), 95)
+        lines.append(f"{r['label']:22s} {r['seed']:4d} {err[LOCK_STEP]:+12.2f} "
+                     f"{np.median(after):+12.2f} {change:10.2f} {ess:12.1f} "
+                     f"{r['position_rmse']:9.2f}")
+    return lines
+
+
 def _seeds(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
@@ -175,9 +210,15 @@ def main(argv=None) -> list[str]:
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
     ap.add_argument("--prior-heading-offset", type=float, default=0.0, metavar="DEG",
                     help="start the filter's prior DEG degrees off the true heading")
+    ap.add_argument("--stored-runs", metavar="FOLDER",
+                    help="summarise the stored runs' traces in FOLDER instead of replaying")
     ap.add_argument("--filter-options", default="{}", metavar="JSON",
                     help="a JSON object overriding the configuration's filter options")
     args = ap.parse_args(argv)
+    if args.stored_runs:
+        lines = stored_rotation(args.stored_runs)
+        print("\n".join(lines), flush=True)
+        return lines
     try:
         seeds = _seeds(args.seeds)
     except ValueError:

@@ -300,3 +300,28 @@ def test_example_08_prior_offset_rotates_ekf_slam_exactly_about_the_start():
     assert not np.allclose(rotated["est_pose"], base["est_pose"], atol=1e-3)  # it moved
     with pytest.raises(ValueError, match="prior_heading_offset must be finite"):
         mod.corridor_run("known/ekf", 0, "mixture", 100, float("nan"))
+
+
+def test_example_08_stored_runs_summarises_the_traces_it_finds(tmp_path):
+    """Heading error at step 10,000, median and 95th-percentile change after it, median
+    ESS: computed from a stored trace whose values are known."""
+    import numpy as np
+
+    from uhs_lab.experiments.store import ResultsStore
+
+    mod = load_example("08_corridor_noise")
+    store = ResultsStore(tmp_path)
+    err = np.radians(np.r_[np.zeros(10_000), np.full(2_001, 5.0)])
+    err[-100:] = np.radians(8.0)  # the last 100 of 2,001 steps after: under 5 %
+    ess = np.r_[np.full(6_001, 40.0), np.full(6_000, 60.0)]
+    row = {"key": "k", "experiment": "nearby_landmarks", "label": "known/fastslam2/100",
+           "seed": 3, "status": "ok", "position_rmse": 1.5}
+    store.save("k", row, {"orientation_error": err, "ess": ess})
+    store.save("k2", dict(row, key="k2", seed=4))  # no traces: not read
+    store.save("k3", dict(row, key="k3", experiment="loop_size"), {"orientation_error": err})
+    lines = mod.stored_rotation(str(tmp_path))
+    assert lines[0].endswith(": 1")
+    label, seed, at, median, change, ess_med, rmse = lines[2].split()
+    assert (label, seed) == ("known/fastslam2/100", "3")
+    assert float(at) == 5.0 and float(median) == 5.0 and float(change) == 0.0
+    assert float(ess_med) == 40.0 and float(rmse) == 1.5

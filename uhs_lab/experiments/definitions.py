@@ -1148,32 +1148,58 @@ EKF-SLAM (known ids) above was an extrapolation and is wrong by about ten times:
 updates at the 7,438 scans, not at the 59,505 steps, and its map grows along the run.
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
-2,500 steps = 188 m, 10 seeds, every filter told the true noise, after the steering fix;
-position error at the end, median and range): EKF-SLAM 13.0 m (4.1-27.3) under the
-mixture, 2.3 m with the mixture on the odometry only, 6.3 m on the laser only, 2.7 m
-under zero-mean Gaussian noise of the mixture's covariance, 1.3 m under the env's default
-noise; FastSLAM 1.0 (100, the true density in its proposal and weights) 7.3 / 2.0 / 4.5 /
-2.4 / 0.9 m; UHS (100, 5 seeds) 8.7 / 2.2 / 5.8 / 1.3 / 0.7 m (before the fix: EKF 14.8 /
-2.1 / 6.3 / 2.7 / 1.3, FastSLAM 7.4 / 1.4 / 4.5 / 2.9 / 0.9, UHS 8.9 / 2.2 / 5.8 / 1.3 /
-0.7 m: over 188 m the readings past the pole are too rare to matter; the fix removes the
-catastrophes of a whole run). Under the mixture the heading is 0.078 rad off (EKF;
-FastSLAM 0.063, UHS 0.054) against its own sigma of 0.009 (0.007; UHS 0.014): a common
-rotation of robot and map, which re-observation cannot correct. What the mixture adds
-beyond its covariance: the laser's bearing errors reach 10° and 17° (its 1 % and 0.1 %
-tails): 8 and 15 m at 48 m, the 64th-nearest landmark's median range — on the laser
-alone the filters end 4.5-6.3 m off; and the steering's one-sided tail at 40 Hz: 0.83 %
-of the odometry's readings are more than 30° (the car's limit) from the true angle.
-A Gaussian filter linearises at the reading (held where the model breaks, 63.4°;
-these 188-m figures were measured with the hold at 30°); FastSLAM 1.0 told the
-density samples the reading minus a draw of the noise, mostly a turn — with no prior on
-the true steering beyond its limit (the car's 20°/s rate limit is in no filter's model).
-Those are the thesis' claims about EKF-SLAM under non-Gaussian noise (§5.1.1), here on
-every filter; they are not a test of §5.1.2, whose dead reckoning stays within Fig.
-5.5's axes (6 m in x, 16 m in y over the run, so its noise is far smaller or zero-mean)
-while this one's is 330-495 m RMSE (10 seeds with this code; seed 0 505 m with the
-hold at 30°, 546 m with no hold). Decision taken: the experiment
-keeps §5.1.1's noise (changing it after these runs would be a correction chosen on
-results); its verdicts, when the runs exist, will be read with this diagnosis.
+2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this
+code on 2026-12-20; position error at the end, median and range): EKF-SLAM 14.8 m
+(4.1-27.2) under the mixture, 2.3 m with the mixture on the odometry only, 6.3 m on the
+laser only, 2.7 m under zero-mean Gaussian noise of the mixture's covariance, 1.3 m under
+the env's default noise; FastSLAM 1.0 (100, the true density in its proposal and weights)
+7.4 / 1.4 / 4.5 / 2.9 / 0.9 m; UHS (100, 5 seeds) 8.9 / 2.2 / 5.8 / 1.3 / 0.7 m; FastSLAM
+2.0 (100) 0.8 / 2.2 / 1.2 / 2.3 / 1.2 m (with the hold at 30°, 2026-12-18: EKF 13.0,
+FastSLAM 1.0 7.3, UHS 8.7 m under the mixture; over 188 m the readings past the pole are
+too rare to matter; the fix removes the catastrophes of a whole run). Under the mixture
+the heading is 0.085 rad off (EKF; FastSLAM 1.0 0.071, UHS 0.055, FastSLAM 2.0 0.004)
+against its own sigma of 0.009 (0.007, 0.016, 0.008): a common rotation of robot and
+map, counter-clockwise in the mean over the seeds (+0.078, +0.066, +0.064, +0.008 rad).
+What the mixture adds beyond its covariance: the laser's bearing errors reach 10° and
+17° (its 1 % and 0.1 % tails): 8 and 15 m at 48 m, the 64th-nearest landmark's median
+range — on the laser alone the filters end 4.5-6.3 m off; and the steering's one-sided
+tail at 40 Hz: 0.83 % of the odometry's readings are more than 30° (the car's limit)
+from the true angle. A Gaussian filter linearises at the reading (held where the model
+breaks, 63.4°); FastSLAM 1.0 told the density samples the reading minus a draw of the
+noise, mostly a turn — with no prior on the true steering beyond its limit (the car's
+20°/s rate limit is in no filter's model). Those are the thesis' claims about EKF-SLAM
+under non-Gaussian noise (§5.1.1), here on every filter; they are not a test of §5.1.2,
+whose dead reckoning stays within Fig. 5.5's axes (6 m in x, 16 m in y over the run, so
+its noise is far smaller or zero-mean) while this one's is 330-495 m RMSE (10 seeds with
+this code; seed 0 505 m with the hold at 30°, 546 m with no hold). Decision taken: the
+experiment keeps §5.1.1's noise (changing it after these runs would be a correction
+chosen on results); its verdicts are read with this diagnosis.
+
+Where the rotation comes from (2026-12-20, the same script and file). (a) Once made it
+cannot be undone: the map's rotation about the start is unobservable. EKF-SLAM started
+with its prior 3° off the true heading returns its unrotated estimate rotated by 3°
+about the start (to 1e-9, tested; 4,000 steps, 5 seeds: signed heading error +0.032 /
++0.084 / +0.137 rad for -3° / 0 / +3°); FastSLAM 2.0 (100) keeps the offset too (-0.033 /
++0.006 / +0.075 rad). So a run's rotation is the one acquired in the first lanes: in the
+stored runs (`--stored-runs`) the heading error after step 10,000 stays within 1.1-2.5°
+(95 % of the steps) of its value there for EKF-SLAM (10 seeds) and within 1.9-2.4° for UHS
+(9 of 10; seed 8 turns by a further 20° in one scan interval at step 26,693 and ends
+94.7 m off). (b) It comes from the mixture's shape, in each filter where that meets a
+single Gaussian or a few particles; under Gaussian noise of the same covariance none
+acquires it. EKF-SLAM: one Gaussian for the whole estimate. FastSLAM 1.0: its weights
+collapse, the median effective sample size is 4 of 1000 (2 of 100). UHS: its local filter
+is FastSLAM 2.0 (median ESS 84 of 100), and the rotation enters at the fusion into the
+global Gaussian map — over 4,000 steps (5 seeds) fused every 80 steps (the default) it
+ends 17.4 m / 0.072 rad off, every 800 steps 2.7 m / 0.012 rad, never fused (one submap:
+its local FastSLAM 2.0 alone) 3.3 m / 0.007 rad; under the same-covariance Gaussian 1.8 m
+fused by default, 1.3 m never fused; without the spread factor 15.8 m / 0.063 rad. FastSLAM 2.0, whose
+proposal conditions each particle's pose on the scan (median ESS 72 of 100, 709 of
+1000), acquires almost none: 0.004 rad at 188 m, 0.010 at 300 m (EKF-SLAM 0.085, 0.098).
+Its remaining error is mostly the start's: seed 0's first odometry reading is an outlier
+that turns every filter's estimate by 3° at step 1, before the first scan (step 7) maps
+anything; FastSLAM 2.0 with 1000 particles keeps it to the end (+3.2°, 16.7 m RMSE), the
+100-particle run lost it by chance (+0.3°, 1.2 m) — (a) says it cannot be information.
+Why the sign is the same in every seed is not measured.
 """
 
 MISMATCH_NOTES = """\

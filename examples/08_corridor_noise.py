@@ -2,7 +2,7 @@
 
 Replays a ``nearby_landmarks`` configuration (its run spec: the same filter, options,
 route and seeds; every filter told the true noise) over the first ``--steps`` steps
-under five worlds:
+under five worlds (and, on request, a sixth):
 
 * ``mixture``: the experiment's — the exponential + Gaussian mixture of §5.1.1 on the
   odometry and on the laser;
@@ -10,7 +10,10 @@ under five worlds:
   Gaussian on the other;
 * ``same_covariance``: zero-mean Gaussian noise with the mixture's covariance on both
   (what separates ``mixture`` from it is the mixture's shape, not its size);
-* ``default``: the env's default Gaussian noise.
+* ``default``: the env's default Gaussian noise;
+* ``mixture_symmetric`` (not run unless named in ``--worlds``): the mixture on both with
+  its exponential term given a random sign (zero mean; a wider covariance than the
+  one-sided mixture's).
 
 For each: the position and heading error at the last step against the truth, the
 filter's own heading sigma there, and how often the mixture's odometry reports a
@@ -53,7 +56,9 @@ from uhs_lab.experiments import EXPERIMENTS
 from uhs_lab.experiments.definitions import MIXTURE, MIXTURE_R
 from uhs_lab.experiments.store import ResultsStore
 
-WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default")
+WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default",
+          "mixture_symmetric")
+DEFAULT_WORLDS = WORLDS[:5]
 STEER_LIMIT = math.radians(30.0)  #: the car's steering limit (VehicleParams.max_steer)
 
 
@@ -69,7 +74,9 @@ def world_noise(world: str) -> dict:
     table = {"mixture": {"motion_noise": motion, "sensor_noise": laser},
              "mixture_motion": {"motion_noise": motion},
              "mixture_laser": {"sensor_noise": laser},
-             "same_covariance": same, "default": {}}
+             "same_covariance": same, "default": {},
+             "mixture_symmetric": {"motion_noise": dataclasses.replace(motion, symmetric=True),
+                                   "sensor_noise": dataclasses.replace(laser, symmetric=True)}}
     if world not in table:
         raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
     return table[world]
@@ -207,7 +214,7 @@ def main(argv=None) -> list[str]:
     ap.add_argument("--label", default="known/ekf", help="a configuration of nearby_landmarks")
     ap.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,3,5")
     ap.add_argument("--steps", type=int, default=2500, help="steps from the start")
-    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
+    ap.add_argument("--worlds", nargs="+", default=list(DEFAULT_WORLDS), choices=WORLDS)
     ap.add_argument("--prior-heading-offset", type=float, default=0.0, metavar="DEG",
                     help="start the filter's prior DEG degrees off the true heading")
     ap.add_argument("--stored-runs", metavar="FOLDER",

@@ -224,6 +224,11 @@ def test_example_08_worlds_and_the_steering_tail_against_the_mixture_density():
     assert set(mod.world_noise("mixture_motion")) == {"motion_noise"}
     assert set(mod.world_noise("mixture_laser")) == {"sensor_noise"}
     assert mod.world_noise("default") == {}
+    sym = mod.world_noise("mixture_symmetric")
+    for key in ("motion_noise", "sensor_noise"):
+        assert sym[key].symmetric and np.allclose(sym[key].mean, 0.0)
+        assert np.array_equal(sym[key].exp_scale, mix[key].exp_scale)
+        assert np.array_equal(sym[key].sigma, mix[key].sigma)
     with pytest.raises(ValueError, match="world must be one of"):
         mod.world_noise("loud")
     m = mix["motion_noise"]

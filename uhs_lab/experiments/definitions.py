@@ -1199,7 +1199,11 @@ Its remaining error is mostly the start's: seed 0's first odometry reading is an
 that turns every filter's estimate by 3° at step 1, before the first scan (step 7) maps
 anything; FastSLAM 2.0 with 1000 particles keeps it to the end (+3.2°, 16.7 m RMSE), the
 100-particle run lost it by chance (+0.3°, 1.2 m) — (a) says it cannot be information.
-Why the sign is the same in every seed is not measured.
+(c) The sign is the tails': with the mixture's exponential term given a random sign
+(zero mean, `mixture_symmetric`; 188 m, 10 seeds) the heading error falls to 0.021 rad
+(EKF; FastSLAM 1.0 0.012, UHS 0.020 with 5 seeds, FastSLAM 2.0 0.008) and its mean over
+the seeds to +0.011 (+0.005, +0.034, +0.004) rad: §5.1.1's one-sided tails make the
+rotation large and counter-clockwise, though every filter is told their mean.
 """
 
 MISMATCH_NOTES = """\

@@ -1179,31 +1179,32 @@ Where the rotation comes from (2026-12-20, the same script and file). (a) Once m
 cannot be undone: the map's rotation about the start is unobservable. EKF-SLAM started
 with its prior 3° off the true heading returns its unrotated estimate rotated by 3°
 about the start (to 1e-9, tested; 4,000 steps, 5 seeds: signed heading error +0.032 /
-+0.084 / +0.137 rad for -3° / 0 / +3°); FastSLAM 2.0 (100) keeps the offset too (-0.033 /
-+0.006 / +0.075 rad). So a run's rotation is the one acquired in the first lanes: in the
-stored runs (`--stored-runs`) the heading error after step 10,000 stays within 1.1-2.5°
-(95 % of the steps) of its value there for EKF-SLAM (10 seeds) and within 1.9-2.4° for UHS
-(9 of 10; seed 8 turns by a further 20° in one scan interval at step 26,693 and ends
-94.7 m off). (b) It comes from the mixture's shape, in each filter where that meets a
-single Gaussian or a few particles; under Gaussian noise of the same covariance none
-acquires it. EKF-SLAM: one Gaussian for the whole estimate. FastSLAM 1.0: its weights
-collapse, the median effective sample size is 4 of 1000 (2 of 100). UHS: its local filter
-is FastSLAM 2.0 (median ESS 84 of 100), and the rotation enters at the fusion into the
-global Gaussian map — over 4,000 steps (5 seeds) fused every 80 steps (the default) it
-ends 17.4 m / 0.072 rad off, every 800 steps 2.7 m / 0.012 rad, never fused (one submap:
-its local FastSLAM 2.0 alone) 3.3 m / 0.007 rad; under the same-covariance Gaussian 1.8 m
-fused by default, 1.3 m never fused; without the spread factor 15.8 m / 0.063 rad. FastSLAM 2.0, whose
-proposal conditions each particle's pose on the scan (median ESS 72 of 100, 709 of
-1000), acquires almost none: 0.004 rad at 188 m, 0.010 at 300 m (EKF-SLAM 0.085, 0.098).
-Its remaining error is mostly the start's: seed 0's first odometry reading is an outlier
-that turns every filter's estimate by 3° at step 1, before the first scan (step 7) maps
-anything; FastSLAM 2.0 with 1000 particles keeps it to the end (+3.2°, 16.7 m RMSE), the
-100-particle run lost it by chance (+0.3°, 1.2 m) — (a) says it cannot be information.
-(c) The sign is the tails': with the mixture's exponential term given a random sign
-(zero mean, `mixture_symmetric`; 188 m, 10 seeds) the heading error falls to 0.021 rad
-(EKF; FastSLAM 1.0 0.012, UHS 0.020 with 5 seeds, FastSLAM 2.0 0.008) and its mean over
-the seeds to +0.011 (+0.005, +0.034, +0.004) rad: §5.1.1's one-sided tails make the
-rotation large and counter-clockwise, though every filter is told their mean.
++0.084 / +0.137 rad for -3° / 0 / +3°); FastSLAM 2.0 (100) keeps the offset too (-0.033
+/ +0.006 / +0.075 rad). So a run's rotation is the one acquired in the first lanes: in
+the stored runs (`--stored-runs`) the heading error after step 10,000 stays within
+1.1-2.5° (95 % of the steps) of its value there for EKF-SLAM (10 seeds) and within
+1.9-2.4° for UHS (9 of 10; seed 8 turns by a further 20° in one scan interval at step
+26,693 and ends 94.7 m off). (b) It comes from the mixture's shape, in each filter where
+that meets a single Gaussian or a few particles; under Gaussian noise of the same
+covariance none acquires it. EKF-SLAM: one Gaussian for the whole estimate. FastSLAM
+1.0: its weights collapse, the median effective sample size is 4 of 1000 (2 of 100).
+UHS: its local filter is FastSLAM 2.0 (median ESS 84 of 100), and the rotation enters at
+the fusion into the global Gaussian map — over 4,000 steps (5 seeds) fused every 80
+steps (the default) it ends 17.4 m / 0.072 rad off, every 800 steps 2.7 m / 0.012 rad,
+never fused (one submap: its local FastSLAM 2.0 alone) 3.3 m / 0.007 rad; under the
+same-covariance Gaussian 1.8 m fused by default, 1.3 m never fused; without the spread
+factor 15.8 m / 0.063 rad. FastSLAM 2.0, whose proposal conditions each particle's pose
+on the scan (median ESS 72 of 100, 709 of 1000), acquires almost none: 0.004 rad at 188
+m, 0.010 at 300 m (EKF-SLAM 0.085, 0.098). Its remaining error is mostly the start's:
+seed 0's first odometry reading is an outlier that turns every filter's estimate by 3°
+at step 1, before the first scan (step 7) maps anything; FastSLAM 2.0 with 1000
+particles keeps it to the end (+3.2°, 16.7 m RMSE), the 100-particle run lost it by
+chance (+0.3°, 1.2 m) — (a) says it cannot be information. (c) The sign is the tails':
+with the mixture's exponential term given a random sign (zero mean, `mixture_symmetric`;
+188 m, 10 seeds) the heading error falls to 0.021 rad (EKF; FastSLAM 1.0 0.012, UHS
+0.020 with 5 seeds, FastSLAM 2.0 0.008) and its mean over the seeds to +0.011 (+0.005,
++0.034, +0.004) rad: §5.1.1's one-sided tails make the rotation large and
+counter-clockwise, though every filter is told their mean.
 """
 
 MISMATCH_NOTES = """\

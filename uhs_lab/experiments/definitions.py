@@ -1134,16 +1134,18 @@ HybridSLAM with known ids and, by extrapolation, for EKF-SLAM (quadratic in the 
 landmarks): the 140 runs about 40 CPU-hours.
 
 Measured with this code (from 2026-12-20; interim until every configuration has its 10
-seeds, see the table). Known ids, 10 seeds: UHS (100) and EKF-SLAM both end tens of metres
-off — the same common rotation — with NEES in the thousands while their NIS per dof is
-1.0: innovations consistent scan by scan, the whole estimate rotated. Unknown
-association: FastSLAM 1.0 and 2.0 end about 20 m off with about 600 spurious landmarks,
-EKF-SLAM (seed 0) 91 m with 3,924. FastSLAM 2.0 (100) with known ids is the exception:
-2.6 m mean (0.4-11.8, 10 seeds), near the thesis' figures; its proposal draws the pose
-from the observations, not yet diagnosed further. Run times, one runner a core: FastSLAM
-2.0 (100, known ids) 2 minutes, UHS (100, known ids) 5, EKF-SLAM (known ids) 6-7,
-FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11, EKF-SLAM
-(unknown) 34, FastSLAM 1.0 (1000, unknown) about 57. The estimate of an hour for
+seeds, see the table). Known ids, 10 seeds each (position RMSE median, range): UHS (100)
+26.2 m (15.5-94.8), EKF-SLAM 31.0 m (17.5-47.4), FastSLAM 1.0 (1000) 15.8 m (8.6-35.6) —
+the same common rotation, with NEES in the thousands or more while the Gaussian filters'
+NIS per dof is 1.0: innovations consistent scan by scan, the whole estimate rotated —
+and FastSLAM 2.0, the exception: 3.2 m (0.4-16.7) with 1000 particles, 2.6 m mean
+(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association:
+FastSLAM 1.0 and 2.0 end about 20 m off with about 600 spurious landmarks, EKF-SLAM
+(seed 0) 91 m with 3,924. Run times, one runner a core: FastSLAM 1.0 (100, known ids)
+1.4 minutes, FastSLAM 2.0 (100, known ids) 2, UHS (100, known ids) 5, EKF-SLAM (known
+ids) 6-7, FastSLAM 1.0 and 2.0 (1000, known ids) 6-7 alone and up to 15 beside a third
+process, FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11,
+EKF-SLAM (unknown) 34, FastSLAM 1.0 (1000, unknown) about 57. The estimate of an hour for
 EKF-SLAM (known ids) above was an extrapolation and is wrong by about ten times: it
 updates at the 7,438 scans, not at the 59,505 steps, and its map grows along the run.
 

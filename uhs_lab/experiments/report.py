@@ -343,7 +343,7 @@ def _time_figure(out: Path, name: str, rows, plt, group: str = "") -> str | None
         lo, hi = chi2_band(3, runs)
         a_nees.axhline(lo, color="k", ls="--", lw=0.8)
         a_nees.axhline(hi, color="k", ls="--", lw=0.8, label=f"95% band ({runs} runs)")
-        a_nees.set_ylabel("pose NEES (3 dof; drawn clipped to [0.1, 1e6])" if clipped
+        a_nees.set_ylabel("pose NEES (3 dof)\ndrawn clipped to [0.1, 1e6]" if clipped
                           else "pose NEES (3 dof)")
         a_nees.set_yscale("log")  # diverged filters reach 1e3..1e6; the band stays readable
         a_nees.legend(fontsize=7)

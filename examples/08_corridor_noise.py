@@ -46,6 +46,7 @@ import argparse
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -179,6 +180,8 @@ def stored_rotation(folder: str) -> list[str]:
     """Per stored ``nearby_landmarks`` run with traces in ``folder`` (this code's): the
     heading error [deg] at :data:`LOCK_STEP`, its median after, the 95th percentile of
     its change after, and the median effective sample size (particle filters)."""
+    if not (Path(folder) / "runs").is_dir():
+        raise ValueError(f"folder must be a results folder (with runs/), got {folder!r}")
     store = ResultsStore(folder)
     rows = [r for r in store.rows() if r.get("experiment") == "nearby_landmarks"
             and r.get("status") == "ok" and store.has_traces(r)]

@@ -330,3 +330,6 @@ def test_example_08_stored_runs_summarises_the_traces_it_finds(tmp_path):
     assert (label, seed) == ("known/fastslam2/100", "3")
     assert float(at) == 5.0 and float(median) == 5.0 and float(change) == 0.0
     assert float(ess_med) == 40.0 and float(rmse) == 1.5
+    with pytest.raises(ValueError, match="folder must be a results folder"):
+        mod.stored_rotation(str(tmp_path / "absent"))
+    assert not (tmp_path / "absent").exists()

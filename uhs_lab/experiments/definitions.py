@@ -1139,9 +1139,10 @@ seeds, see the table). Known ids, 10 seeds each (position RMSE median, range): U
 the same common rotation, with NEES in the thousands or more while the Gaussian filters'
 NIS per dof is 1.0: innovations consistent scan by scan, the whole estimate rotated —
 and FastSLAM 2.0, the exception: 3.2 m (0.4-16.7) with 1000 particles, 2.6 m mean
-(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association:
-FastSLAM 1.0 and 2.0 end about 20 m off with about 600 spurious landmarks, EKF-SLAM
-(seed 0) 91 m with 3,924. Run times, one runner a core: FastSLAM 1.0 (100, known ids)
+(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association,
+first seeds: FastSLAM 1.0 (100, 5 seeds) 12.2-26.2 m off with 497-686 spurious landmarks,
+FastSLAM 1.0 (1000, 2) 18.5 and 19.8 m, FastSLAM 2.0 (100, 1) 20.5 m, EKF-SLAM (2) 91.3 and
+28.8 m with 3,924 and 2,919. Run times, one runner a core: FastSLAM 1.0 (100, known ids)
 1.4 minutes, FastSLAM 2.0 (100, known ids) 2, UHS (100, known ids) 5, EKF-SLAM (known
 ids) 6-7, FastSLAM 1.0 and 2.0 (1000, known ids) 6-7 alone and up to 15 beside a third
 process, FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11,

@@ -283,8 +283,12 @@ def test_example_08_prior_offset_rotates_ekf_slam_exactly_about_the_start():
         f = env.get_wrapper_attr("filter")
         starts = []
         reset = f.reset
-        f.reset = lambda pose0, cov0=None, seed=None: (starts.append(np.array(pose0)),
-                                                        reset(pose0, cov0, seed=seed))
+
+        def recording_reset(pose0, cov0=None, seed=None):  # the pose the filter starts at
+            starts.append(np.array(pose0))
+            reset(pose0, cov0, seed=seed)
+
+        f.reset = recording_reset
         if offset:
             mod._offset_prior(f, offset)
         steps = run_episode(env, seed=0, max_steps=200).steps

@@ -480,6 +480,72 @@ def test_an_interim_report_judges_the_claims_whose_configurations_are_complete(
     assert exp.claims[0].waits_for({"b/ekf": {}}) == [] and exp.claims[2].waits_for(["b/ekf"])
 
 
+def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
+    """All of three comparisons on a synthetic table with known differences: a part on
+    complete configurations that does not hold decides the claim before the rest are
+    run; a complete part that holds or is inconclusive, or one with failed runs, does
+    not; with everything complete the verdict is :func:`combine`'s."""
+    from uhs_lab.experiments.definitions import Claim, all_of, compare
+
+    def table(diff_ab, diff_ac, n=12):
+        rng = np.random.default_rng(3)
+        base = rng.normal(1.0, 0.3, n)
+        noise = 0.02 * (-1.0) ** np.arange(n)
+        off = {"a": 0.0, "b": -diff_ab, "c": -diff_ac, "d": 0.5}  # a - b = diff_ab + noise
+        return [dict(label=lab, seed=s, status="ok",
+                     position_rmse=float(base[s] + off[lab] + (noise[s] if lab == "a" else 0)))
+                for s in range(n) for lab in ("a", "b", "c", "d")]
+
+    claim = all_of("a beats b, c and d",
+                   *(Claim(f"beats {o}", lambda rows, o=o: compare(rows, "a", o), needs=("a", o))
+                     for o in ("b", "c", "d")))
+    assert claim.needs == ("a", "b", "c", "d") and [p.text for p in claim.parts] == \
+        ["beats b", "beats c", "beats d"]
+    rows = table(+0.5, -0.5)  # a is worse than b, better than c
+    text, verdict = claim.judge_early(rows, ["d"])
+    assert verdict == "does not hold"
+    assert text.startswith("beats b: a − b") and "(does not hold)" in text and "beats c:" in text
+    assert "decided without beats d (waits for d" in text
+    assert claim.judge_early(table(-0.5, -0.5), ["d"]) is None  # every complete part holds
+    assert claim.judge_early(table(-0.001, -0.5), ["d"]) is None  # inconclusive
+    assert claim.judge_early(rows, ["a"]) is None  # no part is complete
+    assert claim.judge_early(rows, []) is None  # nothing waits: judge() decides
+    failed = [dict(r, status="error") if r["label"] == "c" else r for r in rows]
+    assert claim.judge_early(failed, ["d"]) is None  # a complete part is not run
+    assert claim.judge(table(-0.5, -0.5))[1] == "holds"
+    assert claim.judge(rows)[1] == "does not hold"
+    assert Claim("plain", compare).judge_early(rows, ["d"]) is None
+    with pytest.raises(ValueError, match="parts"):
+        all_of("no parts")
+    with pytest.raises(ValueError, match="without needs"):
+        all_of("a part reading every label", Claim("beats b", compare))
+
+
+def test_an_interim_report_shows_a_claim_decided_by_a_complete_part(tmp_path, monkeypatch):
+    from uhs_lab.experiments import definitions
+
+    def specs(runs, scale):
+        return [RunSpec(experiment="t", label=f"{lab}/ekf", scenario="clusters", filter="ekf",
+                        seed=s, max_steps=150) for lab in ("a", "b") for s in range(2)]
+
+    def fails(rows):
+        return "a fails", "does not hold"
+
+    def unknown(rows):
+        raise AssertionError("a part still waiting is not judged")
+
+    exp = definitions.Experiment("t", "0", "a study", specs, claims=(
+        definitions.all_of("claim on a and b", definitions.Claim("part a", fails, ("a/",)),
+                           definitions.Claim("part b", unknown, ("b/",))),))
+    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    all_specs = specs(2, "full")
+    run_specs(all_specs[:3], tmp_path, progress=False)  # a complete, b one seed of two
+    run_specs(all_specs, tmp_path, progress=False, compute=False)
+    report = write_report(tmp_path).read_text()
+    assert ("| claim on a and b | part a: a fails (does not hold); decided without part b "
+            "(waits for b/ekf, which cannot make the claim hold) | **does not hold** |") in report
+
+
 def test_a_report_without_traces_keeps_what_it_drew_from_them(tmp_path):
     """A clone has the table, the figures and ``digest.json``, not the traces: the report
     is the same (NEES-band shares from the digest, trace figures kept) with the absence

@@ -373,7 +373,7 @@ def test_a_verdict_names_earlier_code_only_for_the_runs_its_claim_reads():
 
 
 def test_plan_counts_this_codes_missing_runs_and_estimates_them_from_earlier_ones(tmp_path):
-    from uhs_lab.experiments.definitions import Claim
+    from uhs_lab.experiments.definitions import Claim, all_of
     from uhs_lab.experiments.plan import plan_experiment, plan_text
     from uhs_lab.experiments.sweep import write_table
 
@@ -411,6 +411,14 @@ def test_plan_counts_this_codes_missing_runs_and_estimates_them_from_earlier_one
     text = plan_text(p)
     assert "7 of 9 planned runs to compute with this code (new)" in text
     assert "waits for 3 runs of 1 configurations" in text
+    parted = plan_experiment("t", specs, tmp_path, claims + (all_of(
+        "reads a and b", Claim("part a", lambda rows: ("", ""), needs=("a",)),
+        Claim("part b", lambda rows: ("", ""), needs=("b",))),), code="new")
+    assert parted.parts == {"reads a and b": {"part a": ("a/ekf",), "part b": ("b/ekf",)}}
+    assert ("decided as soon as a part whose runs are complete does not hold; by part:\n"
+            "      part a: waits for 2 runs of 1 configurations, about 17 CPU-s\n"
+            "      part b: waits for 3 runs of 1 configurations, about 6 CPU-s") in \
+        plan_text(parted)
     done = plan_experiment("t", specs[:1], tmp_path, claims, code="new")
     assert done.missing == 0 and done.claims == {}
     assert "all 1 planned runs stored by this code" in plan_text(done)

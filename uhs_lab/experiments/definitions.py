@@ -45,6 +45,9 @@ class Claim:
     text: str
     judge: Callable[[Rows], tuple[str, str]]
     needs: tuple[str, ...] = ()
+    #: the comparisons of a claim made of several (:func:`all_of`), each a claim with
+    #: its own ``needs``; empty for a claim judged as one
+    parts: tuple[Claim, ...] = ()
 
     def reads(self, labels: Iterable[str]) -> list[str]:
         """The ``labels`` this claim's judgement reads."""
@@ -54,6 +57,42 @@ class Claim:
     def waits_for(self, incomplete: Iterable[str]) -> list[str]:
         """The ``incomplete`` labels this claim's judgement reads."""
         return self.reads(incomplete)
+
+    def judge_early(self, rows: Rows, incomplete: Iterable[str]) -> tuple[str, str] | None:
+        """The verdict of a claim made of ``parts`` while some of their configurations
+        are ``incomplete``, where the complete ones already decide it: *does not hold*
+        when a part whose configurations are all complete does not hold (no run of the
+        others can make every part hold), its text naming what it did not wait for.
+        ``None`` otherwise, and when a complete part is *not run* (failed runs)."""
+        incomplete = list(incomplete)
+        waiting = self.waits_for(incomplete)
+        done = [p for p in self.parts if not p.waits_for(incomplete)]
+        if not waiting or not done:
+            return None
+        judged = [(p.text, p.judge(rows)) for p in done]
+        verdicts = [v for _, (_, v) in judged]
+        if "does not hold" not in verdicts or "not run" in verdicts:
+            return None
+        text, _ = _all_of(judged)
+        pending = [p.text for p in self.parts if p not in done]
+        return (f"{text}; decided without {', '.join(pending)} (waits for "
+                f"{', '.join(waiting)}, which cannot make the claim hold)", "does not hold")
+
+
+def all_of(text: str, *parts: Claim) -> Claim:
+    """A claim that holds when every one of ``parts`` holds and does not hold when any
+    does not (:func:`combine`); its measured text is the parts' (``part text: measured
+    (verdict)``). Each part names its ``needs``, so an interim report can decide the
+    claim before the last configuration is complete (:meth:`Claim.judge_early`)."""
+    if not parts or any(not p.needs for p in parts):
+        raise ValueError(f"parts: {len(parts)} given, {sum(not p.needs for p in parts)} "
+                         "without needs; all_of needs at least one part, each with needs")
+
+    def judge(rows: Rows) -> tuple[str, str]:
+        return _all_of([(p.text, p.judge(rows)) for p in parts])
+
+    needs = tuple(dict.fromkeys(n for p in parts for n in p.needs))
+    return Claim(text, judge, needs, parts)
 
 
 @dataclass(frozen=True)
@@ -425,22 +464,19 @@ def _nearby_specs(runs, scale):
     return _specs("nearby_landmarks", runs, entries)
 
 
-def _nearby_needs(assoc: str) -> tuple[str, ...]:
-    """The configurations :func:`_judge_nearby` reads for one association."""
-    return tuple(f"{assoc}/{f}" for f in ("uhs/100", "fastslam1/1000", "fastslam2/1000", "ekf"))
-
-
-def _judge_nearby(assoc: str):
+def _nearby_claim(text: str, assoc: str) -> Claim:
     """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
     tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
-    RMSE above UHS's (paired)."""
-
-    def judge(rows):
-        return _all_of([("", equivalent(rows, f"{assoc}/uhs/100", f"{assoc}/{f}/1000",
-                                        margin=0.10)) for f in ("fastslam1", "fastslam2")]
-                       + [("", compare(rows, f"{assoc}/uhs/100", f"{assoc}/ekf"))])
-
-    return judge
+    RMSE above UHS's (paired). Three parts, each decided on its own configurations."""
+    uhs = f"{assoc}/uhs/100"
+    parts = [Claim(f"matches FastSLAM {v} (1000)",
+                   lambda rows, b=f"{assoc}/{f}/1000": equivalent(rows, uhs, b, margin=0.10),
+                   needs=(uhs, f"{assoc}/{f}/1000"))
+             for v, f in (("1.0", "fastslam1"), ("2.0", "fastslam2"))]
+    parts.append(Claim("EKF-SLAM fails (above UHS)",
+                       lambda rows: compare(rows, uhs, f"{assoc}/ekf"),
+                       needs=(uhs, f"{assoc}/ekf")))
+    return all_of(text, *parts)
 
 
 # ------------------------------------------------------------------------------ 5.1.3
@@ -1364,13 +1400,11 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "(every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
                "particles, HS and UHS with 100, EKF-SLAM; unknown association for every "
                "filter, and known ids for every filter", _nearby_specs, notes=NEARBY_NOTES,
-               claims=(Claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and "
-                      "EKF-SLAM with unknown association fails (every filter with unknown "
-                      "association)", _judge_nearby("unknown"),
-                      needs=_nearby_needs("unknown")),
-                Claim("the same with known ids for every filter (the association removed "
-                      "from the comparison)", _judge_nearby("known"),
-                      needs=_nearby_needs("known")))),
+               claims=(_nearby_claim("§5.1.2: UHS with 100 particles matches FastSLAM with "
+                                     "1000, and EKF-SLAM with unknown association fails "
+                                     "(every filter with unknown association)", "unknown"),
+                       _nearby_claim("the same with known ids for every filter (the "
+                                     "association removed from the comparison)", "known"))),
     Experiment("noise_mismatch", "5.1.3",
                "the whole dense road, zero motion noise / 0.1 m laser and the reverse",
                _mismatch_specs, notes=MISMATCH_NOTES, claims=

@@ -40,12 +40,14 @@ class LabelPlan:
 @dataclass(frozen=True)
 class ExperimentPlan:
     """The configurations of one experiment (spec order) and the claims' waits:
-    ``claims`` maps a claim's text to the labels with runs missing that it reads."""
+    ``claims`` maps a claim's text to the labels with runs missing that it reads,
+    ``parts`` a claim made of parts to its parts' (text to labels) likewise."""
 
     name: str
     code: str
     labels: tuple[LabelPlan, ...]
     claims: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    parts: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
 
     @property
     def missing(self) -> int:
@@ -57,9 +59,16 @@ class ExperimentPlan:
 
     def claim_cost(self, text: str) -> tuple[int, float]:
         """Missing runs and estimated seconds of the configurations ``text`` waits for."""
-        waits = {lp.label: lp for lp in self.labels if lp.label in self.claims[text]}
-        return (sum(lp.missing for lp in waits.values()),
-                sum(lp.seconds for lp in waits.values()))
+        return self.cost(self.claims[text])
+
+    def cost(self, labels: tuple[str, ...]) -> tuple[int, float]:
+        """Missing runs and estimated seconds of the configurations ``labels``."""
+        waits = [lp for lp in self.labels if lp.label in labels]
+        return sum(lp.missing for lp in waits), sum(lp.seconds for lp in waits)
+
+    def blind(self, labels: tuple[str, ...]) -> int:
+        """How many missing runs of ``labels`` have no estimate."""
+        return sum(lp.missing - lp.estimated for lp in self.labels if lp.label in labels)
 
 
 def known_rows(out: str | Path) -> list[dict[str, Any]]:
@@ -114,9 +123,11 @@ def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
                    for lab, (p, m, sec, e) in totals.items())
     waiting = [lp.label for lp in labels if lp.missing]
     # a claim that reads none of the planned labels (excluded by --only) is not listed
+    claims = [c for c in claims if c.reads(totals)]
     return ExperimentPlan(name, code, labels,
-                          {c.text: tuple(c.reads(waiting)) for c in claims
-                           if c.reads(totals)})
+                          {c.text: tuple(c.reads(waiting)) for c in claims},
+                          {c.text: {p.text: tuple(p.reads(waiting)) for p in c.parts}
+                           for c in claims if c.parts})
 
 
 def _hours(seconds: float) -> str:
@@ -145,11 +156,19 @@ def plan_text(p: ExperimentPlan) -> str:
                 f" + {lp.missing - lp.estimated} runs not estimated")
             lines.append(f"  {lp.label:<{width}}  {lp.missing:4d} of {lp.planned:<4d} {cost}")
     for text, waits in p.claims.items():
-        n, sec = p.claim_cost(text)
-        blind = sum(lp.missing - lp.estimated for lp in p.labels if lp.label in waits)
-        cost = "cost unknown" if blind == n else \
-            f"about {_hours(sec)}" + (f" + {blind} runs not estimated" if blind else "")
         lines.append(f"  claim: {text}\n    " + (
-            f"waits for {n} runs of {len(waits)} configurations, {cost}"
-            if waits else "judged on this code's runs"))
+            f"waits for {_waits_text(p, waits)}" if waits else "judged on this code's runs"))
+        if waits and text in p.parts:
+            lines.append("    decided as soon as a part whose runs are complete does not "
+                         "hold; by part:")
+            lines += [f"      {part}: " + (f"waits for {_waits_text(p, w)}" if w else "complete")
+                      for part, w in p.parts[text].items()]
     return "\n".join(lines)
+
+
+def _waits_text(p: ExperimentPlan, waits: tuple[str, ...]) -> str:
+    n, sec = p.cost(waits)
+    blind = p.blind(waits)
+    cost = "cost unknown" if blind == n else \
+        f"about {_hours(sec)}" + (f" + {blind} runs not estimated" if blind else "")
+    return f"{n} runs of {len(waits)} configurations, {cost}"

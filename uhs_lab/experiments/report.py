@@ -603,25 +603,29 @@ def _claims_table(exp, sub: list[dict], in_band: dict[str, float],
                   incomplete: dict, current: str = ""
                   ) -> tuple[list[str], list[tuple[str, str, str]]]:
     """The claims' table lines and ``(experiment, claim, shown verdict)`` of ``exp`` on its
-    rows ``sub``; a claim that reads an ``incomplete`` configuration is not judged. With
+    rows ``sub``; a claim that reads an ``incomplete`` configuration is not judged unless
+    its complete parts already decide it (:meth:`Claim.judge_early`). With
     ``current`` (this code's version), a verdict resting on earlier code's runs says so."""
     kind = "claim" if exp.section == "—" else "thesis claim"
     lines = ["", f"| {kind} | measured | verdict |", "|---|---|---|"]
     verdicts = []
+    # the NEES band share is a property of the label's runs together
+    rows = [dict(r, nees_in_band=in_band.get(r["label"])) for r in sub]
     for claim in exp.claims:
         waiting = sorted(claim.waits_for(incomplete), key=_natural)
-        if waiting:
-            more = f" and {len(waiting) - 4} more" if len(waiting) > 6 else ""
-            measured = f"waits for {', '.join(waiting[:4] if more else waiting)}{more}"
-            verdict = INTERIM
-        else:
-            try:
-                # the NEES band share is a property of the label's runs together
-                measured, verdict = claim.judge(
-                    [dict(r, nees_in_band=in_band.get(r["label"])) for r in sub])
-            except Exception as exc:  # missing configurations in a partial run
-                measured, verdict = f"not judged ({type(exc).__name__}: {exc})", "—"
-        note = claim_code_note(claim, sub, current) if current and not waiting else ""
+        try:
+            early = claim.judge_early(rows, incomplete) if waiting else None
+            if waiting and early is None:
+                more = f" and {len(waiting) - 4} more" if len(waiting) > 6 else ""
+                measured = f"waits for {', '.join(waiting[:4] if more else waiting)}{more}"
+                verdict = INTERIM
+            else:
+                measured, verdict = early or claim.judge(rows)
+        except Exception as exc:  # missing configurations in a partial run
+            measured, verdict = f"not judged ({type(exc).__name__}: {exc})", "—"
+        # an early verdict reads the complete configurations only
+        read = [r for r in sub if r["label"] not in waiting]
+        note = claim_code_note(claim, read, current) if current and verdict != INTERIM else ""
         shown = f"**{verdict}**" + (f" ({note})" if note else "")
         lines.append(f"| {claim.text} | {measured} | {shown} |")
         verdicts.append((exp.name, claim.text, shown))
@@ -724,7 +728,11 @@ def write_report(out: str | Path) -> Path:
              "the margin stated in the claim; \"about X\" (a figure the thesis quotes) is "
              "the same one-sample test within ±25 % of X. \"Consistent\" means the N-run "
              "average pose NEES lies inside its two-sided 95 % N-run chi-square band on at "
-             "least 90 % of the steps (both bounds checked). A configuration with failed "
+             "least 90 % of the steps (both bounds checked). A claim made of several "
+             "comparisons holds when every one holds and does not hold when any does not; "
+             "an interim report decides it as *does not hold* once a comparison whose "
+             "configurations are complete does not hold, and names those it did not wait "
+             "for. A configuration with failed "
              "runs or non-finite values is *not run*; no verdict comes from a point "
              "estimate, and a smoke test (`--scale small`) gives none.", "",
              "**Small-sample spread factor**: HybridSLAM and UHS scale the particle spread in "
@@ -806,7 +814,8 @@ def write_report(out: str | Path) -> Path:
             # reference (e.g. a knee against the largest count that happens to be stored)
             lines += ["", f"**Interim** (`--stored-only`): {_interim_text(coverage[name])}. "
                       "The tables and figures show the stored runs; a claim is judged only "
-                      "once every configuration it reads is complete."]
+                      "once every configuration it reads is complete, or once one of its "
+                      "comparisons whose configurations are complete does not hold."]
         if exp and smoke:
             lines += ["", "**Smoke test** (`--scale small`: shortened runs, reduced particle "
                       "counts and seeds): the claims are not judged."]

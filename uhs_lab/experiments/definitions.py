@@ -1175,16 +1175,27 @@ seeds, see the table). Known ids, 10 seeds each (position RMSE median, range): U
 the same common rotation, with NEES in the thousands or more while the Gaussian filters'
 NIS per dof is 1.0: innovations consistent scan by scan, the whole estimate rotated —
 and FastSLAM 2.0, the exception: 3.2 m (0.4-16.7) with 1000 particles, 2.6 m mean
-(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association,
-first seeds: FastSLAM 1.0 (100, 5 seeds) 12.2-26.2 m off with 497-686 spurious landmarks,
-FastSLAM 1.0 (1000, 2) 18.5 and 19.8 m, FastSLAM 2.0 (100, 1) 20.5 m, EKF-SLAM (2) 91.3 and
-28.8 m with 3,924 and 2,919. Run times, one runner a core: FastSLAM 1.0 (100, known ids)
+(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association
+(2026-12-20, interim): UHS (100, all 10 seeds) median 49.2 m, in two groups — 4 seeds
+5.3-8.9 m whose heading error stays near 1.3-2.1° after step 10,000 (median), 6 seeds
+47-71 m at 14-21° (one of them, seed 8, still at 1.5° at step 10,000) — against FastSLAM
+1.0 (100, 5 seeds) 12.2-26.2 m, FastSLAM 1.0 (1000, 3) 18.5-19.8 m, FastSLAM 2.0 (100, 1)
+20.5 m, EKF-SLAM (3) 28.8, 77.5 and 91.3 m. With unknown association the rotation is not
+settled in the first lanes as it is with known ids: after step 10,000 the heading error
+still changes by 2-29° (95 % of steps; 1-2.5° with known ids; the stored-runs table in the
+diagnosis file). *Spurious* counts mapped landmarks farther than 3 m from every true one,
+so a rotated map's landmarks count as spurious (UHS 1,389-3,008, EKF-SLAM 2,919-3,924,
+FastSLAM 497-686), and the map RMSE (about 1.9 m) is over the matched ones only. The
+FastSLAM maps (best particle) hold 731-743 landmarks in every seed and particle count,
+of the 1,800 (not yet explained). Run times, one runner a core: FastSLAM 1.0 (100, known ids)
 1.4 minutes, FastSLAM 2.0 (100, known ids) 2, UHS (100, known ids) 5, EKF-SLAM (known
 ids) 6-7, FastSLAM 1.0 and 2.0 (1000, known ids) 6-7 alone and up to 15 beside a third
 process, FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11,
-EKF-SLAM (unknown) 34, FastSLAM 1.0 (1000, unknown) about 57. The estimate of an hour for
-EKF-SLAM (known ids) above was an extrapolation and is wrong by about ten times: it
-updates at the 7,438 scans, not at the 59,505 steps, and its map grows along the run.
+EKF-SLAM (unknown) 30-38, FastSLAM 1.0 (1000, unknown) 56-69, UHS (unknown) 8-20, and
+FastSLAM 2.0 (1000, unknown) over 2 hours (7 steps/s over its first 3,500 steps). The
+estimate of an hour for EKF-SLAM (known ids) above was an extrapolation and is wrong by
+about ten times: it updates at the 7,438 scans, not at the 59,505 steps, and its map grows
+along the run.
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this

@@ -1179,7 +1179,7 @@ and FastSLAM 2.0, the exception: 3.2 m (0.4-16.7) with 1000 particles, 2.6 m mea
 (2026-12-20, interim): UHS (100, all 10 seeds) median 49.2 m, in two groups — 4 seeds
 5.3-8.9 m whose heading error stays near 1.3-2.1° after step 10,000 (median), 6 seeds
 47-71 m at 14-21° (one of them, seed 8, still at 1.5° at step 10,000) — against FastSLAM
-1.0 (100, 5 seeds) 12.2-26.2 m, FastSLAM 1.0 (1000, 3) 18.5-19.8 m, FastSLAM 2.0 (100, 1)
+1.0 (100, 5 seeds) 12.2-26.2 m, FastSLAM 1.0 (1000, 4) 18.5-25.1 m, FastSLAM 2.0 (100, 1)
 20.5 m, EKF-SLAM (3) 28.8, 77.5 and 91.3 m. With unknown association the rotation is not
 settled in the first lanes as it is with known ids: after step 10,000 the heading error
 still changes by 2-29° (95 % of steps; 1-2.5° with known ids; the stored-runs table in the

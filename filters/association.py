@@ -179,6 +179,19 @@ def distances(means: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.hypot(means[..., 0] - poses[:, None, 0], means[..., 1] - poses[:, None, 1])
 
 
+def footprint_range(max_range: float | None, z: np.ndarray,
+                    max_detections: int | None) -> float | None:
+    """The range [m] inside which the scan ``z (K, 2)`` (range [m], bearing [rad]) reported
+    every landmark the laser could see: ``max_range`` (``None``: unlimited), or, when the
+    scan holds ``max_detections`` detections — a laser that keeps only its nearest ones
+    — the farthest reported range, if nearer. Beyond it, not being seen is no evidence
+    against a landmark."""
+    if max_detections is None or len(z) < max_detections:
+        return max_range
+    farthest = float(np.max(z[:, 0]))
+    return farthest if max_range is None else min(max_range, farthest)
+
+
 def reach_distance(max_range: float) -> float:
     """How far [m] a landmark may be from a particle and still be associated:
     ``1.2 max_range + 5`` (the margin covers the landmarks' and poses' own

@@ -30,7 +30,13 @@ from abc import abstractmethod
 import numpy as np
 
 from filters import moments
-from filters.association import beyond_reach, distances, max_likelihood, reach_distance
+from filters.association import (
+    beyond_reach,
+    distances,
+    footprint_range,
+    max_likelihood,
+    reach_distance,
+)
 from filters.base import Belief, SLAMFilter
 from filters.existence import Existence, inv2
 from filters.landmark_ekf import RangeBearingEKF
@@ -139,6 +145,10 @@ class FastSLAM(SLAMFilter):
             apart are one landmark.
         max_range, fov_deg: the sensor footprint for association candidates and
             negative evidence [m], [deg] (default: unlimited range, 360 deg).
+        max_detections: the laser's detections per scan (``K_max``, in [1, 10000]): a
+            scan that holds this many reported only the nearest, so with existence on
+            the negative evidence stops at the farthest of them
+            (:func:`~filters.association.footprint_range`; default: no limit).
         occlusion_radius: with existence on, a landmark behind one of the scan's
             detections within this radius [m] of its line of sight (the occluder's and
             its own extent) is shadowed and gets no negative evidence (default 0: off;
@@ -169,7 +179,7 @@ class FastSLAM(SLAMFilter):
                  logodds_max: float = 4.0, logodds_confirm: float = 0.5,
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
-                 occlusion_radius: float = 0.0,
+                 max_detections: int | None = None, occlusion_radius: float = 0.0,
                  belief_map: str = "best", spread_correction: bool = False) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
@@ -192,6 +202,9 @@ class FastSLAM(SLAMFilter):
         if max_range is not None:
             check_positive("max_range", max_range, maximum=1e4)
         check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
+        if max_detections is not None:
+            check_int("max_detections", max_detections, minimum=1, maximum=10_000)
+        self.max_detections = max_detections
         self.occlusion_radius = check_range("occlusion_radius", occlusion_radius, 0.0, 100.0)
         if belief_map not in ("best", "mean"):
             raise ValueError(f"belief_map must be one of ['best', 'mean'], got {belief_map!r}")
@@ -293,7 +306,8 @@ class FastSLAM(SLAMFilter):
         if self.existence and self.n_slots:
             ex = self.existence_model
             bounds = self._bounds if self.prune_association else None
-            ex.negative_evidence(self.store, self.n_slots, self.poses, used, self.max_range,
+            reach = footprint_range(self.max_range, z, self.max_detections)
+            ex.negative_evidence(self.store, self.n_slots, self.poses, used, reach,
                                  self.half_fov, z, self.occlusion_radius, bounds=bounds)
             if ex.merge_nis > 0 and n_obs:
                 ex.merge_duplicates(self.store, self.n_slots, self.poses, slots_per_obs,

@@ -16,7 +16,14 @@ import numpy as np
 from scipy.linalg.blas import dgemm
 from scipy.linalg.lapack import dpotrf, dtrtrs
 
-from filters.association import NEW, REJECT, jcbb, nearest_neighbour, nis_matrix
+from filters.association import (
+    NEW,
+    REJECT,
+    footprint_range,
+    jcbb,
+    nearest_neighbour,
+    nis_matrix,
+)
 from filters.base import Belief, SLAMFilter
 from filters.tracks import Tracks, TrackSettings
 from uhs_gym.geometry import wrap_angle
@@ -56,6 +63,10 @@ class GaussianSLAM(SLAMFilter):
             association candidates (default: no limit); with ``fov_deg`` [deg] (in
             (0, 360], default 360) it is
             the footprint inside which an unseen landmark counts as negative evidence.
+        max_detections: the laser's detections per scan (``K_max``, in [1, 10000]): a
+            scan that holds this many reported only the nearest, so the footprint of
+            the negative evidence ends at the farthest of them
+            (:func:`~filters.association.footprint_range`; default: no limit).
         track_management: new landmarks start tentative and are confirmed after
             ``confirm_hits`` associations within ``confirm_window`` scans, else deleted;
             an existence log-odds (``logodds_hit``/``logodds_miss`` per scan, clamped at
@@ -72,8 +83,8 @@ class GaussianSLAM(SLAMFilter):
                  association: str = "known", gate_accept: float = 4.0, gate_new: float = 25.0,
                  jcbb_confidence: float = 0.99, jcbb_max_nodes: int = 2000,
                  max_range: float | None = None, fov_deg: float = 360.0,
-                 track_management: bool | None = None, confirm_hits: int = 2,
-                 confirm_window: int = 10, logodds_hit: float = 1.0,
+                 max_detections: int | None = None, track_management: bool | None = None,
+                 confirm_hits: int = 2, confirm_window: int = 10, logodds_hit: float = 1.0,
                  logodds_miss: float = 0.6, logodds_min: float = -1.5,
                  logodds_max: float = 4.0) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
@@ -91,6 +102,9 @@ class GaussianSLAM(SLAMFilter):
         self.max_range = max_range
         check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
         self.half_fov = math.radians(fov_deg) / 2.0
+        if max_detections is not None:
+            check_int("max_detections", max_detections, minimum=1, maximum=10_000)
+        self.max_detections = max_detections
         if track_management is not None and not isinstance(track_management, (bool, np.bool_)):
             raise ValueError(f"track_management must be True, False or None, "
                              f"got {track_management!r}")
@@ -314,7 +328,7 @@ class GaussianSLAM(SLAMFilter):
         self.last_innovation = None
         self._near = np.empty(0, dtype=np.int64)
         if k == 0:
-            self._account_scan(np.empty(0, dtype=np.int64), 0)
+            self._account_scan(np.empty(0, dtype=np.int64), 0, z)
             return
         m_before = self.n_landmarks
         if self.association == "known":
@@ -349,18 +363,18 @@ class GaussianSLAM(SLAMFilter):
         self.counters["associated"] += int(matched.sum())
         self.counters["new_landmarks"] += int(is_new.sum())
         self.counters["rejected"] += int(np.sum(assign == REJECT))
-        self._account_scan(assign[matched], m_before)
+        self._account_scan(assign[matched], m_before, z)
 
-    def _account_scan(self, matched_slots: np.ndarray, m_before: int) -> None:
-        """Track management after a scan: hits for the associated landmarks, misses for
-        those predicted in the footprint with no observation near them (NIS below
-        ``gate_new``), then deletion of the expired and the improbable."""
+    def _account_scan(self, matched_slots: np.ndarray, m_before: int, z: np.ndarray) -> None:
+        """Track management after the scan ``z``: hits for the associated landmarks,
+        misses for those predicted in its footprint with no observation near them (NIS
+        below ``gate_new``), then deletion of the expired and the improbable."""
         if not self.track_management or not self.n_landmarks:
             return
         m = self.n_landmarks
         associated = np.zeros(m, dtype=bool)
         associated[matched_slots] = True
-        missed = self._in_footprint()
+        missed = self._in_footprint(footprint_range(self.max_range, z, self.max_detections))
         missed[m_before:] = False  # created by this scan
         missed[associated] = False
         missed[self._near] = False  # an ambiguous observation may have been it
@@ -368,14 +382,15 @@ class GaussianSLAM(SLAMFilter):
         if remove.any():
             self._delete(remove)
 
-    def _in_footprint(self) -> np.ndarray:
-        """``(M,)``: landmarks the laser should see from the current pose estimate."""
+    def _in_footprint(self, max_range: float | None) -> np.ndarray:
+        """``(M,)``: landmarks the laser should see from the current pose estimate,
+        within ``max_range`` [m] (``None``: unlimited) and the field of view."""
         x = self.x
         lm = x[3:].reshape(-1, 2)
         dx, dy = lm[:, 0] - x[0], lm[:, 1] - x[1]
         inside = np.ones(len(lm), dtype=bool)
-        if self.max_range is not None:
-            inside &= dx * dx + dy * dy <= self.max_range**2
+        if max_range is not None:
+            inside &= dx * dx + dy * dy <= max_range**2
         if self.half_fov < math.pi:
             inside &= np.abs(wrap_angle(np.arctan2(dy, dx) - x[2])) <= self.half_fov
         return inside

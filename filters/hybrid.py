@@ -79,7 +79,8 @@ class HybridSLAM(SLAMFilter):
             particles the moment-matched submap pose is otherwise overconfident by about
             15 % (FastSLAM 2.0) and the pose NEES leaves its band.
         local_options, global_options: passed to the local / global filter.
-        max_range, fov_deg: the sensor footprint (for the local filter).
+        max_range, fov_deg, max_detections: the sensor footprint and the laser's
+            detections per scan (for the local filter's negative evidence).
 
     Submaps end only on scan steps, after the scan's update. The schedule is explicit
     because the thesis leaves it open: shorter submaps approach the global filter,
@@ -99,6 +100,7 @@ class HybridSLAM(SLAMFilter):
                  loop_closure_time: float = 30.0, association: str = "known",
                  local_options: dict | None = None, global_options: dict | None = None,
                  max_range: float | None = None, fov_deg: float = 360.0,
+                 max_detections: int | None = None,
                  spread_correction: bool = True) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
@@ -121,6 +123,7 @@ class HybridSLAM(SLAMFilter):
             {"sensor_noise": self.sensor_noise} if self.sensor_noise is not None
             else {"sensor_noise_cov": self.sensor_noise_cov})
         lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
+                     max_detections=max_detections,
                      association="known" if association == "known" else "ml",
                      spread_correction=spread_correction)
         lopts.update(local_options or {})

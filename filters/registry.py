@@ -9,8 +9,8 @@
 
 With an ``env`` (a ``CarLikeSLAM-v0``, possibly wrapped) the filter gets the env's
 vehicle, noise covariances matched to the world's (:func:`matched_noise_covs`) and the
-laser's footprint (``max_range`` and ``fov_deg``, for the filters that take them); every
-one of these is overridden by an explicit option.
+laser's footprint (``max_range``, ``fov_deg`` and ``max_detections``, for the filters that
+take them); every one of these is overridden by an explicit option.
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ def make(name: str, env=None, matched: str = "nominal", **options: Any) -> SLAMF
         name: ``"ekf"``, ``"ukf"``, ``"fastslam1"``, ``"fastslam2"``, ``"hybrid"``,
             ``"uhs"``, ``"isam2"`` (needs gtsam) or a :func:`register`-ed name.
         env: a ``CarLikeSLAM-v0`` env to match: its vehicle, its noise, the laser's
-            ``max_range`` and ``fov_deg``.
+            ``max_range``, ``fov_deg`` and ``max_detections``.
         matched: how the filter learns the env's noise: ``"nominal"`` — the covariance
             of its Gaussian part (:func:`matched_noise_covs`; a mis-specified model for a
             mixture or Student-t world) — or ``"true"`` — the noise models themselves
@@ -169,10 +169,11 @@ def make(name: str, env=None, matched: str = "nominal", **options: Any) -> SLAMF
             if "sensor_noise" not in options:
                 options.setdefault("sensor_noise_cov", r)
         options.setdefault("vehicle", base.vehicle)
-        if accepted is None or "max_range" in accepted:
-            options.setdefault("max_range", base.sensor.max_range)
-        if accepted is None or "fov_deg" in accepted:
-            options.setdefault("fov_deg", base.sensor.fov_deg)
+        footprint = {"max_range": base.sensor.max_range, "fov_deg": base.sensor.fov_deg,
+                     "max_detections": base.max_detections}
+        for opt, value in footprint.items():
+            if accepted is None or opt in accepted:
+                options.setdefault(opt, value)
         if options.get("association", "known") == "known" and not base.expose_ids:
             raise ValueError("association='known' needs expose_ids=True; pass association='nn' "
                              "or 'jcbb' (or 'ml' for particle filters)")

@@ -423,6 +423,29 @@ def test_a_landmark_in_a_detections_shadow_gets_no_negative_evidence(radius, sur
 
 
 @pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
+@pytest.mark.parametrize("max_detections, survives", [(None, False), (3, False), (2, True)])
+def test_a_landmark_beyond_a_full_scans_farthest_detection_gets_no_negative_evidence(
+        cls, max_detections, survives):
+    """A laser that keeps only its nearest ``max_detections`` detections says nothing of
+    the landmarks beyond the farthest one it reported. Landmarks 10 m and 20 m away are
+    seen together; then a third one 5 m away appears and the scan reports it and the
+    10-m one. With ``max_detections=2`` that scan is full and the 20-m landmark, beyond
+    its farthest detection, keeps its place; with no limit, or a limit of 3 the scan did
+    not reach, the scan covered it and not seeing it removes it."""
+    f = cls(n_particles=20, motion_noise_cov=np.diag([1e-6, 1e-8]),
+            sensor_noise_cov=np.diag([0.01, 1e-4]), association="known",
+            existence=True, fov_deg=180.0, max_range=50.0, max_detections=max_detections)
+    f.reset(np.zeros(3), seed=0)
+    mid, far, near = [10.0, 0.2], [20.0, -0.3], [5.0, 0.5]  # range [m], bearing [rad]
+    for _ in range(3):
+        f.update(np.array([mid, far]), ids=[0, 1])
+    assert 1 in f.belief().landmark_ids.tolist()
+    for _ in range(8):
+        f.update(np.array([near, mid]), ids=[2, 0])
+    assert (1 in f.belief().landmark_ids.tolist()) is survives
+
+
+@pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
 def test_mixture_nis_of_a_static_robot_is_chi_square(cls):
     """A robot that does not move (no motion noise) sees one landmark 300 times: every
     particle holds the same landmark EKF, so the mixture innovation is that EKF's and its

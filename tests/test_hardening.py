@@ -77,6 +77,27 @@ def test_belief_reports_confirmed_landmarks_with_a_matching_joint_covariance():
     assert EKFSLAM(association="jcbb").track_management
 
 
+@pytest.mark.parametrize("cls", [EKFSLAM, UKFSLAM])
+@pytest.mark.parametrize("max_detections, survives", [(None, False), (3, False), (2, True)])
+def test_track_management_spares_landmarks_beyond_a_full_scans_farthest_detection(
+        cls, max_detections, survives):
+    """Gaussian track management: landmarks 10 m and 20 m ahead are confirmed, then a
+    third one 5 m away takes the 20-m one's place in a laser that keeps its nearest
+    ``max_detections``: only when that limit made the scan stop short of it (2) is not
+    seeing the 20-m landmark no evidence against it."""
+    f = cls(association="nn", max_range=50.0, fov_deg=180.0, max_detections=max_detections,
+            sensor_noise_cov=np.diag([0.01, 1e-4]))
+    f.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-6]), seed=0)
+    mid, far, near = np.array([10.0, 1.0]), np.array([20.0, -4.0]), np.array([5.0, 2.0])
+    for _ in range(3):
+        f.update(observe(np.zeros(3), np.stack([mid, far])), None)
+    assert f.belief().n_landmarks == 2
+    for _ in range(12):
+        f.update(observe(np.zeros(3), np.stack([near, mid])), None)
+    kept = bool(np.hypot(*(f.belief().landmark_means - far).T).min() < 0.5)
+    assert kept is survives
+
+
 @pytest.mark.parametrize("name", ["ekf", "ukf"])
 def test_clutter_stays_out_of_the_gaussian_map(name):
     def run(**kw):
@@ -280,6 +301,8 @@ def test_filters_make_passes_the_field_of_view_to_every_filter_that_takes_it():
         f = filters.make(name, env, association="known")
         half = getattr(f, "half_fov", None) or f.local.half_fov
         assert half == pytest.approx(math.pi / 2), name
+        k = getattr(f, "max_detections", None) or f.local.max_detections
+        assert k == env.unwrapped.max_detections, name
     assert uhs_gym is not None
 
 
@@ -353,6 +376,9 @@ def test_every_filter_refuses_degenerate_noise_and_bad_types(name):
     ("uhs", dict(submap_steps=10**12), r"submap_steps must be an integer in"),
     ("hybrid", dict(fusion_gate="13"), "fusion_gate must be a real number"),
     ("fastslam1", dict(fov_deg=1e9), r"fov_deg must be in \(0.0, 360.0\]"),
+    ("fastslam2", dict(max_detections=0), r"max_detections must be an integer in \[1, 10000\]"),
+    ("ekf", dict(max_detections=2.5), "max_detections must be an integer"),
+    ("uhs", dict(max_detections=10**5), r"max_detections must be an integer in \[1, 10000\]"),
 ])
 def test_filter_options_have_ranges(name, options, message):
     with pytest.raises(ValueError, match=message):

@@ -117,6 +117,7 @@ def test_make_matches_the_env():
     np.testing.assert_array_equal(f.sensor_noise_cov, r)
     assert f.max_range == env.unwrapped.sensor.max_range
     assert f.half_fov == pytest.approx(np.radians(90.0))
+    assert f.max_detections == env.unwrapped.max_detections
     # explicit options win over the env's
     g = filters.make("ekf", env, max_range=5.0, sensor_noise_cov=np.eye(2))
     assert g.max_range == 5.0 and np.array_equal(g.sensor_noise_cov, np.eye(2))

@@ -1169,33 +1169,58 @@ association (its global map grown by the spurious landmarks), about an hour for
 HybridSLAM with known ids and, by extrapolation, for EKF-SLAM (quadratic in the 1,800
 landmarks): the 140 runs about 40 CPU-hours.
 
-Measured with this code (from 2026-12-20; interim until every configuration has its 10
-seeds, see the table). Known ids, 10 seeds each (position RMSE median, range): UHS (100)
-26.2 m (15.5-94.8), EKF-SLAM 31.0 m (17.5-47.4), FastSLAM 1.0 (1000) 15.8 m (8.6-35.6) —
-the same common rotation, with NEES in the thousands or more while the Gaussian filters'
-NIS per dof is 1.0: innovations consistent scan by scan, the whole estimate rotated —
-and FastSLAM 2.0, the exception: 3.2 m (0.4-16.7) with 1000 particles, 2.6 m mean
-(0.4-11.8) with 100, near the thesis' figures (diagnosed below). Unknown association
-(2026-12-20, interim): UHS (100, all 10 seeds) median 49.2 m, in two groups — 4 seeds
-5.3-8.9 m whose heading error stays near 1.3-2.1° after step 10,000 (median), 6 seeds
-47-71 m at 14-21° (one of them, seed 8, still at 1.5° at step 10,000) — against FastSLAM
-1.0 (100, 5 seeds) 12.2-26.2 m, FastSLAM 1.0 (1000, 4) 18.5-25.1 m, FastSLAM 2.0 (100, 1)
-20.5 m, EKF-SLAM (3) 28.8, 77.5 and 91.3 m. With unknown association the rotation is not
-settled in the first lanes as it is with known ids: after step 10,000 the heading error
-still changes by 2-29° (95 % of steps; 1-2.5° with known ids; the stored-runs table in the
-diagnosis file). *Spurious* counts mapped landmarks farther than 3 m from every true one,
-so a rotated map's landmarks count as spurious (UHS 1,389-3,008, EKF-SLAM 2,919-3,924,
-FastSLAM 497-686), and the map RMSE (about 1.9 m) is over the matched ones only. The
-FastSLAM maps (best particle) hold 731-743 landmarks in every seed and particle count,
-of the 1,800 (not yet explained). Run times, one runner a core: FastSLAM 1.0 (100, known ids)
-1.4 minutes, FastSLAM 2.0 (100, known ids) 2, UHS (100, known ids) 5, EKF-SLAM (known
-ids) 6-7, FastSLAM 1.0 and 2.0 (1000, known ids) 6-7 alone and up to 15 beside a third
-process, FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11,
-EKF-SLAM (unknown) 30-38, FastSLAM 1.0 (1000, unknown) 56-69, UHS (unknown) 8-20, and
-FastSLAM 2.0 (1000, unknown) over 2 hours (7 steps/s over its first 3,500 steps). The
-estimate of an hour for EKF-SLAM (known ids) above was an extrapolation and is wrong by
-about ten times: it updates at the 7,438 scans, not at the 59,505 steps, and its map grows
-along the run.
+Measured with the code of 2026-12-20 (`c17052cf024f`, before the footprint fix below; the
+known-ids figures and EKF-SLAM's stand, the report reads those runs). Known ids, 10 seeds
+each (position RMSE median, range): UHS (100) 26.2 m (15.5-94.8), EKF-SLAM 31.0 m
+(17.5-47.4), FastSLAM 1.0 (1000) 15.8 m (8.6-35.6) — the same common rotation, with NEES
+in the thousands or more while the Gaussian filters' NIS per dof is 1.0: innovations
+consistent scan by scan, the whole estimate rotated — and FastSLAM 2.0, the exception:
+3.2 m (0.4-16.7) with 1000 particles, 2.6 m mean (0.4-11.8) with 100, near the thesis'
+figures (diagnosed below). Unknown association (2026-12-20, interim): UHS (100, all 10
+seeds) median 49.2 m, in two groups — 4 seeds 5.3-8.9 m whose heading error stays near
+1.3-2.1° after step 10,000 (median), 6 seeds 47-71 m at 14-21° (one of them, seed 8,
+still at 1.5° at step 10,000) — against FastSLAM 1.0 (100, 5 seeds) 12.2-26.2 m, FastSLAM
+1.0 (1000, 4) 18.5-25.1 m, FastSLAM 2.0 (100, 1) 20.5 m, EKF-SLAM (3) 28.8, 77.5 and 91.3
+m. With unknown association the rotation is not settled in the first lanes as it is with
+known ids: after step 10,000 the heading error still changes by 2-29° (95 % of steps;
+1-2.5° with known ids; the stored-runs table in the diagnosis file). *Spurious* counts
+mapped landmarks farther than 3 m from every true one, so a rotated map's landmarks count
+as spurious (UHS 1,389-3,008, EKF-SLAM 2,919-3,924, FastSLAM 497-686), and the map RMSE
+(about 1.9 m) is over the matched ones only. The FastSLAM maps (best particle) held
+731-743 landmarks in every seed and particle count, of the 1,800 (the footprint fix below
+explains it). Run times, one runner a core: FastSLAM 1.0 (100, known ids) 1.4 minutes,
+FastSLAM 2.0 (100, known ids) 2, UHS (100, known ids) 5, EKF-SLAM (known ids) 6-7,
+FastSLAM 1.0 and 2.0 (1000, known ids) 6-7 alone and up to 15 beside a third process,
+FastSLAM 1.0 (100, unknown association) 5, FastSLAM 2.0 (100, unknown) 11, EKF-SLAM
+(unknown) 30-38, FastSLAM 1.0 (1000, unknown) 56-69, UHS (unknown) 8-20, and FastSLAM 2.0
+(1000, unknown) over 2 hours (7 steps/s over its first 3,500 steps). The estimate of an
+hour for EKF-SLAM (known ids) above was an extrapolation and is wrong by about ten times:
+it updates at the 7,438 scans, not at the 59,505 steps, and its map grows along the run.
+
+The footprint fix (2026-12-21, a correction found from this experiment's results, named
+here). The laser keeps the nearest 64 of the landmarks in view (217 in the median scan),
+but the particle filters' negative evidence (and the Gaussian filters' track management)
+counted every landmark inside the 100-m range and the field of view that a scan did not
+report as missed: a landmark beyond the 64th-nearest lost 0.6 log-odds a scan, went
+after about nine scans and was made anew when it came near again — hence FastSLAM's
+731-743 landmarks above, whatever the seed and particle count. A scan that holds
+`max_detections` detections now says nothing of the landmarks beyond its farthest one
+(`filters.association.footprint_range`; `filters.make` passes the env's
+`max_detections`); tests in `tests/test_fastslam.py` and `tests/test_hardening.py` fail
+without it. FastSLAM 1.0 (100, unknown association, seed 0, the whole corridor) with it:
+1,791 landmarks mapped (was 731), position RMSE 13.5 m (was 26.2), 544 s (was 292). It
+changes the runs with negative evidence on full scans only. Here: FastSLAM and the
+hybrids (their local filter) with unknown association; their 20 runs made before the
+fix (the figures above) were removed from the store and from `results.csv` (commit
+17a3ecb's table holds them) and are run again. EKF-SLAM with unknown association runs
+without track management (`CLASSIC`) and the known-ids runs without negative evidence:
+their traces over the first 4,000 steps are the same to the last bit under both versions
+(FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown
+association; FastSLAM 1.0 (100) with known ids the same RMSE), so their stored runs stay
+and the report reads them as runs of earlier code. No other experiment is affected: the
+only other one with negative evidence, `landmark_distribution`, never fills a scan (at
+most 14 and 18 of its 32 detections over the whole uniform and random routes), and the
+real-data studies run without it (`NO_EXISTENCE`, `CLASSIC`).
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this

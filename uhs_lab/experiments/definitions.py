@@ -1212,7 +1212,9 @@ without it. FastSLAM 1.0 (100, unknown association, seed 0, the whole corridor) 
 changes the runs with negative evidence on full scans only. Here: FastSLAM and the
 hybrids (their local filter) with unknown association; their 20 runs made before the
 fix (the figures above) were removed from the store and from `results.csv` (commit
-17a3ecb's table holds them) and are run again. EKF-SLAM with unknown association runs
+17a3ecb's table holds them) and are run again; the unknown-association figures above
+and the rotation table of the diagnosis file (`--stored-runs`, over those runs' traces,
+which were not kept) are from before the fix. EKF-SLAM with unknown association runs
 without track management (`CLASSIC`) and the known-ids runs without negative evidence:
 their traces over the first 4,000 steps are the same to the last bit under both versions
 (FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown

@@ -422,6 +422,15 @@ def test_plan_counts_this_codes_missing_runs_and_estimates_them_from_earlier_one
     done = plan_experiment("t", specs[:1], tmp_path, claims, code="new")
     assert done.missing == 0 and done.claims == {}
     assert "all 1 planned runs stored by this code" in plan_text(done)
+    # --reuse-stale: a run of another code version counts as stored, a failed one not
+    stale = plan_experiment("t", specs, tmp_path, claims, code="new", reuse_stale=True)
+    got = {lp.label: lp.missing for lp in stale.labels}
+    assert got == {"a/ekf": 1, "b/ekf": 3, "c/ekf": 2}
+    assert "6 of 9 planned runs to compute with this code (new, runs of earlier code " \
+           "reused)" in plan_text(stale)
+    reused = plan_experiment("t", specs[:2], tmp_path, claims, code="new", reuse_stale=True)
+    assert "all 2 planned runs stored by this code or reused from earlier code" in \
+        plan_text(reused)
 
 
 def test_plan_cli_runs_nothing_and_names_a_bad_prefix(tmp_path, capsys):

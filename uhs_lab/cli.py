@@ -124,7 +124,8 @@ def _plan(names: list[str], args: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: {name}: {exc}", file=sys.stderr)
             return 2
-        p = plan_experiment(name, specs, args.out, EXPERIMENTS[name].claims)
+        p = plan_experiment(name, specs, args.out, EXPERIMENTS[name].claims,
+                            reuse_stale=args.reuse_stale)
         total += p.seconds
         print(plan_text(p))
     if len(names) > 1:

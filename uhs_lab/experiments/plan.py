@@ -41,13 +41,15 @@ class LabelPlan:
 class ExperimentPlan:
     """The configurations of one experiment (spec order) and the claims' waits:
     ``claims`` maps a claim's text to the labels with runs missing that it reads,
-    ``parts`` a claim made of parts to its parts' (text to labels) likewise."""
+    ``parts`` a claim made of parts to its parts' (text to labels) likewise;
+    ``reuse_stale``: runs of other code versions count as stored."""
 
     name: str
     code: str
     labels: tuple[LabelPlan, ...]
     claims: dict[str, tuple[str, ...]] = field(default_factory=dict)
     parts: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
+    reuse_stale: bool = False
 
     @property
     def missing(self) -> int:
@@ -90,9 +92,11 @@ def known_rows(out: str | Path) -> list[dict[str, Any]]:
 
 
 def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
-                    code: str | None = None) -> ExperimentPlan:
+                    code: str | None = None, reuse_stale: bool = False) -> ExperimentPlan:
     """The plan of experiment ``name`` over its ``specs`` against the runs in ``out``:
-    a spec is missing unless ``code`` (default: this code) stored it without failing.
+    a spec is missing unless ``code`` (default: this code) stored it without failing —
+    or, with ``reuse_stale``, any code version did (what a ``--reuse-stale`` runner
+    computes).
     ``claims``: the experiment's :class:`~uhs_lab.experiments.definitions.Claim` s (those
     reading none of the specs' labels are left out)."""
     code = code or code_version()
@@ -107,7 +111,8 @@ def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
         t = totals.setdefault(s.label, [0, 0, 0.0, 0])  # planned, missing, seconds, est.
         t[0] += 1
         stored = by_key.get(s.key(), [])
-        if any(r.get("code_version") == code and r.get("status") == "ok" for r in stored):
+        if any(r.get("status") == "ok" and (reuse_stale or r.get("code_version") == code)
+               for r in stored):
             continue
         t[1] += 1
         earlier = [float(r["run_seconds"]) for r in stored if r.get("run_seconds") is not None]
@@ -127,7 +132,7 @@ def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
     return ExperimentPlan(name, code, labels,
                           {c.text: tuple(c.reads(waiting)) for c in claims},
                           {c.text: {p.text: tuple(p.reads(waiting)) for p in c.parts}
-                           for c in claims if c.parts})
+                           for c in claims if c.parts}, reuse_stale)
 
 
 def _hours(seconds: float) -> str:
@@ -140,14 +145,16 @@ def plan_text(p: ExperimentPlan) -> str:
     """The plan as the CLI prints it: a line per configuration with runs missing, then
     what each claim waits for."""
     planned = sum(lp.planned for lp in p.labels)
+    by = "by this code or reused from earlier code" if p.reuse_stale else "by this code"
     if not p.missing:
-        return f"{p.name}: all {planned} planned runs stored by this code ({p.code})"
+        return f"{p.name}: all {planned} planned runs stored {by} ({p.code})"
     unknown = sum(lp.missing - lp.estimated for lp in p.labels)
     cost = "cost unknown (no earlier run to estimate from)" if unknown == p.missing else \
         f"about {_hours(p.seconds)}" + (
             f" (+ {unknown} runs with no earlier run to estimate from)" if unknown else "")
+    reused = ", runs of earlier code reused" if p.reuse_stale else ""
     lines = [f"{p.name}: {p.missing} of {planned} planned runs to compute with this code "
-             f"({p.code}), {cost}"]
+             f"({p.code}{reused}), {cost}"]
     width = max(len(lp.label) for lp in p.labels)
     for lp in p.labels:
         if lp.missing:
@@ -157,7 +164,7 @@ def plan_text(p: ExperimentPlan) -> str:
             lines.append(f"  {lp.label:<{width}}  {lp.missing:4d} of {lp.planned:<4d} {cost}")
     for text, waits in p.claims.items():
         lines.append(f"  claim: {text}\n    " + (
-            f"waits for {_waits_text(p, waits)}" if waits else "judged on this code's runs"))
+            f"waits for {_waits_text(p, waits)}" if waits else f"its runs stored {by}"))
         if waits and text in p.parts:
             lines.append("    decided as soon as a part whose runs are complete does not "
                          "hold; by part:")

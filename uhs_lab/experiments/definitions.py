@@ -1214,7 +1214,14 @@ hybrids (their local filter) with unknown association; their 20 runs made before
 fix (the figures above) were removed from the store and from `results.csv` (commit
 17a3ecb's table holds them) and are run again; the unknown-association figures above
 and the rotation table of the diagnosis file (`--stored-runs`, over those runs' traces,
-which were not kept) are from before the fix. EKF-SLAM with unknown association runs
+which were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-2
+64.7, 9.2 and 8.9 m (59.6, 8.9 and 8.8 before it); EKF-SLAM seed 4 64.7 m. Seed 0's heading error is 6.4° at step
+10,000, 16° at 15,000 and 28° from 40,000 on (seed 1: 0.5-3.6° throughout), and its
+global map ends with 3,509 landmarks against seed 1's 1,844, with 3,121 loop-closure
+events against 4,985 and 375 fusion pairs rejected against 45: once the estimate has
+drifted past the fusion's gate, a submap's landmarks enter the global map as new ones
+instead of correcting it (two seeds; measured on their traces, not yet a diagnosis of
+the claim). EKF-SLAM with unknown association runs
 without track management (`CLASSIC`) and the known-ids runs without negative evidence:
 their traces over the first 4,000 steps are the same to the last bit under both versions
 (FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown

@@ -1201,35 +1201,35 @@ The footprint fix (2026-12-21, a correction found from this experiment's results
 here). The laser keeps the nearest 64 of the landmarks in view (217 in the median scan),
 but the particle filters' negative evidence (and the Gaussian filters' track management)
 counted every landmark inside the 100-m range and the field of view that a scan did not
-report as missed: a landmark beyond the 64th-nearest lost 0.6 log-odds a scan, went
-after about nine scans and was made anew when it came near again — hence FastSLAM's
-731-743 landmarks above, whatever the seed and particle count. A scan that holds
-`max_detections` detections now says nothing of the landmarks beyond its farthest one
+report as missed: a landmark beyond the 64th-nearest lost 0.6 log-odds a scan, went after
+about nine scans and was made anew when it came near again — hence FastSLAM's 731-743
+landmarks above, whatever the seed and particle count. A scan that holds `max_detections`
+detections now says nothing of the landmarks beyond its farthest one
 (`filters.association.footprint_range`; `filters.make` passes the env's
 `max_detections`); tests in `tests/test_fastslam.py` and `tests/test_hardening.py` fail
 without it. FastSLAM 1.0 (100, unknown association, seed 0, the whole corridor) with it:
 1,791 landmarks mapped (was 731), position RMSE 13.5 m (was 26.2), 544 s (was 292). It
 changes the runs with negative evidence on full scans only. Here: FastSLAM and the
-hybrids (their local filter) with unknown association; their 20 runs made before the
-fix (the figures above) were removed from the store and from `results.csv` (commit
-17a3ecb's table holds them) and are run again; the unknown-association figures above
-and the rotation table of the diagnosis file (`--stored-runs`, over those runs' traces,
-which were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-2
-64.7, 9.2 and 8.9 m (59.6, 8.9 and 8.8 before it); EKF-SLAM seed 4 64.7 m. Seed 0's heading error is 6.4° at step
-10,000, 16° at 15,000 and 28° from 40,000 on (seed 1: 0.5-3.6° throughout), and its
-global map ends with 3,509 landmarks against seed 1's 1,844, with 3,121 loop-closure
-events against 4,985 and 375 fusion pairs rejected against 45: once the estimate has
-drifted past the fusion's gate, a submap's landmarks enter the global map as new ones
-instead of correcting it (two seeds; measured on their traces, not yet a diagnosis of
-the claim). EKF-SLAM with unknown association runs
-without track management (`CLASSIC`) and the known-ids runs without negative evidence:
-their traces over the first 4,000 steps are the same to the last bit under both versions
-(FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown
-association; FastSLAM 1.0 (100) with known ids the same RMSE), so their stored runs stay
-and the report reads them as runs of earlier code. No other experiment is affected: the
-only other one with negative evidence, `landmark_distribution`, never fills a scan (at
-most 14 and 18 of its 32 detections over the whole uniform and random routes), and the
-real-data studies run without it (`NO_EXISTENCE`, `CLASSIC`).
+hybrids (their local filter) with unknown association; their 20 runs made before the fix
+(the figures above) were removed from the store and from `results.csv` (commit 17a3ecb's
+table holds them) and are run again; the unknown-association figures above and the
+rotation table of the diagnosis file (`--stored-runs`, over those runs' traces, which
+were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-3 64.7,
+9.2, 8.9 and 55.3 m (59.6, 8.9, 8.8 and 55.1 before it); EKF-SLAM seed 4 64.7 m. Seed 0's
+heading error is 6.4° at step 10,000, 16° at 15,000 and 28° from 40,000 on (seed 1:
+0.5-3.6° throughout), and its global map ends with 3,509 landmarks against seed 1's
+1,844, with 3,121 loop-closure events against 4,985 and 375 fusion pairs rejected against
+45: once the estimate has drifted past the fusion's gate, a submap's landmarks enter the
+global map as new ones instead of correcting it (two seeds; measured on their traces, not
+yet a diagnosis of the claim). EKF-SLAM with unknown association runs without track
+management (`CLASSIC`) and the known-ids runs without negative evidence: their traces
+over the first 4,000 steps are the same to the last bit under both versions (FastSLAM 2.0
+(100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown association; FastSLAM
+1.0 (100) with known ids the same RMSE), so their stored runs stay and the report reads
+them as runs of earlier code. No other experiment is affected: the only other one with
+negative evidence, `landmark_distribution`, never fills a scan (at most 14 and 18 of its
+32 detections over the whole uniform and random routes), and the real-data studies run
+without it (`NO_EXISTENCE`, `CLASSIC`).
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this

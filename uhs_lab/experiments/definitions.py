@@ -1214,8 +1214,8 @@ hybrids (their local filter) with unknown association; their 20 runs made before
 (the figures above) were removed from the store and from `results.csv` (commit 17a3ecb's
 table holds them) and are run again; the unknown-association figures above and the
 rotation table of the diagnosis file (`--stored-runs`, over those runs' traces, which
-were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-5 64.7,
-9.2, 8.9, 55.3, 15.0 and 24.6 m (59.6, 8.9, 8.8, 55.1, 5.3 and 47.1 before it); EKF-SLAM
+were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-6 64.7,
+9.2, 8.9, 55.3, 15.0, 24.6, 36.5 m (59.6, 8.9, 8.8, 55.1, 5.3, 47.1, 51.2 before it); EKF-SLAM
 seeds 4 and 5 64.7 and 75.6 m. Seed 0's
 heading error is 6.4° at step 10,000, 16° at 15,000 and 28° from 40,000 on (seed 1:
 0.5-3.6° throughout), and its global map ends with 3,509 landmarks against seed 1's

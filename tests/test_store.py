@@ -94,8 +94,9 @@ def test_truncated_entry_is_reported_with_its_path_and_recomputed(tmp_path):
 def test_failed_runs_are_retried_unless_no_retry(tmp_path, monkeypatch):
     real = sweep.execute
 
-    def transient(spec, data_dir=None):
-        return {**real(spec, data_dir)[0], "status": "error", "error": "OSError: flaky"}, {}
+    def transient(spec, data_dir=None, checkpoint=None):
+        return {**real(spec, data_dir, checkpoint)[0], "status": "error",
+                "error": "OSError: flaky"}, {}
 
     monkeypatch.setattr(sweep, "execute", transient)
     assert all(r["status"] == "error" for r in run_specs(_specs(2), tmp_path, progress=False))

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cloudpickle
 import gymnasium as gym
 import numpy as np
 
@@ -103,7 +106,8 @@ def _attach(env: gym.Env, filter: SLAMFilter | None) -> tuple[gym.Env, SLAMBelie
 def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
                 seed: int | None = 0, max_steps: int | None = None,
                 stop_when_done: bool = True, map_match: str | None = None,
-                progress: bool = False) -> EpisodeRecord:
+                progress: bool = False, checkpoint: str | Path | None = None,
+                checkpoint_every: float = 600.0) -> EpisodeRecord:
     """Drive one episode and record estimation metrics every step.
 
     Args:
@@ -120,34 +124,46 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
         map_match: ``"ids"`` or ``"nearest"`` for the map metrics (default: ``"ids"``
             under known association, else ``"nearest"``).
         progress: show a tqdm progress bar.
+        checkpoint: a file that the loop's whole state (env, filter, controller, the
+            record so far) is saved to every ``checkpoint_every`` seconds [s] of wall
+            time, and resumed from when it exists: a run killed midway and called again
+            with the same arguments goes on from its last save and returns the record of
+            an uninterrupted run. The file is removed when the episode ends. A resumed
+            run's summary has ``resumes`` (how many) and ``resumed_seconds`` (wall time
+            before the last resume; ``wall_seconds`` counts every part).
 
     The summary holds the estimation metrics (``position_rmse``, ``mean_nees``,
     ``map_rmse``, ...) and the policy's (``return``, ``path_length`` [m], ``final_nees``
     and ``term_NAME``: each reward term of ``info["reward_terms"]`` summed).
     """
-    env, slam = _attach(env, filter)
+    if not (isinstance(checkpoint_every, (int, float)) and 0 <= checkpoint_every < math.inf):
+        raise ValueError(f"checkpoint_every must be a finite number of seconds >= 0, got "
+                         f"{checkpoint_every!r}")
+    # what a checkpoint must have been made with to be resumed by this call
+    calling = {"seed": seed, "max_steps": max_steps, "stop_when_done": stop_when_done,
+               "map_match": map_match}
+    loop = _load_checkpoint(checkpoint, calling) if checkpoint is not None else None
+    if loop is None:
+        loop = _begin(env, filter, controller, seed, calling)
+    # a resumed run goes on with the saved env and controller, not the caller's
+    env, controller, rows, terms = loop["env"], loop["controller"], loop["rows"], loop["terms"]
+    obs, info, state, start = loop["obs"], loop["info"], loop["state"], loop["start"]
+    steps, path, prev_xy = loop["steps"], loop["path"], loop["prev_xy"]
+    earlier, resumes = loop["elapsed"], loop["resumes"]
+    slam = find_slam_wrapper(env)
     filt = slam.filter
     base = env.unwrapped
-    if controller is None:
-        controller = WaypointController.from_env(env)
     if map_match is None:
         map_match = "ids" if filt.association == "known" else "nearest"
-    obs, info = env.reset(seed=seed)
-    if hasattr(controller, "reset"):
-        controller.reset()
-    rows: dict[str, list] = {k: [] for k in STEP_KEYS}
-    terms: dict[str, float] = {}
     limit = max_steps if max_steps is not None else math.inf
-    steps, path, prev_xy = 0, 0.0, np.asarray(info["true_pose"][:2], float)
-    state, start = None, True
     bar = None
     if progress:
         from tqdm import tqdm
 
         total = max_steps if max_steps is not None else base.max_steps
-        bar = tqdm(total=total, unit="step", mininterval=0.5,
+        bar = tqdm(total=total, initial=steps, unit="step", mininterval=0.5,
                    desc=f"{type(filt).__name__} on {base.scenario.name}")
-    t_start = time.perf_counter()
+    t_start = last_save = time.perf_counter()
     while steps < limit:
         action, state = controller.predict(obs, state=state, episode_start=np.array([start]),
                                            deterministic=True)
@@ -156,39 +172,24 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
         obs, reward, terminated, truncated, info = env.step(action)
         dt_step = time.perf_counter() - t0
         steps += 1
-        b = info["belief"]
-        true = info["true_pose"]
-        rows["time"].append(info["time"])
-        rows["true_pose"].append(true)
-        rows["est_pose"].append(b.pose_mean)
-        rows["pose_std"].append(np.sqrt(np.maximum(np.diag(b.pose_cov), 0.0)))
-        rows["pose_cov"].append(b.pose_cov)
-        rows["position_error"].append(float(position_error(b.pose_mean, true)))
-        rows["orientation_error"].append(float(orientation_error(b.pose_mean, true)))
-        rows["dead_reckoning_error"].append(float(position_error(
-            info["dead_reckoning_pose"], true)) if "dead_reckoning_pose" in info else math.nan)
-        rows["nees"].append(pose_nees(b.pose_mean, b.pose_cov, true))
-        innov = getattr(filt, "last_innovation", None) if had_scan(info) else None
-        if innov is not None:
-            rows["nis"].append(nis(*innov))
-            rows["nis_dof"].append(len(innov[0]))
-        else:
-            rows["nis"].append(math.nan)
-            rows["nis_dof"].append(0)
-        rows["n_landmarks"].append(b.n_landmarks)
-        rows["ess"].append(math.nan if b.ess is None else float(b.ess))
-        rows["reward"].append(float(reward))
-        rows["step_seconds"].append(dt_step)
+        _record_step(rows, info, filt, reward, dt_step)
         for k, v in info.get("reward_terms", {}).items():
             terms[k] = terms.get(k, 0.0) + float(v)
-        xy = np.asarray(true[:2], float)
+        xy = np.asarray(info["true_pose"][:2], float)
         path += float(np.hypot(*(xy - prev_xy)))
         prev_xy = xy
         if bar is not None:
             bar.update(1)
         if terminated or truncated or (stop_when_done and getattr(controller, "done", False)):
             break
-    wall = time.perf_counter() - t_start
+        if checkpoint is not None and time.perf_counter() - last_save >= checkpoint_every:
+            _save_checkpoint(checkpoint, {
+                "calling": calling, "env": env, "controller": controller, "obs": obs,
+                "info": info, "state": state, "start": start, "rows": rows,
+                "terms": terms, "steps": steps, "path": path, "prev_xy": prev_xy,
+                "elapsed": earlier + time.perf_counter() - t_start, "resumes": resumes})
+            last_save = time.perf_counter()
+    wall = earlier + time.perf_counter() - t_start
     if bar is not None:
         bar.close()
     arrays = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
@@ -213,7 +214,88 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
     final_map = {"landmark_means": np.asarray(final.landmark_means, float).reshape(-1, 2),
                  "landmark_covs": np.asarray(final.landmark_covs, float).reshape(-1, 2, 2),
                  "true_landmarks": np.asarray(info["true_landmarks"], float).reshape(-1, 2)}
+    if resumes:
+        summary.update(resumes=resumes, resumed_seconds=earlier)
+        env.close()  # the resumed env is this call's; the caller closes its own
+    if checkpoint is not None:
+        Path(checkpoint).unlink(missing_ok=True)
     return EpisodeRecord(steps=arrays, summary=summary, config=config, final_map=final_map)
+
+
+def _begin(env: gym.Env, filter: SLAMFilter | None, controller, seed: int | None,
+           calling: dict[str, Any]) -> dict[str, Any]:
+    """The loop's state at the start of an episode (the env reset)."""
+    env, _ = _attach(env, filter)
+    if controller is None:
+        controller = WaypointController.from_env(env)
+    obs, info = env.reset(seed=seed)
+    if hasattr(controller, "reset"):
+        controller.reset()
+    return {"calling": calling, "env": env, "controller": controller, "obs": obs,
+            "info": info, "state": None, "start": True,
+            "rows": {k: [] for k in STEP_KEYS}, "terms": {}, "steps": 0, "path": 0.0,
+            "prev_xy": np.asarray(info["true_pose"][:2], float), "elapsed": 0.0,
+            "resumes": 0}
+
+
+def _record_step(rows: dict[str, list], info: dict, filt: SLAMFilter, reward: float,
+                 dt_step: float) -> None:
+    """Append one step's metrics (see :class:`EpisodeRecord`) to ``rows``."""
+    b = info["belief"]
+    true = info["true_pose"]
+    rows["time"].append(info["time"])
+    rows["true_pose"].append(true)
+    rows["est_pose"].append(b.pose_mean)
+    rows["pose_std"].append(np.sqrt(np.maximum(np.diag(b.pose_cov), 0.0)))
+    rows["pose_cov"].append(b.pose_cov)
+    rows["position_error"].append(float(position_error(b.pose_mean, true)))
+    rows["orientation_error"].append(float(orientation_error(b.pose_mean, true)))
+    rows["dead_reckoning_error"].append(float(position_error(
+        info["dead_reckoning_pose"], true)) if "dead_reckoning_pose" in info else math.nan)
+    rows["nees"].append(pose_nees(b.pose_mean, b.pose_cov, true))
+    innov = getattr(filt, "last_innovation", None) if had_scan(info) else None
+    if innov is not None:
+        rows["nis"].append(nis(*innov))
+        rows["nis_dof"].append(len(innov[0]))
+    else:
+        rows["nis"].append(math.nan)
+        rows["nis_dof"].append(0)
+    rows["n_landmarks"].append(b.n_landmarks)
+    rows["ess"].append(math.nan if b.ess is None else float(b.ess))
+    rows["reward"].append(float(reward))
+    rows["step_seconds"].append(dt_step)
+
+
+def _save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
+    """Pickle an episode loop's state to ``path`` atomically (a temporary file renamed:
+    a kill while writing leaves the previous checkpoint). cloudpickle, because a
+    controller may hold closures (the waypoint controller's true-pose reader)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            cloudpickle.dump(state, fh, protocol=5)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _load_checkpoint(path: str | Path, calling: dict[str, Any]) -> dict[str, Any] | None:
+    """The state saved at ``path`` (``None`` if there is none); ``ValueError`` if it was
+    saved by a call with other arguments (``calling``)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            saved = cloudpickle.load(fh)
+    except FileNotFoundError:
+        return None
+    if saved.get("calling") != calling:
+        raise ValueError(f"checkpoint {str(path)!r} was saved by run_episode("
+                         f"{saved.get('calling')}), not by this call's {calling}: remove it "
+                         "or call with its arguments")
+    return dict(saved, resumes=saved["resumes"] + 1)
 
 
 def _estimation_summary(arrays: dict[str, np.ndarray], steps: int,

@@ -74,10 +74,14 @@ def _noise(spec: dict | None):
 Result = tuple[dict[str, Any], dict[str, np.ndarray]]
 
 
-def execute(spec: RunSpec, data_dir: str | Path | None = None) -> Result:
+def execute(spec: RunSpec, data_dir: str | Path | None = None,
+            checkpoint: str | Path | None = None) -> Result:
     """Run ``spec``: ``(table row, per-step trace arrays)``. Exceptions become a row with
     ``status="error"`` (and no traces). ``data_dir``: where recorded datasets are (see
-    :func:`uhs_gym.datasets.data_root`); it is not part of the result."""
+    :func:`uhs_gym.datasets.data_root`); ``checkpoint``: the file a simulated run saves
+    its state to every :data:`CHECKPOINT_EVERY` seconds and resumes from
+    (:func:`run_episode`: a killed run goes on there, with the same result). Neither is
+    part of the result; ``run_seconds`` counts every part of a resumed run."""
     row = spec.identity()
     t0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
@@ -85,18 +89,19 @@ def execute(spec: RunSpec, data_dir: str | Path | None = None) -> Result:
         if spec.scenario.startswith("dataset:"):
             arrays = _run_dataset(spec, row, data_dir)
         else:
-            arrays = _run_simulated(spec, row)
+            arrays = _run_simulated(spec, row, checkpoint)
         row["status"] = "ok"
     except Exception as exc:  # a failed run is a result too
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["traceback"] = traceback.format_exc(limit=5)
         arrays = {}
-    row["run_seconds"] = time.perf_counter() - t0
+    row["run_seconds"] = time.perf_counter() - t0 + row.get("resumed_seconds", 0.0)
     return row, arrays
 
 
-def _run_simulated(spec: RunSpec, row: dict[str, Any]) -> dict[str, np.ndarray]:
+def _run_simulated(spec: RunSpec, row: dict[str, Any],
+                   checkpoint: str | Path | None = None) -> dict[str, np.ndarray]:
     env_kwargs = dict(spec.env_kwargs)
     for name in ("motion_noise", "sensor_noise"):
         if name in env_kwargs:
@@ -109,13 +114,17 @@ def _run_simulated(spec: RunSpec, row: dict[str, Any]) -> dict[str, np.ndarray]:
                         filter_options=dict(spec.filter_options), info_joint_cov=False,
                         **env_kwargs)
     try:
-        rec = run_episode(env, seed=spec.seed, max_steps=spec.max_steps)
+        rec = run_episode(env, seed=spec.seed, max_steps=spec.max_steps,
+                          checkpoint=checkpoint, checkpoint_every=CHECKPOINT_EVERY)
     finally:
         env.close()
     row.update({k: v for k, v in rec.summary.items()
                 if isinstance(v, (int, float, str, bool)) or v is None})
     return rec.arrays(TRACE_KEYS)
 
+
+#: seconds of wall time between a simulated run's checkpoints (with ``checkpoint``)
+CHECKPOINT_EVERY = 600.0
 
 DATASET_LOADERS = {"acfr_car_park": "load_acfr_car_park", "victoria_park": "load_victoria_park"}
 

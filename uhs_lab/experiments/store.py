@@ -51,7 +51,7 @@ from filelock import FileLock, Timeout
 RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
                   "uhs_lab/experiments/runner.py")
 #: row fields that record the environment of a run, not its result
-TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step")
+TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step", "resumes", "resumed_seconds")
 
 
 def package_version() -> str:
@@ -123,6 +123,11 @@ class ResultsStore:
         """Path of the JSON entry of spec ``key`` made by ``code`` (default: this code)."""
         return self.runs / f"{key}-{code or self.code}.json"
 
+    def checkpoint(self, key: str) -> Path:
+        """Path of the mid-run checkpoint of spec ``key`` by this code (see
+        :func:`uhs_lab.episode.run_episode`); :meth:`save` removes those of every code."""
+        return self.runs / f"{key}-{self.code}.ckpt"
+
     def _read(self, path: Path) -> dict[str, Any] | None:
         try:
             row = json.loads(path.read_text())
@@ -166,6 +171,8 @@ class ResultsStore:
             np.savez_compressed(buf, **arrays)
             atomic_write(path.with_suffix(".npz"), buf.getvalue())
         atomic_write(path, json.dumps(row, default=float).encode())
+        for ckpt in self.runs.glob(f"{key}-*.ckpt"):  # the run is done: by any code
+            ckpt.unlink(missing_ok=True)
         return row
 
     def rows(self, extra: tuple[str, ...] = ()) -> list[dict[str, Any]]:

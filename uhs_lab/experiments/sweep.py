@@ -40,10 +40,11 @@ ONE_THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREAD
                                          "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
 
 
-def execute_pinned(spec: RunSpec, data_dir: str | None = None) -> Result:
+def execute_pinned(spec: RunSpec, data_dir: str | None = None,
+                   checkpoint: str | None = None) -> Result:
     """:func:`execute` with BLAS/OpenMP pools limited to one thread."""
     with threadpool_limits(limits=1):
-        return execute(spec, data_dir)
+        return execute(spec, data_dir, checkpoint)
 
 
 def _pin_worker() -> None:
@@ -56,9 +57,9 @@ class _Serial:
 
     capacity = 1
 
-    def submit(self, spec: RunSpec, data_dir: str | None) -> cf.Future:
+    def submit(self, spec: RunSpec, data_dir: str | None, checkpoint: str) -> cf.Future:
         fut: cf.Future = cf.Future()
-        fut.set_result(execute_pinned(spec, data_dir))
+        fut.set_result(execute_pinned(spec, data_dir, checkpoint))
         return fut
 
     def wait(self, handles: list, timeout: float | None):
@@ -70,8 +71,8 @@ class _Pool:
         self.pool = cf.ProcessPoolExecutor(max_workers=jobs, initializer=_pin_worker)
         self.capacity = 2 * jobs  # keep every worker busy while results are stored
 
-    def submit(self, spec: RunSpec, data_dir: str | None) -> cf.Future:
-        return self.pool.submit(execute_pinned, spec, data_dir)
+    def submit(self, spec: RunSpec, data_dir: str | None, checkpoint: str) -> cf.Future:
+        return self.pool.submit(execute_pinned, spec, data_dir, checkpoint)
 
     def wait(self, handles: list, timeout: float | None):
         done, _ = cf.wait(handles, timeout=timeout, return_when=cf.FIRST_COMPLETED)
@@ -113,8 +114,8 @@ class _Ray:
         self.capacity = 2 * max(cpus, 1)
         self.task = ray.remote(num_cpus=1, max_retries=0)(execute_pinned)
 
-    def submit(self, spec: RunSpec, data_dir: str | None):
-        return self.task.remote(spec, data_dir)
+    def submit(self, spec: RunSpec, data_dir: str | None, checkpoint: str):
+        return self.task.remote(spec, data_dir, checkpoint)
 
     def wait(self, handles: list, timeout: float | None):
         done, _ = self.ray.wait(handles, num_returns=1, timeout=timeout)
@@ -133,7 +134,7 @@ class _Ray:
 
 @contextmanager
 def open_backend(backend: str, jobs: int, address: str | None = None) -> Iterator[Any]:
-    """A backend object with ``capacity``, ``submit(spec, data_dir)`` and
+    """A backend object with ``capacity``, ``submit(spec, data_dir, checkpoint)`` and
     ``wait(handles, timeout) -> [(handle, (row, arrays))]``."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -219,7 +220,7 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
                     finish(i, row)
                     continue
                 store.journal(keys[i])
-                inflight[pool.submit(specs[i], data)] = (i, lock)
+                inflight[pool.submit(specs[i], data, str(store.checkpoint(keys[i])))] = (i, lock)
                 busy.add(keys[i])
             if inflight:
                 for handle, (row, arrays) in pool.wait(list(inflight),

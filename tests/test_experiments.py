@@ -544,6 +544,16 @@ def test_an_interim_report_shows_a_claim_decided_by_a_complete_part(tmp_path, mo
     report = write_report(tmp_path).read_text()
     assert ("| claim on a and b | part a: a fails (does not hold); decided without part b "
             "(waits for b/ekf, which cannot make the claim hold) | **does not hold** |") in report
+    # a complete part that holds does not decide the claim: the report shows it, interim
+    exp = definitions.Experiment("t", "0", "a study", specs, claims=(
+        definitions.all_of("claim on a and b",
+                           definitions.Claim("part a", lambda rows: ("a wins", "holds"), ("a/",)),
+                           definitions.Claim("part b", unknown, ("b/",))),))
+    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    report = write_report(tmp_path).read_text()
+    assert ("| claim on a and b | waits for b/ekf; its complete parts so far: part a: a wins "
+            "(holds) | **not run (interim: runs missing)** |") in report
+    assert exp.claims[0].judged_parts([], []) == ""  # nothing waits: judge() decides
 
 
 def test_a_report_without_traces_keeps_what_it_drew_from_them(tmp_path):

@@ -79,6 +79,17 @@ class Claim:
                 f"{', '.join(waiting)}, which cannot make the claim hold)", "does not hold")
 
 
+    def judged_parts(self, rows: Rows, incomplete: Iterable[str]) -> str:
+        """The measured text of the parts whose configurations are complete (``part
+        text: measured (verdict)``, joined by ``; ``), shown while the claim waits for
+        the others; empty for a claim without parts or with none complete."""
+        incomplete = list(incomplete)
+        done = [p for p in self.parts if not p.waits_for(incomplete)]
+        if not done or len(done) == len(self.parts):
+            return ""
+        return _all_of([(p.text, p.judge(rows)) for p in done])[0]
+
+
 def all_of(text: str, *parts: Claim) -> Claim:
     """A claim that holds when every one of ``parts`` holds and does not hold when any
     does not (:func:`combine`); its measured text is the parts' (``part text: measured
@@ -1214,9 +1225,12 @@ hybrids (their local filter) with unknown association; their 20 runs made before
 (the figures above) were removed from the store and from `results.csv` (commit 17a3ecb's
 table holds them) and are run again; the unknown-association figures above and the
 rotation table of the diagnosis file (`--stored-runs`, over those runs' traces, which
-were not kept) are from before the fix. With the fix (interim): UHS (100) seeds 0-6 64.7,
-9.2, 8.9, 55.3, 15.0, 24.6, 36.5 m (59.6, 8.9, 8.8, 55.1, 5.3, 47.1, 51.2 before it); EKF-SLAM
-seeds 4 and 5 64.7 and 75.6 m. Seed 0's
+were not kept) are from before the fix. With the fix: UHS (100) seeds 0-9 64.7, 9.2, 8.9,
+55.3, 15.0, 24.6, 36.5, 5.9, 26.8, 37.8 m (median 25.7; before it 59.6, 8.9, 8.8, 55.1,
+5.3, 47.1, 51.2, 6.3, 70.9, 61.2, median 49.2); EKF-SLAM seeds 0-9 91.3, 28.8, 77.5,
+42.8, 64.7, 75.6, 74.0, 53.7, 73.8, 54.8 m (seeds 0-3 made before the fix, which leaves
+its runs the same): the part "EKF-SLAM fails" holds, UHS − EKF-SLAM −35.2 m (95 % ±16.5;
+UHS ahead in 9 seeds of 10, and 12 to 130 times the thesis' 0.5 m in each). Seed 0's
 heading error is 6.4° at step 10,000, 16° at 15,000 and 28° from 40,000 on (seed 1:
 0.5-3.6° throughout), and its global map ends with 3,509 landmarks against seed 1's
 1,844, with 3,121 loop-closure events against 4,985 and 375 fusion pairs rejected against

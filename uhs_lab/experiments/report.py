@@ -618,6 +618,8 @@ def _claims_table(exp, sub: list[dict], in_band: dict[str, float],
             if waiting and early is None:
                 more = f" and {len(waiting) - 4} more" if len(waiting) > 6 else ""
                 measured = f"waits for {', '.join(waiting[:4] if more else waiting)}{more}"
+                if so_far := claim.judged_parts(rows, incomplete):
+                    measured += f"; its complete parts so far: {so_far}"
                 verdict = INTERIM
             else:
                 measured, verdict = early or claim.judge(rows)

@@ -58,6 +58,11 @@ class Claim:
         """The ``incomplete`` labels this claim's judgement reads."""
         return self.reads(incomplete)
 
+    def complete_parts(self, incomplete: Iterable[str]) -> list[Claim]:
+        """The ``parts`` that read none of the ``incomplete`` labels."""
+        incomplete = list(incomplete)
+        return [p for p in self.parts if not p.waits_for(incomplete)]
+
     def judge_early(self, rows: Rows, incomplete: Iterable[str]) -> tuple[str, str] | None:
         """The verdict of a claim made of ``parts`` while some of their configurations
         are ``incomplete``, where the complete ones already decide it: *does not hold*
@@ -66,7 +71,7 @@ class Claim:
         ``None`` otherwise, and when a complete part is *not run* (failed runs)."""
         incomplete = list(incomplete)
         waiting = self.waits_for(incomplete)
-        done = [p for p in self.parts if not p.waits_for(incomplete)]
+        done = self.complete_parts(incomplete)
         if not waiting or not done:
             return None
         judged = [(p.text, p.judge(rows)) for p in done]
@@ -78,13 +83,11 @@ class Claim:
         return (f"{text}; decided without {', '.join(pending)} (waits for "
                 f"{', '.join(waiting)}, which cannot make the claim hold)", "does not hold")
 
-
     def judged_parts(self, rows: Rows, incomplete: Iterable[str]) -> str:
         """The measured text of the parts whose configurations are complete (``part
         text: measured (verdict)``, joined by ``; ``), shown while the claim waits for
         the others; empty for a claim without parts or with none complete."""
-        incomplete = list(incomplete)
-        done = [p for p in self.parts if not p.waits_for(incomplete)]
+        done = self.complete_parts(incomplete)
         if not done or len(done) == len(self.parts):
             return ""
         return _all_of([(p.text, p.judge(rows)) for p in done])[0]

@@ -1239,9 +1239,9 @@ heading error is 6.4° at step 10,000, 16° at 15,000 and 28° from 40,000 on (s
 1,844, with 3,121 loop-closure events against 4,985 and 375 fusion pairs rejected against
 45: once the estimate has drifted past the fusion's gate, a submap's landmarks enter the
 global map as new ones instead of correcting it (two seeds; measured on their traces, not
-yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-4 (interim, 5 of
-10): 11.3, 4.3, 3.1, 3.2 and 1.2 m (UHS on them 64.7, 9.2, 8.9, 55.3, 15.0 m),
-1,788-1,797 landmarks mapped, 292-1,561 spurious, 74-107 min a run. EKF-SLAM with unknown
+yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-5 (interim, 6 of
+10): 11.3, 4.3, 3.1, 3.2, 1.2 and 2.4 m (UHS on them 64.7, 9.2, 8.9, 55.3, 15.0, 24.6 m),
+1,788-1,797 landmarks mapped, 292-1,561 spurious, 74-108 min a run. EKF-SLAM with unknown
 association runs without track management (`CLASSIC`) and the known-ids runs without
 negative evidence: their traces over the first 4,000 steps are the same to the last bit
 under both versions (FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM

@@ -1239,18 +1239,21 @@ heading error is 6.4° at step 10,000, 16° at 15,000 and 28° from 40,000 on (s
 1,844, with 3,121 loop-closure events against 4,985 and 375 fusion pairs rejected against
 45: once the estimate has drifted past the fusion's gate, a submap's landmarks enter the
 global map as new ones instead of correcting it (two seeds; measured on their traces, not
-yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-8 (interim, 9 of
-10): 11.3, 4.3, 3.1, 3.2, 1.2, 2.4, 3.8, 6.5 and 9.7 m (UHS on them 64.7, 9.2, 8.9, 55.3,
-15.0, 24.6, 36.5, 5.9, 26.8 m), 1,787-1,797 landmarks mapped, 292-1,616 spurious, 74-108
-min a run. EKF-SLAM with unknown association runs without track management (`CLASSIC`)
-and the known-ids runs without negative evidence: their traces over the first 4,000 steps
-are the same to the last bit under both versions (FastSLAM 2.0 (100), UHS (100) and
-EKF-SLAM with known ids, EKF-SLAM with unknown association; FastSLAM 1.0 (100) with known
-ids the same RMSE), so their stored runs stay and the report reads them as runs of
-earlier code. No other experiment is affected: the only other one with negative evidence,
-`landmark_distribution`, never fills a scan (at most 14 and 18 of its 32 detections over
-the whole uniform and random routes), and the real-data studies run without it
-(`NO_EXISTENCE`, `CLASSIC`).
+yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-9: 11.3, 4.3,
+3.1, 3.2, 1.2, 2.4, 3.8, 6.5, 9.7 and 6.5 m (UHS on them 64.7, 9.2, 8.9, 55.3, 15.0,
+24.6, 36.5, 5.9, 26.8, 37.8 m), 1,787-1,797 landmarks mapped, 292-1,616 spurious, 70-108
+min a run: the part "UHS (100) matches FastSLAM 1.0 (1000)" does not hold: UHS − FastSLAM
+1.0 = +23.3 m (90 % ±11.0; the 95 % interval 9.7 to 36.9 m lies entirely above the
+equivalence margin ±0.52 m, 10 % of FastSLAM 1.0's mean); and with it the claim, whatever
+FastSLAM 2.0 (1000)'s runs give. EKF-SLAM with unknown association runs without track
+management (`CLASSIC`) and the known-ids runs without negative evidence: their traces
+over the first 4,000 steps are the same to the last bit under both versions (FastSLAM 2.0
+(100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown association; FastSLAM
+1.0 (100) with known ids the same RMSE), so their stored runs stay and the report reads
+them as runs of earlier code. No other experiment is affected: the only other one with
+negative evidence, `landmark_distribution`, never fills a scan (at most 14 and 18 of its
+32 detections over the whole uniform and random routes), and the real-data studies run
+without it (`NO_EXISTENCE`, `CLASSIC`).
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this

@@ -1245,7 +1245,11 @@ yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-9: 11.3
 min a run: the part "UHS (100) matches FastSLAM 1.0 (1000)" does not hold: UHS − FastSLAM
 1.0 = +23.3 m (90 % ±11.0; the 95 % interval 9.7 to 36.9 m lies entirely above the
 equivalence margin ±0.52 m, 10 % of FastSLAM 1.0's mean); and with it the claim, whatever
-FastSLAM 2.0 (1000)'s runs give. EKF-SLAM with unknown association runs without track
+FastSLAM 2.0 (1000)'s runs give. FastSLAM 1.0 (100), unknown association, seeds 0-9 (for
+the table; no claim reads it): 13.5, 6.1, 1.4, 3.5, 1.2, 0.7, 2.2, 7.1, 5.2, 2.1 m
+(median 2.8, mean 4.3), maps of 1,782-1,798 landmarks, 220-1,596 spurious; with UHS's 100
+particles it is ahead of UHS in 9 of 10 seeds (the thesis: FastSLAM (100) 0.5 m, UHS
+(100) as good as FastSLAM (1000)). EKF-SLAM with unknown association runs without track
 management (`CLASSIC`) and the known-ids runs without negative evidence: their traces
 over the first 4,000 steps are the same to the last bit under both versions (FastSLAM 2.0
 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown association; FastSLAM

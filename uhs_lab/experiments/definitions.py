@@ -1249,15 +1249,18 @@ FastSLAM 2.0 (1000)'s runs give. FastSLAM 1.0 (100), unknown association, seeds 
 the table; no claim reads it): 13.5, 6.1, 1.4, 3.5, 1.2, 0.7, 2.2, 7.1, 5.2, 2.1 m
 (median 2.8, mean 4.3), maps of 1,782-1,798 landmarks, 220-1,596 spurious; with UHS's 100
 particles it is ahead of UHS in 9 of 10 seeds (the thesis: FastSLAM (100) 0.5 m, UHS
-(100) as good as FastSLAM (1000)). EKF-SLAM with unknown association runs without track
-management (`CLASSIC`) and the known-ids runs without negative evidence: their traces
-over the first 4,000 steps are the same to the last bit under both versions (FastSLAM 2.0
-(100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with unknown association; FastSLAM
-1.0 (100) with known ids the same RMSE), so their stored runs stay and the report reads
-them as runs of earlier code. No other experiment is affected: the only other one with
-negative evidence, `landmark_distribution`, never fills a scan (at most 14 and 18 of its
-32 detections over the whole uniform and random routes), and the real-data studies run
-without it (`NO_EXISTENCE`, `CLASSIC`).
+(100) as good as FastSLAM (1000)). FastSLAM 2.0 (100), unknown association, seeds 0-9
+(for the table; no claim reads it): 5.5, 31.7, 28.9, 41.2, 1.8, 11.3, 0.6, 10.1, 49.4,
+2.3 m (median 10.7, mean 18.3), maps of 1,500-2,187 landmarks, 324-1,843 spurious, 12-17
+min a run; it is ahead of UHS (100) in 6 of 10 seeds. EKF-SLAM with unknown association
+runs without track management (`CLASSIC`) and the known-ids runs without negative
+evidence: their traces over the first 4,000 steps are the same to the last bit under both
+versions (FastSLAM 2.0 (100), UHS (100) and EKF-SLAM with known ids, EKF-SLAM with
+unknown association; FastSLAM 1.0 (100) with known ids the same RMSE), so their stored
+runs stay and the report reads them as runs of earlier code. No other experiment is
+affected: the only other one with negative evidence, `landmark_distribution`, never fills
+a scan (at most 14 and 18 of its 32 detections over the whole uniform and random routes),
+and the real-data studies run without it (`NO_EXISTENCE`, `CLASSIC`).
 
 Why (`examples/08_corridor_noise.py`, output in `corridor_noise_diagnosis.txt`; first
 2,500 steps = 188 m, 10 seeds, every filter told the true noise, remeasured with this

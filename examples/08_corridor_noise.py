@@ -16,8 +16,10 @@ under five worlds (and, on request, a sixth):
   one-sided mixture's).
 
 For each: the position and heading error at the last step against the truth, the
-filter's own heading sigma there, and how often the mixture's odometry reports a
-steering angle more than 30° from the true one (the car steers within 30°). A run of
+filter's own heading sigma and its pose NEES (3 dof) there, for the hybrids the share of
+the submaps' landmark pairs that the fusion's gate refused over the run, and how often
+the mixture's odometry reports a steering angle more than 30° from the true one (the car
+steers within 30°). A run of
 2,500 steps of EKF-SLAM costs a few CPU-seconds.
 
 ``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
@@ -29,7 +31,8 @@ step 10,000 (the first lanes), its median and 95th-percentile change after it, a
 particle filters' median effective sample size (held between scans).
 ``--filter-options JSON`` overrides the configuration's filter options (e.g. UHS's
 ``{"submap_steps": 1000000, "min_ess": 0}``: one submap, never fused — its local
-FastSLAM 2.0 alone). Run from the project root::
+FastSLAM 2.0 alone); ``--particles N`` overrides its particle count. Run from the
+project root::
 
     python examples/08_corridor_noise.py --label known/ekf --seeds 0-9
     python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4
@@ -37,6 +40,8 @@ FastSLAM 2.0 alone). Run from the project root::
         --worlds mixture --steps 4000 --prior-heading-offset 3
     python examples/08_corridor_noise.py --label known/uhs/100 --seeds 0-4 \
         --worlds mixture --steps 4000 --filter-options '{"submap_steps": 1000000, "min_ess": 0}'
+    python examples/08_corridor_noise.py --label known/hybrid/100 --seeds 0-4 \
+        --worlds mixture --steps 4000 --filter-options '{"local": "fastslam2"}'
     python examples/08_corridor_noise.py --stored-runs examples/results/thesis_ch5
 """
 
@@ -99,13 +104,17 @@ class Run:
     heading_error: float  # [rad] at the last step, wrapped, signed (estimate - truth)
     heading_sigma: float  # [rad] the filter's own, at the last step
     steps: int
+    pose_nees: float = math.nan  # the pose NEES (3 dof) at the last step
+    fusion_rejected: float = math.nan  # hybrids: share of the submap pairs the fusion gate refused
 
 
 def corridor_run(label: str, seed: int, world: str, steps: int,
-                 prior_heading_offset: float = 0.0, filter_options: dict | None = None) -> Run:
+                 prior_heading_offset: float = 0.0, filter_options: dict | None = None,
+                 n_particles: int | None = None) -> Run:
     """Replay ``nearby_landmarks``' configuration ``label`` at ``seed`` for ``steps``
     steps in ``world``, the filter's prior ``prior_heading_offset`` [rad] off the true
-    start heading, ``filter_options`` overriding the configuration's."""
+    start heading, ``filter_options`` overriding the configuration's and ``n_particles``
+    its particle count (particle filters and hybrids)."""
     exp = EXPERIMENTS["nearby_landmarks"]
     specs = [s for s in exp.specs(exp.runs, "full") if s.label == label and s.seed == seed]
     if not specs:
@@ -117,6 +126,12 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
     if not math.isfinite(prior_heading_offset):
         raise ValueError(f"prior_heading_offset must be finite, got {prior_heading_offset!r}")
     spec = specs[0]
+    if n_particles is not None:
+        if spec.n_particles is None:
+            raise ValueError(f"n_particles applies to particle filters, not {label!r}")
+        if not (isinstance(n_particles, int) and n_particles >= 1):
+            raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
+        spec = dataclasses.replace(spec, n_particles=n_particles)
     env_kwargs = {k: v for k, v in spec.env_kwargs.items()
                   if k not in ("motion_noise", "sensor_noise")}
     env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
@@ -131,9 +146,13 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
         env.close()
     st = rec.steps
     err = st["est_pose"][-1] - st["true_pose"][-1]
+    s = rec.summary
+    pairs = s.get("counter_fused", 0) + s.get("counter_fusion_rejected", 0)
+    rejected = s["counter_fusion_rejected"] / pairs if pairs else math.nan
     return Run(world, seed, float(np.hypot(err[0], err[1])),
                float(math.remainder(err[2], 2 * math.pi)),
-               float(st["pose_std"][-1, 2]), len(st["time"]))
+               float(st["pose_std"][-1, 2]), len(st["time"]), float(st["nees"][-1]),
+               float(rejected))
 
 
 def _offset_prior(slam_filter, offset: float) -> None:
@@ -150,26 +169,32 @@ def _offset_prior(slam_filter, offset: float) -> None:
 
 
 def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
-              filter_options: dict | None = None) -> list[str]:
+              filter_options: dict | None = None, n_particles: int | None = None) -> list[str]:
     steps = runs[0].steps
+    hybrid = any(math.isfinite(r.fusion_rejected) for r in runs)
     lines = [f"{label}: {len({r.seed for r in runs})} seeds, first {steps} steps "
              f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise"
+             + (f", {n_particles} particles" if n_particles is not None else "")
              + (f", the prior {math.degrees(prior_heading_offset):+.1f}° off the true heading"
                 if prior_heading_offset else "")
              + (f", filter options {json.dumps(filter_options)}" if filter_options else ""),
              f"odometry steering errors beyond the car's 30° limit under the mixture: "
              f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
              f"{'world':16s} {'position error [m]':>28s} {'|heading error| [rad]':>26s} "
-             f"{'signed, mean':>13s} {'own sigma [rad]':>16s}"]
+             f"{'signed, mean':>13s} {'own sigma [rad]':>16s} {'pose NEES':>11s}"
+             + (f" {'fusion rejected':>16s}" if hybrid else "")]
     for world in dict.fromkeys(r.world for r in runs):
         rs = [r for r in runs if r.world == world]
         p = np.array([r.position_error for r in rs])
         signed = np.array([r.heading_error for r in rs])
         h = np.abs(signed)
         s = np.array([r.heading_sigma for r in rs])
+        nees = np.median([r.pose_nees for r in rs])
         lines.append(f"{world:16s} median {np.median(p):7.2f} ({p.min():.2f}-{p.max():.2f})"
                      f"   median {np.median(h):.3f} (max {h.max():.3f})   {signed.mean():+.3f}   "
-                     f"median {np.median(s):.4f}")
+                     f"median {np.median(s):.4f} median {nees:.3g}"
+                     + (f"   median {100 * np.median([r.fusion_rejected for r in rs]):.1f} %"
+                        if hybrid else ""))
     return lines
 
 
@@ -224,6 +249,8 @@ def main(argv=None) -> list[str]:
                     help="summarise the stored runs' traces in FOLDER instead of replaying")
     ap.add_argument("--filter-options", default="{}", metavar="JSON",
                     help="a JSON object overriding the configuration's filter options")
+    ap.add_argument("--particles", type=int, metavar="N",
+                    help="override the configuration's particle count")
     args = ap.parse_args(argv)
     if args.stored_runs:
         lines = stored_rotation(args.stored_runs)
@@ -241,9 +268,9 @@ def main(argv=None) -> list[str]:
         ap.error(f"--filter-options must be a JSON object, got {args.filter_options!r}")
     offset = math.radians(args.prior_heading_offset)
     with threadpool_limits(1):
-        runs = [corridor_run(args.label, s, w, args.steps, offset, options)
+        runs = [corridor_run(args.label, s, w, args.steps, offset, options, args.particles)
                 for w in args.worlds for s in seeds]
-    lines = summarise(args.label, runs, offset, options)
+    lines = summarise(args.label, runs, offset, options, args.particles)
     print("\n".join(lines), flush=True)
     return lines
 

@@ -253,10 +253,19 @@ def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_repl
     for bad in ("[1]", "{submap"):
         with pytest.raises(SystemExit):
             mod.main(["--filter-options", bad])
+    with pytest.raises(ValueError, match="n_particles applies to particle filters"):
+        mod.corridor_run("known/ekf", 0, "mixture", 50, n_particles=10)
+    with pytest.raises(ValueError, match="n_particles must be an integer >= 1, got 0"):
+        mod.corridor_run("known/hybrid/100", 0, "mixture", 50, n_particles=0)
     lines = mod.main(["--label", "known/ekf", "--seeds", "0", "--steps", "300",
                       "--worlds", "mixture", "default"])
     assert lines[0].startswith("known/ekf: 1 seeds, first 300 steps")
     assert lines[3].startswith("mixture ") and lines[4].startswith("default ")
+    assert "fusion rejected" not in lines[2]  # not a hybrid
+    # a hybrid's run reports its fusion gate's refusals as a share of the submaps' pairs
+    run = mod.corridor_run("known/hybrid/100", 0, "mixture", 400, n_particles=10)
+    assert 0.0 <= run.fusion_rejected <= 1.0 and run.pose_nees > 0
+    assert "10 particles" in mod.summarise("known/hybrid/100", [run], n_particles=10)[0]
 
 
 def test_example_08_prior_offset_rotates_ekf_slam_exactly_about_the_start():

@@ -1320,6 +1320,24 @@ with the mixture's exponential term given a random sign (zero mean, `mixture_sym
 0.020 with 5 seeds, FastSLAM 2.0 0.008) and its mean over the seeds to +0.011 (+0.005,
 +0.034, +0.004) rad: §5.1.1's one-sided tails make the rotation large and
 counter-clockwise, though every filter is told their mean.
+
+HybridSLAM with known ids (2026-12-22, this code). HybridSLAM (100), known ids, seeds 0-3
+of 10 (for the table; no claim reads it): 647, 467, 915, 564 m, each worse than dead
+reckoning on its seed (352-478 m), heading RMSE 1.67-1.90 rad, its fusion's gate refusing
+86-89 % of the submaps' landmark pairs (UHS: median 1.5 % over its 10 seeds, at most 27
+%); 22-25 min a run, one runner a core. Diagnosis, measured
+(`examples/08_corridor_noise.py`, `corridor_noise_diagnosis.txt`; 5 seeds, the first
+4,000 steps = 300 m): HybridSLAM's local FastSLAM 1.0 collapses under the mixture (median
+ESS 2 of 100), and the submap it exports as one Gaussian is overconfident — FastSLAM 1.0
+alone ends those steps 0.081 rad off with a heading sigma of 0.0017 rad (pose NEES 3e8),
+though it tracks (12.8 m); fused into the global EKF map that overconfidence becomes the
+map's: HybridSLAM ends 198 m and 1.32 rad off (NEES 7e5; the gate refuses 42 % of the
+pairs). The local filter is the whole cause: UHS given FastSLAM 1.0 as its local filter
+ends the same (196 m, 1.31 rad), and HybridSLAM given UHS's FastSLAM 2.0 ends where UHS
+does (16.6 m / 0.070 rad; UHS 17.4 m / 0.072 rad); neither 80-step submaps (`min_ess` 0:
+112 m), nor an open gate (117 m), nor 1000 particles (137 m) prevents it, and under
+Gaussian noise of the same covariance it ends 2.4 m off. On this road what separates
+HybridSLAM from UHS is their local filters, not linear against unscented fusion.
 """
 
 MISMATCH_NOTES = """\

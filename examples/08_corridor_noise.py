@@ -19,8 +19,7 @@ For each: the position and heading error at the last step against the truth, the
 filter's own heading sigma and its pose NEES (3 dof) there, for the hybrids the share of
 the submaps' landmark pairs that the fusion's gate refused over the run, and how often
 the mixture's odometry reports a steering angle more than 30° from the true one (the car
-steers within 30°). A run of
-2,500 steps of EKF-SLAM costs a few CPU-seconds.
+steers within 30°). A run of 2,500 steps of EKF-SLAM costs a few CPU-seconds.
 
 ``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
 start heading (the truth is unchanged): whether the estimate can return to the truth,
@@ -129,7 +128,8 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
     if n_particles is not None:
         if spec.n_particles is None:
             raise ValueError(f"n_particles applies to particle filters, not {label!r}")
-        if not (isinstance(n_particles, int) and n_particles >= 1):
+        if isinstance(n_particles, bool) or not (isinstance(n_particles, int)
+                                                 and n_particles >= 1):
             raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
         spec = dataclasses.replace(spec, n_particles=n_particles)
     env_kwargs = {k: v for k, v in spec.env_kwargs.items()

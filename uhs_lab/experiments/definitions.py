@@ -1321,11 +1321,11 @@ with the mixture's exponential term given a random sign (zero mean, `mixture_sym
 +0.034, +0.004) rad: §5.1.1's one-sided tails make the rotation large and
 counter-clockwise, though every filter is told their mean.
 
-HybridSLAM with known ids (2026-12-22, this code). HybridSLAM (100), known ids, seeds 0-7
-of 10 (for the table; no claim reads it): 647, 467, 915, 564, 861, 479, 407, 528 m, 7 of
-8 worse than dead reckoning on its seed (330-495 m), heading RMSE 1.67-1.92 rad, its
-fusion's gate refusing 86-89 % of the submaps' landmark pairs (UHS: median 1.5 % over its
-10 seeds, at most 27 %); 17-25 min a run, one runner a core. Diagnosis, measured
+HybridSLAM with known ids (2026-12-22, this code). HybridSLAM (100), known ids, seeds 0-9
+(for the table; no claim reads it): 647, 467, 915, 564, 861, 479, 407, 528, 490, 634 m, 9
+of 10 worse than dead reckoning on the same seed (330-495 m), heading RMSE 1.67-1.92 rad,
+its fusion's gate refusing 86-89 % of the submaps' landmark pairs (UHS: median 1.5 % over
+its 10 seeds, at most 27 %); 17-25 min a run, one runner a core. Diagnosis, measured
 (`examples/08_corridor_noise.py`, `corridor_noise_diagnosis.txt`; 5 seeds, the first
 4,000 steps = 300 m): HybridSLAM's local FastSLAM 1.0 collapses under the mixture (median
 ESS 2 of 100), and the submap it exports as one Gaussian is overconfident — FastSLAM 1.0

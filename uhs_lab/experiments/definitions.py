@@ -1339,6 +1339,16 @@ does (16.6 m / 0.070 rad; UHS 17.4 m / 0.072 rad); neither 80-step submaps (`min
 Gaussian noise of the same covariance it ends 2.4 m off. On this road what separates
 HybridSLAM from UHS is their local filter, not linear against unscented fusion (the
 thesis' UHS changes both: the proposal, §3.5.1, and the global filter).
+
+HybridSLAM with unknown association (2026-12-22, this code). HybridSLAM (100), unknown
+association, seeds 0-3 of 10 (for the table; no claim reads it): 108, 72, 86, 96 m
+(median 91), each below dead reckoning on the same seed (352-478 m), behind UHS (100) in
+4 of 4, heading RMSE 0.32-0.69 rad, maps of 3,075-3,969 landmarks, 2,478-3,236 spurious
+(UHS on the same seeds 1,828-3,509, 1,439-2,824), its fusion's gate refusing 0.2-0.5 % of
+the pairs its nearest-neighbour association proposes (UHS: median 0.3 %), 27-40 min a
+run. So with unknown association it does not diverge as it does with known ids (there its
+gate refuses 86-89 % and 9 of 10 seeds end worse than dead reckoning); why the
+association changes that is not diagnosed.
 """
 
 MISMATCH_NOTES = """\

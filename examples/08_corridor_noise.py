@@ -17,7 +17,8 @@ under five worlds (and, on request, a sixth):
 
 For each: the position and heading error at the last step against the truth, the
 filter's own heading sigma and its pose NEES (3 dof) there, for the hybrids the share of
-the submaps' landmark pairs that the fusion's gate refused over the run, and how often
+the submaps' landmark pairs that the fusion's gate refused over the run, for the particle
+filters (the hybrids: their local filter) the median effective sample size, and how often
 the mixture's odometry reports a steering angle more than 30° from the true one (the car
 steers within 30°). A run of 2,500 steps of EKF-SLAM costs a few CPU-seconds.
 
@@ -105,6 +106,7 @@ class Run:
     steps: int
     pose_nees: float = math.nan  # the pose NEES (3 dof) at the last step
     fusion_rejected: float = math.nan  # hybrids: share of the submap pairs the fusion gate refused
+    median_ess: float = math.nan  # particle filters and hybrids (local): median ESS over the steps
 
 
 def corridor_run(label: str, seed: int, world: str, steps: int,
@@ -149,10 +151,11 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
     s = rec.summary
     pairs = s.get("counter_fused", 0) + s.get("counter_fusion_rejected", 0)
     rejected = s["counter_fusion_rejected"] / pairs if pairs else math.nan
+    ess = st["ess"][np.isfinite(st["ess"])]  # held between scans: the median is theirs
     return Run(world, seed, float(np.hypot(err[0], err[1])),
                float(math.remainder(err[2], 2 * math.pi)),
                float(st["pose_std"][-1, 2]), len(st["time"]), float(st["nees"][-1]),
-               float(rejected))
+               float(rejected), float(np.median(ess)) if ess.size else math.nan)
 
 
 def _offset_prior(slam_filter, offset: float) -> None:
@@ -172,6 +175,7 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
               filter_options: dict | None = None, n_particles: int | None = None) -> list[str]:
     steps = runs[0].steps
     hybrid = any(math.isfinite(r.fusion_rejected) for r in runs)
+    particles = any(math.isfinite(r.median_ess) for r in runs)
     lines = [f"{label}: {len({r.seed for r in runs})} seeds, first {steps} steps "
              f"({steps * 0.025 * 3.0:.0f} m at 3 m/s), every filter told the true noise"
              + (f", {n_particles} particles" if n_particles is not None else "")
@@ -182,7 +186,8 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
              f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
              f"{'world':16s} {'position error [m]':>28s} {'|heading error| [rad]':>26s} "
              f"{'signed, mean':>13s} {'own sigma [rad]':>16s} {'pose NEES':>11s}"
-             + (f" {'fusion rejected':>16s}" if hybrid else "")]
+             + (f" {'fusion rejected':>16s}" if hybrid else "")
+             + (f" {'median ESS':>11s}" if particles else "")]
     for world in dict.fromkeys(r.world for r in runs):
         rs = [r for r in runs if r.world == world]
         p = np.array([r.position_error for r in rs])
@@ -194,7 +199,8 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
                      f"   median {np.median(h):.3f} (max {h.max():.3f})   {signed.mean():+.3f}   "
                      f"median {np.median(s):.4f} median {nees:.3g}"
                      + (f"   median {100 * np.median([r.fusion_rejected for r in rs]):.1f} %"
-                        if hybrid else ""))
+                        if hybrid else "")
+                     + (f"   {np.median([r.median_ess for r in rs]):.1f}" if particles else ""))
     return lines
 
 

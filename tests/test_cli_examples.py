@@ -262,9 +262,11 @@ def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_repl
     assert lines[0].startswith("known/ekf: 1 seeds, first 300 steps")
     assert lines[3].startswith("mixture ") and lines[4].startswith("default ")
     assert "fusion rejected" not in lines[2]  # not a hybrid
+    assert "median ESS" not in lines[2]  # not a particle filter
     # a hybrid's run reports its fusion gate's refusals as a share of the submaps' pairs
     run = mod.corridor_run("known/hybrid/100", 0, "mixture", 400, n_particles=10)
     assert 0.0 <= run.fusion_rejected <= 1.0 and run.pose_nees > 0
+    assert 1.0 <= run.median_ess <= 10.0  # its local filter's, of 10 particles
     assert "10 particles" in mod.summarise("known/hybrid/100", [run], n_particles=10)[0]
 
 

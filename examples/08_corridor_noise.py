@@ -17,10 +17,12 @@ under five worlds (and, on request, a sixth):
 
 For each: the position and heading error at the last step against the truth, the
 filter's own heading sigma and its pose NEES (3 dof) there, for the hybrids the share of
-the submaps' landmark pairs that the fusion's gate refused over the run, for the particle
-filters (the hybrids: their local filter) the median effective sample size, and how often
-the mixture's odometry reports a steering angle more than 30° from the true one (the car
-steers within 30°). A run of 2,500 steps of EKF-SLAM costs a few CPU-seconds.
+the submaps' landmark pairs that the fusion's gate refused over the run and their mean
+steps per submap (a submap ends early when its local filter's effective sample size
+falls below ``min_ess``), for the particle filters their median effective sample size,
+and how often the mixture's odometry reports a steering angle more than 30° from the
+true one (the car steers within 30°). A run of 2,500 steps of EKF-SLAM costs a few
+CPU-seconds.
 
 ``--prior-heading-offset DEG`` starts the filter's prior that many degrees off the true
 start heading (the truth is unchanged): whether the estimate can return to the truth,
@@ -106,7 +108,8 @@ class Run:
     steps: int
     pose_nees: float = math.nan  # the pose NEES (3 dof) at the last step
     fusion_rejected: float = math.nan  # hybrids: share of the submap pairs the fusion gate refused
-    median_ess: float = math.nan  # particle filters and hybrids (local): median ESS over the steps
+    median_ess: float = math.nan  # particle filters: median ESS over the steps
+    submap_steps: float = math.nan  # hybrids: mean steps per submap (a low ESS ends one early)
 
 
 def corridor_run(label: str, seed: int, world: str, steps: int,
@@ -151,11 +154,15 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
     s = rec.summary
     pairs = s.get("counter_fused", 0) + s.get("counter_fusion_rejected", 0)
     rejected = s["counter_fusion_rejected"] / pairs if pairs else math.nan
-    ess = st["ess"][np.isfinite(st["ess"])]  # held between scans: the median is theirs
+    # a hybrid's recorded ESS is its local filter's after a fusion's restart (N), so
+    # its ESS shows in how soon its submaps end instead
+    fusions = s.get("counter_fusions", 0)
+    ess = st["ess"][np.isfinite(st["ess"])] if not fusions else np.empty(0)
     return Run(world, seed, float(np.hypot(err[0], err[1])),
                float(math.remainder(err[2], 2 * math.pi)),
                float(st["pose_std"][-1, 2]), len(st["time"]), float(st["nees"][-1]),
-               float(rejected), float(np.median(ess)) if ess.size else math.nan)
+               float(rejected), float(np.median(ess)) if ess.size else math.nan,
+               len(st["time"]) / fusions if fusions else math.nan)
 
 
 def _offset_prior(slam_filter, offset: float) -> None:
@@ -186,7 +193,7 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
              f"{100 * steering_outlier_share():.2f} % of the 40-Hz readings",
              f"{'world':16s} {'position error [m]':>28s} {'|heading error| [rad]':>26s} "
              f"{'signed, mean':>13s} {'own sigma [rad]':>16s} {'pose NEES':>11s}"
-             + (f" {'fusion rejected':>16s}" if hybrid else "")
+             + (f" {'fusion rejected':>16s} {'steps/submap':>13s}" if hybrid else "")
              + (f" {'median ESS':>11s}" if particles else "")]
     for world in dict.fromkeys(r.world for r in runs):
         rs = [r for r in runs if r.world == world]
@@ -199,7 +206,7 @@ def summarise(label: str, runs: list[Run], prior_heading_offset: float = 0.0,
                      f"   median {np.median(h):.3f} (max {h.max():.3f})   {signed.mean():+.3f}   "
                      f"median {np.median(s):.4f} median {nees:.3g}"
                      + (f"   median {100 * np.median([r.fusion_rejected for r in rs]):.1f} %"
-                        if hybrid else "")
+                        f"   {np.median([r.submap_steps for r in rs]):.1f}" if hybrid else "")
                      + (f"   {np.median([r.median_ess for r in rs]):.1f}" if particles else ""))
     return lines
 

@@ -1,6 +1,7 @@
 """The command line and the numbered examples run (at small size) and do what they say."""
 
 import importlib.util
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -266,7 +267,9 @@ def test_example_08_refuses_what_the_corridor_does_not_run_and_runs_a_short_repl
     # a hybrid's run reports its fusion gate's refusals as a share of the submaps' pairs
     run = mod.corridor_run("known/hybrid/100", 0, "mixture", 400, n_particles=10)
     assert 0.0 <= run.fusion_rejected <= 1.0 and run.pose_nees > 0
-    assert 1.0 <= run.median_ess <= 10.0  # its local filter's, of 10 particles
+    assert 1.0 <= run.submap_steps <= 400.0 and math.isnan(run.median_ess)
+    fs = mod.corridor_run("known/fastslam1/100", 0, "mixture", 200, n_particles=10)
+    assert 1.0 <= fs.median_ess <= 10.0 and math.isnan(fs.submap_steps)
     assert "10 particles" in mod.summarise("known/hybrid/100", [run], n_particles=10)[0]
 
 

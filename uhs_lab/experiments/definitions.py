@@ -1341,12 +1341,12 @@ HybridSLAM from UHS is their local filter, not linear against unscented fusion (
 thesis' UHS changes both: the proposal, §3.5.1, and the global filter).
 
 HybridSLAM with unknown association (2026-12-22, this code). HybridSLAM (100), unknown
-association, seeds 0-5 of 10 (for the table; no claim reads it): 108, 72, 86, 96, 34, 13
-m (median 79), each below dead reckoning on the same seed (330-478 m), behind UHS (100)
-in 5 of 6, heading RMSE 0.06-0.69 rad, maps of 1,856-3,969 landmarks, 1,543-3,236
-spurious (UHS on the same seeds 1,828-3,509, 1,439-2,824), its fusion's gate refusing
+association, seeds 0-7 of 10 (for the table; no claim reads it): 108, 72, 86, 96, 34, 13,
+30, 10 m (median 53), each below dead reckoning on the same seed (330-495 m), behind UHS
+(100) in 6 of 8, heading RMSE 0.05-0.69 rad, maps of 1,856-3,969 landmarks, 1,467-3,236
+spurious (UHS on the same seeds 1,824-3,509, 1,438-2,824), its fusion's gate refusing
 0.1-0.5 % of the pairs its nearest-neighbour association proposes (UHS: median 0.3 %),
-23-40 min a run. So with unknown association it does not diverge as it does with known
+21-40 min a run. So with unknown association it does not diverge as it does with known
 ids (there its gate refuses 86-89 % and 9 of 10 seeds end worse than dead reckoning).
 Diagnosis, measured (`examples/08_corridor_noise.py`, `corridor_noise_diagnosis.txt`; 5
 seeds, the first 4,000 steps = 300 m): the new-landmark rule keeps its local FastSLAM

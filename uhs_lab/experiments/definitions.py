@@ -1341,29 +1341,29 @@ HybridSLAM from UHS is their local filter, not linear against unscented fusion (
 thesis' UHS changes both: the proposal, §3.5.1, and the global filter).
 
 HybridSLAM with unknown association (2026-12-22, this code). HybridSLAM (100), unknown
-association, seeds 0-7 of 10 (for the table; no claim reads it): 108, 72, 86, 96, 34, 13,
-30, 10 m (median 53), each below dead reckoning on the same seed (330-495 m), behind UHS
-(100) in 6 of 8, heading RMSE 0.05-0.69 rad, maps of 1,856-3,969 landmarks, 1,467-3,236
-spurious (UHS on the same seeds 1,824-3,509, 1,438-2,824), its fusion's gate refusing
-0.1-0.5 % of the pairs its nearest-neighbour association proposes (UHS: median 0.3 %),
-21-40 min a run. So with unknown association it does not diverge as it does with known
-ids (there its gate refuses 86-89 % and 9 of 10 seeds end worse than dead reckoning).
-Diagnosis, measured (`examples/08_corridor_noise.py`, `corridor_noise_diagnosis.txt`; 5
-seeds, the first 4,000 steps = 300 m): the new-landmark rule keeps its local FastSLAM
-1.0's weights from collapsing. With unknown association an observation whose best
-likelihood is below p0 (that of an innovation at NIS 9.21 under S = 2 R) weighs p0 and
-starts a landmark, so no observation takes more than that from a particle's weight; with
-known ids each is weighed against its own landmark. FastSLAM 1.0 (100) alone: median ESS
-22 of 100 with unknown association against 1.3 with known ids (3.5 m / 0.015 rad off
-against 12.8 m / 0.081 rad; heading sigma 0.0038 against 0.0017 rad); the threshold
-raised to NIS 100 and 1000 lowers the ESS to 15.6 and 4.0 (4.4 m; 80 m and 0.55 rad,
-where more observations are also forced onto landmarks), the existence evidence off
-leaves it (22.7, 3.0 m). HybridSLAM's submaps last 45.5 of their 80 steps with unknown
-association against 16.0 with known ids (one ends once the local ESS falls below 10 of
-100), and it ends 9.0 m off (pose NEES 168) against 198 m (7e5). The price is the
-spurious landmarks above. The same rule would explain why FastSLAM 1.0 (1000) is better
-with unknown association (mean 5.2 m) than with known ids (17.3 m); that is measured here
-only with 100 particles over 4,000 steps.
+association, seeds 0-9 (for the table; no claim reads it): 108, 72, 86, 96, 34, 13, 30,
+10, 46, 64 m (median 55), each below dead reckoning on the same seed (330-495 m), behind
+UHS (100) in 8 of 10, heading RMSE 0.05-0.69 rad, maps of 1,856-3,969 landmarks,
+1,467-3,236 spurious (UHS on the same seeds 1,824-3,509, 1,438-2,824), its fusion's gate
+refusing 0.1-0.5 % of the pairs its nearest-neighbour association proposes (UHS: median
+0.3 %), 21-40 min a run. So with unknown association it does not diverge as it does with
+known ids (there its gate refuses 86-89 % and 9 of 10 seeds end worse than dead
+reckoning). Diagnosis, measured (`examples/08_corridor_noise.py`,
+`corridor_noise_diagnosis.txt`; 5 seeds, the first 4,000 steps = 300 m): the new-landmark
+rule keeps its local FastSLAM 1.0's weights from collapsing. With unknown association an
+observation whose best likelihood is below p0 (that of an innovation at NIS 9.21 under S
+= 2 R) weighs p0 and starts a landmark, so no observation takes more than that from a
+particle's weight; with known ids each is weighed against its own landmark. FastSLAM 1.0
+(100) alone: median ESS 22 of 100 with unknown association against 1.3 with known ids
+(3.5 m / 0.015 rad off against 12.8 m / 0.081 rad; heading sigma 0.0038 against 0.0017
+rad); the threshold raised to NIS 100 and 1000 lowers the ESS to 15.6 and 4.0 (4.4 m; 80
+m and 0.55 rad, where more observations are also forced onto landmarks), the existence
+evidence off leaves it (22.7, 3.0 m). HybridSLAM's submaps last 45.5 of their 80 steps
+with unknown association against 16.0 with known ids (one ends once the local ESS falls
+below 10 of 100), and it ends 9.0 m off (pose NEES 168) against 198 m (7e5). The price is
+the spurious landmarks above. The same rule would explain why FastSLAM 1.0 (1000) is
+better with unknown association (mean 5.2 m) than with known ids (17.3 m); that is
+measured here only with 100 particles over 4,000 steps.
 """
 
 MISMATCH_NOTES = """\

@@ -96,6 +96,20 @@ def test_every_experiment_definition_builds_its_filters(name):
         filters.make(s.filter, **options)  # raises on an option the filter does not take
 
 
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+def test_every_claim_reads_only_configurations_the_experiment_runs(name):
+    """Each ``needs`` prefix of every claim and of its parts names some configuration of
+    the full-size study: a claim waiting on a configuration that is never run would stay
+    undecided (and a part on one dropped from the study would read as *not run*)."""
+    from uhs_lab.experiments.sweep import label_matches
+
+    labels = {s.label for s in EXPERIMENTS[name].specs(1, "full")}
+    for claim in EXPERIMENTS[name].claims:
+        for c in (claim, *claim.parts):
+            for prefix in c.needs:
+                assert any(label_matches(lab, prefix) for lab in labels), (c.text, prefix)
+
+
 def test_one_experiment_runs_small_and_reports(tmp_path):
     rows = run_experiment("loop_closing", runs=1, out=str(tmp_path), scale="small",
                           progress=False)

@@ -464,6 +464,9 @@ def _nearby_specs(runs, scale):
         runs_ = [("fastslam1", 100), ("fastslam1", 1000), ("fastslam2", 100),
                  ("fastslam2", 1000), ("hybrid", 100), ("uhs", 100), ("ekf", None)]
         for f, n in runs_:
+            if assoc == "unknown" and (f, n) == ("fastslam2", 1000):
+                # not run, for compute (deviation (6) of the notes)
+                continue
             opts = {"matched": "true"}
             if assoc == "unknown":
                 opts["association"] = {"ekf": "nn", "fastslam1": "ml", "fastslam2": "ml",
@@ -480,13 +483,15 @@ def _nearby_specs(runs, scale):
 
 def _nearby_claim(text: str, assoc: str) -> Claim:
     """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
-    tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
-    RMSE above UHS's (paired). Three parts, each decided on its own configurations."""
+    tests), against the thesis' FastSLAM (1.0) and, with known ids, FastSLAM 2.0 (with
+    unknown association it is not run: deviation (6) of the notes); "EKF fails" is EKF's
+    RMSE above UHS's (paired). Each part decided on its own configurations."""
     uhs = f"{assoc}/uhs/100"
+    against = (("1.0", "fastslam1"),) + ((("2.0", "fastslam2"),) if assoc == "known" else ())
     parts = [Claim(f"matches FastSLAM {v} (1000)",
                    lambda rows, b=f"{assoc}/{f}/1000": equivalent(rows, uhs, b, margin=0.10),
                    needs=(uhs, f"{assoc}/{f}/1000"))
-             for v, f in (("1.0", "fastslam1"), ("2.0", "fastslam2"))]
+             for v, f in against]
     parts.append(Claim("EKF-SLAM fails (above UHS)",
                        lambda rows: compare(rows, uhs, f"{assoc}/ekf"),
                        needs=(uhs, f"{assoc}/ekf")))
@@ -1151,7 +1156,20 @@ motion" is the turns and the car model. (4) For compute: no iSAM2 yardstick (no 
 reads it): its cost grows with the square of the steps (the particle sweep's notes: about
 a CPU-hour for the dense road's 23,660 steps), and the corridor has about 60,000. (5) The
 laser reports the nearest 64 of the landmarks in view (217 in the median scan, 79-300);
-the thesis states no count, and every one would multiply a scan's cost.
+the thesis states no count, and every one would multiply a scan's cost. (6) For compute
+(decided on 2026-12-23, after both claims' verdicts were known; it cannot change them):
+FastSLAM 2.0 with 1000 particles is not run with unknown association. Its seed-0 run made
+6,767 of the 59,505 steps in 1,536 CPU-seconds on this machine (one runner beside two
+others on the two cores; 2.5-7.9 steps per CPU-second over 2-minute spans, 4.4 on
+average): at that rate 3.8 CPU-hours a run, 38 for the 10 seeds, against 6-14 minutes a
+run with known ids and 12-17 with 100 particles (its maximum-likelihood association
+weighs each observation against every particle's candidate landmarks at a proposal that
+each associated observation moves, so the candidates' distances are recomputed
+observation by observation; `filters/fastslam.py`). The unknown-association
+claim is therefore judged against the thesis' FastSLAM (1.0, Appendix B) and EKF-SLAM;
+FastSLAM 2.0 is in the table with 100 particles under unknown association and with 1000
+under known ids. `--only unknown/fastslam2/1000` runs nothing: the runs would need the
+configuration back in `_nearby_specs` (and its part back in the claim).
 
 The steering fix (2026-12-18, a correction found from this experiment's results, named
 here): the car model is held where it breaks (`uhs_gym.models.vehicle.saturate_steering`
@@ -1244,9 +1262,10 @@ yet a diagnosis of the claim). FastSLAM 1.0 (1000) with the fix, seeds 0-9: 11.3
 24.6, 36.5, 5.9, 26.8, 37.8 m), 1,787-1,797 landmarks mapped, 292-1,616 spurious, 70-108
 min a run: the part "UHS (100) matches FastSLAM 1.0 (1000)" does not hold: UHS − FastSLAM
 1.0 = +23.3 m (90 % ±11.0; the 95 % interval 9.7 to 36.9 m lies entirely above the
-equivalence margin ±0.52 m, 10 % of FastSLAM 1.0's mean); and with it the claim, whatever
-FastSLAM 2.0 (1000)'s runs give. FastSLAM 1.0 (100), unknown association, seeds 0-9 (for
-the table; no claim reads it): 13.5, 6.1, 1.4, 3.5, 1.2, 0.7, 2.2, 7.1, 5.2, 2.1 m
+equivalence margin ±0.52 m, 10 % of FastSLAM 1.0's mean); and with it the claim
+(FastSLAM 2.0 (1000) is not run with unknown association: deviation (6)).
+FastSLAM 1.0 (100), unknown association, seeds 0-9 (for the table; no claim reads it):
+13.5, 6.1, 1.4, 3.5, 1.2, 0.7, 2.2, 7.1, 5.2, 2.1 m
 (median 2.8, mean 4.3), maps of 1,782-1,798 landmarks, 220-1,596 spurious; with UHS's 100
 particles it is ahead of UHS in 9 of 10 seeds (the thesis: FastSLAM (100) 0.5 m, UHS
 (100) as good as FastSLAM (1000)). FastSLAM 2.0 (100), unknown association, seeds 0-9
@@ -1519,7 +1538,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "the whole corridor of nearby landmarks under the thesis' non-Gaussian noise "
                "(every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
                "particles, HS and UHS with 100, EKF-SLAM; unknown association for every "
-               "filter, and known ids for every filter", _nearby_specs, notes=NEARBY_NOTES,
+               "filter (FastSLAM 2.0 with 100 only, for compute), and known ids for every "
+               "filter", _nearby_specs, notes=NEARBY_NOTES,
                claims=(_nearby_claim("§5.1.2: UHS with 100 particles matches FastSLAM with "
                                      "1000, and EKF-SLAM with unknown association fails "
                                      "(every filter with unknown association)", "unknown"),

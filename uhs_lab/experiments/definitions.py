@@ -463,10 +463,9 @@ def _nearby_specs(runs, scale):
         common = dict(kw, env_kwargs=env, params={"association": assoc})
         runs_ = [("fastslam1", 100), ("fastslam1", 1000), ("fastslam2", 100),
                  ("fastslam2", 1000), ("hybrid", 100), ("uhs", 100), ("ekf", None)]
+        if assoc == "unknown":  # not run, for compute: deviation (6) of the notes
+            runs_.remove(("fastslam2", 1000))
         for f, n in runs_:
-            if assoc == "unknown" and (f, n) == ("fastslam2", 1000):
-                # not run, for compute (deviation (6) of the notes)
-                continue
             opts = {"matched": "true"}
             if assoc == "unknown":
                 opts["association"] = {"ekf": "nn", "fastslam1": "ml", "fastslam2": "ml",
@@ -1168,8 +1167,8 @@ each associated observation moves, so the candidates' distances are recomputed
 observation by observation; `filters/fastslam.py`). The unknown-association
 claim is therefore judged against the thesis' FastSLAM (1.0, Appendix B) and EKF-SLAM;
 FastSLAM 2.0 is in the table with 100 particles under unknown association and with 1000
-under known ids. `--only unknown/fastslam2/1000` runs nothing: the runs would need the
-configuration back in `_nearby_specs` (and its part back in the claim).
+under known ids. `--only unknown/fastslam2/1000` is refused (no such configuration): the
+runs would need it back in `_nearby_specs`, and its part back in the claim.
 
 The steering fix (2026-12-18, a correction found from this experiment's results, named
 here): the car model is held where it breaks (`uhs_gym.models.vehicle.saturate_steering`

@@ -25,7 +25,7 @@ from agents.record import record
 from agents.threads import pin_threads
 from agents.train import load_config, load_model
 from uhs_lab.evaluate import run_policy
-from uhs_lab.experiments.definitions import paired_difference
+from uhs_lab.experiments.verdicts import paired_difference
 
 #: the primary metric per task and whether larger is better: landmarks mapped; for
 #: LoopClose the end-of-episode return term, minus the distance from the start [m] (the

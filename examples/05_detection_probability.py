@@ -19,15 +19,9 @@ import math
 import filters
 from uhs_gym import datasets
 from uhs_gym.detection import detection_probability
-from uhs_lab.experiments.definitions import (
-    ACFR_Q,
-    ACFR_R,
-    CLASSIC,
-    GATE_99,
-    VP_MAX_RANGE,
-    VP_Q,
-    VP_R,
-)
+from uhs_lab.experiments.studies.options import GATE_99, NO_TRACK_MANAGEMENT
+from uhs_lab.experiments.studies.real_acfr import ACFR_Q, ACFR_R
+from uhs_lab.experiments.studies.real_victoria_park import VP_MAX_RANGE, VP_Q, VP_R
 
 SETUPS = {  # dataset: loader, Q, R, EKF association options
     "acfr_car_park": ("load_acfr_car_park", ACFR_Q, ACFR_R, {"association": "jcbb"}),
@@ -47,7 +41,7 @@ def main(argv=None) -> dict:
             continue
         run = getattr(datasets, loader)(datasets.data_root(name, args.data_dir))
         ekf = filters.make("ekf", vehicle=run.vehicle, motion_noise_cov=q, sensor_noise_cov=r,
-                           max_range=VP_MAX_RANGE, **assoc, **CLASSIC)
+                           max_range=VP_MAX_RANGE, **assoc, **NO_TRACK_MANAGEMENT)
         res = datasets.replay(run, ekf, association="unknown", max_range=VP_MAX_RANGE)
         est = detection_probability(run, res.est_track, ekf.belief().landmark_means,
                                     max_range=VP_MAX_RANGE, fov_deg=180.0, match_radius=1.0)

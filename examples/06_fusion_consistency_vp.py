@@ -81,10 +81,10 @@ def fusion_consistency(label: str, seed: int, data_dir: str | None = None) -> Fu
         return res
 
     filt.fuse = recording_fuse
-    ranges = {k: spec.params[k] for k in ("max_range", "min_range") if k in spec.params}
+    ranges = {k: getattr(spec.replay, k) for k in ("max_range", "min_range")
+              if getattr(spec.replay, k) is not None}
     with threadpool_limits(1):
-        res = datasets.replay(run, filt, association=spec.params["association"],
-                              seed=spec.seed, **ranges)
+        res = datasets.replay(run, filt, association=spec.replay.ids, seed=spec.seed, **ranges)
     cols = [np.array(c) for c in zip(*log, strict=True)]
     return FusionSummary(label, seed, res.position_rmse, cols[0], cols[1], cols[2].astype(int),
                          cols[3].astype(int), cols[4], cols[5], cols[6])

@@ -33,8 +33,9 @@ from threadpoolctl import threadpool_limits
 
 from uhs_gym import make_scenario
 from uhs_gym.geometry import compose_point, compose_pose, inverse_pose, wrap_angle
-from uhs_lab import make_slam_env, run_episode
+from uhs_lab import run_episode
 from uhs_lab.experiments import EXPERIMENTS
+from uhs_lab.experiments.runner import build_env
 
 SNAPSHOT_STEPS = 80  #: the Gaussian filters' map is looked at every this many steps
 LAPS = 2
@@ -107,9 +108,7 @@ def double_loop_run(label: str, seed: int, as_filter: str | None = None,
     if max_steps is not None:
         spec = dataclasses.replace(spec, max_steps=max_steps)
     truth = make_scenario(spec.scenario, seed=0).landmarks
-    env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
-                        filter_options=dict(spec.filter_options), info_joint_cov=False,
-                        **spec.env_kwargs)
+    env = build_env(spec)
     filt = env.filter
     maps: list[MapCheck] = []
     local: list[tuple] = []  # (time, local state, covariance, labels)

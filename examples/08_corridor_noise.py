@@ -58,11 +58,12 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from uhs_gym.models.noise import Gaussian, Mixture
-from uhs_lab import make_slam_env, run_episode
+from uhs_gym.models.noise import Gaussian
+from uhs_lab import run_episode
 from uhs_lab.experiments import EXPERIMENTS
-from uhs_lab.experiments.definitions import MIXTURE, MIXTURE_R
+from uhs_lab.experiments.runner import build_env
 from uhs_lab.experiments.store import ResultsStore
+from uhs_lab.experiments.studies.options import MIXTURE, MIXTURE_R
 
 WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default",
           "mixture_symmetric")
@@ -70,13 +71,9 @@ DEFAULT_WORLDS = WORLDS[:5]
 STEER_LIMIT = math.radians(30.0)  #: the car's steering limit (VehicleParams.max_steer)
 
 
-def _mixture(spec: dict) -> Mixture:
-    return Mixture(**{k: v for k, v in spec.items() if k != "kind"})
-
-
 def world_noise(world: str) -> dict:
     """The env's noise keyword arguments of ``world`` (one of :data:`WORLDS`)."""
-    motion, laser = _mixture(MIXTURE), _mixture(MIXTURE_R)
+    motion, laser = MIXTURE.build(), MIXTURE_R.build()
     same = {"motion_noise": Gaussian(sigma=np.sqrt(np.diag(motion.cov))),
             "sensor_noise": Gaussian(sigma=np.sqrt(np.diag(laser.cov)))}
     table = {"mixture": {"motion_noise": motion, "sensor_noise": laser},
@@ -93,7 +90,7 @@ def world_noise(world: str) -> dict:
 def steering_outlier_share(n: int = 1_000_000, seed: int = 0) -> float:
     """Share of odometry readings whose steering error (about its mean, which the
     filters are told) exceeds the car's 30° steering limit, under the mixture."""
-    m = _mixture(MIXTURE)
+    m = MIXTURE.build()
     err = m.sample(np.random.default_rng(seed), n)[:, 1] - m.mean[1]
     return float(np.mean(np.abs(err) > STEER_LIMIT))
 
@@ -137,12 +134,9 @@ def corridor_run(label: str, seed: int, world: str, steps: int,
                                                  and n_particles >= 1):
             raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
         spec = dataclasses.replace(spec, n_particles=n_particles)
-    env_kwargs = {k: v for k, v in spec.env_kwargs.items()
-                  if k not in ("motion_noise", "sensor_noise")}
-    env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
-                        scenario_kwargs=spec.scenario_kwargs,
-                        filter_options=dict(spec.filter_options, **(filter_options or {})),
-                        info_joint_cov=False, **env_kwargs, **world_noise(world))
+    # the world's noise in place of the spec's (a world may leave one at the default)
+    spec = dataclasses.replace(spec, motion_noise=None, sensor_noise=None)
+    env = build_env(spec, filter_options=filter_options, **world_noise(world))
     if prior_heading_offset:
         _offset_prior(env.get_wrapper_attr("filter"), prior_heading_offset)
     try:

@@ -83,7 +83,7 @@ def reproduce(per_experiment: int) -> None:
         if name == "nearby_landmarks":  # a run takes 20-60 minutes
             continue
         specs = [s for s in exp.specs(exp.runs, "full")
-                 if s.key() in stored and not s.scenario.startswith("dataset:")]
+                 if s.key() in stored and s.replay is None]
         labels = list(dict.fromkeys(s.label for s in specs))[:per_experiment]
         for spec in [next(s for s in specs if s.label == lab) for lab in labels]:
             row, _ = execute(spec)

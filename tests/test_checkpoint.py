@@ -101,8 +101,17 @@ def test_a_killed_runner_resumes_its_run_from_the_checkpoint(tmp_path):
     spec: RunSpec = ns["SPEC"]
     out = tmp_path / "out"
     script = tmp_path / "runner.py"
+    # the runner's filter sleeps 1 ms a step (its results unchanged), so that the run is
+    # still going when the first checkpoint is written, on any machine
     script.write_text(SPEC_SRC + textwrap.dedent(f"""
+        import time
+        import filters
         from uhs_lab.experiments import run_specs, runner
+        predict = filters.FastSLAM1.predict
+        def slow(self, *args, **kwargs):
+            time.sleep(0.001)
+            return predict(self, *args, **kwargs)
+        filters.FastSLAM1.predict = slow
         runner.CHECKPOINT_EVERY = 0.2
         run_specs([SPEC], {str(out)!r}, progress=False)
     """))
@@ -113,11 +122,11 @@ def test_a_killed_runner_resumes_its_run_from_the_checkpoint(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     store = ResultsStore(out)
     ckpt = store.checkpoint(spec.key())
-    deadline = time.time() + 300
+    deadline = time.time() + 60
     while time.time() < deadline and not ckpt.exists():
         assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
-        time.sleep(0.05)
-    time.sleep(0.5)  # a later save: the run is well under way
+        time.sleep(0.01)
+    time.sleep(0.3)  # a later save: the run is well under way
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert ckpt.exists() and store.load(spec.key()) is None

@@ -15,6 +15,7 @@ from uhs_lab.experiments import (
     run_specs,
 )
 from uhs_lab.experiments.report import write_report
+from uhs_lab.experiments.verdicts import Judgement, Verdict
 
 
 def _specs():
@@ -75,7 +76,7 @@ def test_every_experiment_definition_builds_its_filters(name):
     # cost seconds, CHEAP_SEEDS); on a recorded dataset the deterministic Gaussian
     # filters run once and the particle filters ACFR_SEEDS (ACFR: runs of seconds) or, on
     # Victoria Park, CHEAP_SEEDS (runs under a CPU-minute)
-    from uhs_lab.experiments.definitions import ACFR_SEEDS, CHEAP_SEEDS
+    from uhs_lab.experiments.studies.options import ACFR_SEEDS, CHEAP_SEEDS
 
     for label in {s.label for s in specs}:
         seeds = {s.seed for s in specs if s.label == label}
@@ -147,9 +148,8 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
         # a smoke test gives no verdicts; its judges still run on the small table
         assert f"* {name}: {exp.claims[0].text} — **smoke test, no verdict**" in report
         for claim in exp.claims:
-            measured, verdict = claim.judge(rows_of[name])
-            assert measured and verdict.split(" (")[0] in (
-                "holds", "does not hold", "inconclusive", "not run"), (name, verdict)
+            j = claim.judge(rows_of[name])
+            assert j.measured and isinstance(j.verdict, Verdict), (name, j)
     assert "partly" not in report
     assert (tmp_path / "particle_sweep_particles.png").exists()
     assert (tmp_path / "loop_size_vs_area.png").exists()
@@ -172,7 +172,7 @@ def test_bad_arguments():
 
 
 def test_claim_comparisons_are_paired_and_need_significance():
-    from uhs_lab.experiments.definitions import is_less, paired_difference
+    from uhs_lab.experiments.verdicts import is_less, paired_difference
 
     rng = np.random.default_rng(0)
     base = rng.normal(1.0, 0.5, 10)  # large seed-to-seed spread, shared by both labels
@@ -191,7 +191,7 @@ def test_claim_comparisons_are_paired_and_need_significance():
 
 def test_ellipse_points_lie_on_the_k_sigma_contour():
     from uhs_gym.rendering import ellipse_points
-    from uhs_lab.experiments.report import ellipse_polyline
+    from uhs_lab.experiments.figures import ellipse_polyline
 
     means = np.array([[1.0, -2.0], [10.0, 5.0]])
     covs = np.array([[[4.0, 1.5], [1.5, 1.0]], [[0.25, 0.0], [0.0, 9.0]]])
@@ -208,7 +208,7 @@ def test_ellipse_points_lie_on_the_k_sigma_contour():
 
 
 def test_ellipse_gain_is_a_stated_round_enlargement():
-    from uhs_lab.experiments.report import ellipse_gain
+    from uhs_lab.experiments.figures import ellipse_gain
 
     cov = np.tile(np.diag([0.01, 0.0025]), (5, 1, 1))  # 0.1 m major sd: 2 sigma = 0.2 m
     assert ellipse_gain(cov, 100.0) == 5.0             # 0.5 m wanted on a 100 m plot
@@ -219,7 +219,8 @@ def test_ellipse_gain_is_a_stated_round_enlargement():
 
 
 def test_smoother_ratio_is_taken_within_the_same_world():
-    from uhs_lab.experiments.report import smoother_reference, world_key
+    from uhs_lab.experiments.report import smoother_reference
+    from uhs_lab.experiments.traces import world_key
 
     rows = [dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.1),
             dict(filter="isam2", scenario="loop_size", side=60.0, status="ok", position_rmse=0.3),
@@ -234,7 +235,7 @@ def test_smoother_ratio_is_taken_within_the_same_world():
 
 
 def test_compare_says_holds_does_not_hold_or_inconclusive_with_seeds_needed():
-    from uhs_lab.experiments.definitions import combine, compare
+    from uhs_lab.experiments.verdicts import Judgement, Verdict, combine, compare
 
     rng = np.random.default_rng(1)
     base = rng.normal(1.0, 0.5, 10)
@@ -246,17 +247,20 @@ def test_compare_says_holds_does_not_hold_or_inconclusive_with_seeds_needed():
                                                     if lab == "a" else 0.0)))
                 for s in range(10) for lab in ("a", "b")]
 
-    assert compare(rows(-0.5), "a", "b")[1] == "holds"
-    assert compare(rows(+0.5), "a", "b")[1] == "does not hold"
-    text, verdict = compare(rows(-0.02), "a", "b")
+    assert compare(rows(-0.5), "a", "b").text == "holds"
+    assert compare(rows(+0.5), "a", "b").text == "does not hold"
+    verdict = compare(rows(-0.02), "a", "b").text
     assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
     m = float(np.mean(-0.02 + noise))
     need = int(verdict.split("(")[1].split()[0])
     assert need == pytest.approx((1.96 * np.std(noise, ddof=1) / abs(m)) ** 2, rel=0.3)
     assert need > 10  # not significant with the 10 seeds we have
-    assert combine(["holds", "holds"]) == "holds"
-    assert combine(["holds", "does not hold"]) == "does not hold"
-    assert combine(["holds", "inconclusive (40 seeds would be needed)"]).startswith("incon")
+    holds, fails = Judgement("", Verdict.HOLDS), Judgement("", Verdict.DOES_NOT_HOLD)
+    unsure = Judgement("", Verdict.INCONCLUSIVE, "40 seeds would be needed")
+    assert combine([holds, holds]).text == "holds"
+    assert combine([holds, fails]).text == "does not hold"
+    assert combine([holds, unsure]).text == "inconclusive (40 seeds would be needed)"
+    assert combine([]).verdict is Verdict.INCONCLUSIVE  # nothing compared holds nothing
 
 
 def _pair_rows(diff, base_mean=1.0, n=12, spread=0.02, seed=2):
@@ -269,32 +273,34 @@ def _pair_rows(diff, base_mean=1.0, n=12, spread=0.02, seed=2):
 
 
 def test_equivalence_by_two_one_sided_tests():
-    from uhs_lab.experiments.definitions import equivalent
+    from uhs_lab.experiments.verdicts import equivalent
 
     mean_b = np.mean([r["position_rmse"] for r in _pair_rows(0.0) if r["label"] == "b"])
-    assert equivalent(_pair_rows(0.01), "a", "b", 0.10)[1] == "holds"
-    assert equivalent(_pair_rows(0.5 * mean_b), "a", "b", 0.10)[1] == "does not hold"
+    assert equivalent(_pair_rows(0.01), "a", "b", 0.10).text == "holds"
+    assert equivalent(_pair_rows(0.5 * mean_b), "a", "b", 0.10).text == "does not hold"
     # a small difference but a spread too wide to show it within the margin
-    verdict = equivalent(_pair_rows(0.02, spread=0.3), "a", "b", 0.10)[1]
+    verdict = equivalent(_pair_rows(0.02, spread=0.3), "a", "b", 0.10).text
     assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
 
 
 def test_failed_or_nan_configurations_are_not_run():
-    from uhs_lab.experiments.definitions import combine, compare, equivalent
+    from uhs_lab.experiments.verdicts import Judgement, Verdict, combine, compare, equivalent
 
     rows = _pair_rows(-0.5)
     rows[0] = dict(rows[0], status="error", position_rmse=None)
-    assert compare(rows, "a", "b")[1] == "not run" and "failed" in compare(rows, "a", "b")[0]
+    j = compare(rows, "a", "b")
+    assert j.text == "not run" and "failed" in j.measured
     nan = _pair_rows(-0.5)
     nan[2] = dict(nan[2], position_rmse=float("nan"))
-    assert compare(nan, "a", "b")[1] == "not run"
-    assert equivalent(nan, "a", "b")[1] == "not run"
-    assert compare(_pair_rows(-0.5), "a", "missing")[1] == "not run"
-    assert combine(["holds", "not run"]) == "not run"
+    assert compare(nan, "a", "b").text == "not run"
+    assert equivalent(nan, "a", "b").text == "not run"
+    assert compare(_pair_rows(-0.5), "a", "missing").text == "not run"
+    assert combine([Judgement("", Verdict.HOLDS), Judgement("", Verdict.NOT_RUN)]).text == \
+        "not run"
 
 
 def test_within_factor_judges_each_hybrid_by_its_interval():
-    from uhs_lab.experiments.definitions import _within_factor
+    from uhs_lab.experiments.verdicts import within_factor
 
     rng = np.random.default_rng(1)
 
@@ -306,47 +312,49 @@ def test_within_factor_judges_each_hybrid_by_its_interval():
                  for k in range(n)]
         return rows
 
-    judge = _within_factor(("hs",), ("ekf", "ukf"), 1.05)
-    assert judge(table(0.98, 0.01))[1] == "holds"            # the best Gaussian is ekf
-    assert judge(table(1.15, 0.01))[1] == "does not hold"
-    assert judge(table(1.05, 0.20))[1].startswith("inconclusive")
-    assert judge(table(1.0, 0.01, status="failed"))[1] == "not run"
-    assert "limit 1.05 x ekf 1.000 m" in judge(table(0.98, 0.01))[0]
+    def judge(rows):
+        return within_factor(rows, ("hs",), ("ekf", "ukf"), 1.05)
+
+    assert judge(table(0.98, 0.01)).text == "holds"            # the best Gaussian is ekf
+    assert judge(table(1.15, 0.01)).text == "does not hold"
+    assert judge(table(1.05, 0.20)).text.startswith("inconclusive")
+    assert judge(table(1.0, 0.01, status="failed")).text == "not run"
+    assert "limit 1.05 x ekf 1.000 m" in judge(table(0.98, 0.01)).measured
 
 
 def test_consistency_is_the_nees_band_share():
-    from uhs_lab.experiments.definitions import consistent
+    from uhs_lab.experiments.verdicts import consistent
 
     def rows(share, status="ok", mean=3.1):
         return [dict(label="uhs", seed=k, status=status, mean_nees=mean, nees_in_band=share)
                 for k in range(10)]
 
-    assert consistent(rows(0.95), "uhs")[1] == "holds"
-    assert consistent(rows(0.85), "uhs")[1] == "does not hold"  # a mean near 3 is not enough
-    assert consistent(rows(0.95, status="failed"), "uhs")[1] == "not run"
-    assert consistent(rows(None), "uhs")[1] == "not run"
-    assert consistent(rows(0.95, mean=float("nan")), "uhs")[1] == "not run"
-    assert "10-run band on 95.0 %" in consistent(rows(0.95), "uhs")[0]
+    assert consistent(rows(0.95), "uhs").text == "holds"
+    assert consistent(rows(0.85), "uhs").text == "does not hold"  # a mean near 3 is not enough
+    assert consistent(rows(0.95, status="failed"), "uhs").text == "not run"
+    assert consistent(rows(None), "uhs").text == "not run"
+    assert consistent(rows(0.95, mean=float("nan")), "uhs").text == "not run"
+    assert "10-run band on 95.0 %" in consistent(rows(0.95), "uhs").measured
 
 
 def test_matches_value_is_a_one_sample_equivalence_test():
-    from uhs_lab.experiments.definitions import matches_value
+    from uhs_lab.experiments.verdicts import matches_value
 
     def rows(mean, sd, n=12, key="position_rmse"):
         rng = np.random.default_rng(3)
         return [dict(label="u", seed=k, status="ok", **{key: float(mean + sd * z)})
                 for k, z in enumerate(rng.standard_normal(n))]
 
-    assert matches_value(rows(0.31, 0.01), "u", 0.30)[1] == "holds"
-    assert matches_value(rows(0.60, 0.01), "u", 0.30)[1] == "does not hold"
-    assert matches_value(rows(0.15, 0.01), "u", 0.30)[1] == "does not hold"
-    verdict = matches_value(rows(0.32, 0.2), "u", 0.30)[1]
+    assert matches_value(rows(0.31, 0.01), "u", 0.30).text == "holds"
+    assert matches_value(rows(0.60, 0.01), "u", 0.30).text == "does not hold"
+    assert matches_value(rows(0.15, 0.01), "u", 0.30).text == "does not hold"
+    verdict = matches_value(rows(0.32, 0.2), "u", 0.30).text
     assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
     assert matches_value(rows(0.02, 0.001, key="orientation_rmse"), "u", 0.02,
-                         key="orientation_rmse", unit="rad")[1] == "holds"
+                         key="orientation_rmse", unit="rad").text == "holds"
     bad = rows(0.31, 0.01)
     bad[0] = dict(bad[0], status="error")
-    assert matches_value(bad, "u", 0.30)[1] == "not run"
+    assert matches_value(bad, "u", 0.30).text == "not run"
 
 
 def _sweep_rows(knee_at, n_seeds=10, sd=0.01, label="f", seed=0):
@@ -362,7 +370,7 @@ def _sweep_rows(knee_at, n_seeds=10, sd=0.01, label="f", seed=0):
 
 
 def test_knee_is_the_smallest_count_within_ten_percent_from_there_on():
-    from uhs_lab.experiments.definitions import knee, knee_interval
+    from uhs_lab.experiments.verdicts import knee, knee_interval
 
     labels = {n: f"f/{n}" for n in (1, 10, 100, 1000, 5000)}
     assert knee(_sweep_rows(100), labels) == 100
@@ -380,16 +388,16 @@ def test_knee_is_the_smallest_count_within_ten_percent_from_there_on():
 
 
 def test_knee_below_is_paired_and_says_each_verdict():
-    from uhs_lab.experiments.definitions import knee_below
+    from uhs_lab.experiments.verdicts import knee_below
 
     counts = (1, 10, 100, 1000, 5000)
     a = {n: f"a/{n}" for n in counts}
     b = {n: f"b/{n}" for n in counts}
     rows = _sweep_rows(10, label="a") + _sweep_rows(1000, label="b", seed=1)
-    assert knee_below(rows, a, b)[1] == "holds"
-    assert knee_below(rows, b, a)[1] == "does not hold"
+    assert knee_below(rows, a, b).text == "holds"
+    assert knee_below(rows, b, a).text == "does not hold"
     same = _sweep_rows(100, label="a") + _sweep_rows(100, label="b", seed=1)
-    assert knee_below(same, a, b)[1] == "does not hold"  # equal knees: not below
+    assert knee_below(same, a, b).text == "does not hold"  # equal knees: not below
     # at 10 particles half the seeds are 30 % off: the full sample's knee ties with b's,
     # but about one bootstrap sample in six puts it at 10, so "below" is neither shown
     # nor refuted
@@ -397,9 +405,9 @@ def test_knee_below_is_paired_and_says_each_verdict():
     for r in split:
         if r["label"] == "a/10":
             r["position_rmse"] = 1.0 if r["seed"] < 5 else 1.3
-    assert knee_below(split, a, b)[1].startswith("inconclusive")
+    assert knee_below(split, a, b).text.startswith("inconclusive")
     broken = [dict(r, status="error") if r["label"] == "a/10" else r for r in rows]
-    assert knee_below(broken, a, b)[1] == "not run"
+    assert knee_below(broken, a, b).text == "not run"
 
 
 def test_smoother_ratio_is_per_seed_within_the_same_world():
@@ -455,7 +463,7 @@ def test_stored_only_reports_an_unfinished_study_as_interim(tmp_path, capsys):
     assert "## double_loop" in report and "**Not run**: none of its" in report
     for name in ("loop_closing", "double_loop"):
         for claim in EXPERIMENTS[name].claims:
-            assert f"* {name}: {claim.text} — **{INTERIM}**" in report
+            assert f"* {name}: {claim.text} — **{INTERIM.text}**" in report
     # the rest computed: complete, and judged
     run_specs(specs, tmp_path, progress=False)
     assert read_coverage(tmp_path)["loop_closing"]["incomplete"] == {}
@@ -463,12 +471,12 @@ def test_stored_only_reports_an_unfinished_study_as_interim(tmp_path, capsys):
     assert "**Interim**" not in report.split("## double_loop")[0]
     for claim in EXPERIMENTS["loop_closing"].claims:
         line = next(x for x in report.splitlines() if x.startswith(f"* loop_closing: {claim.text}"))
-        assert INTERIM not in line and "smoke test" not in line
+        assert INTERIM.text not in line and "smoke test" not in line
 
 
 def test_an_interim_report_judges_the_claims_whose_configurations_are_complete(
         tmp_path, monkeypatch):
-    from uhs_lab.experiments import definitions
+    from uhs_lab.experiments import claims, studies
     from uhs_lab.experiments.report import INTERIM
 
     def specs(runs, scale):
@@ -476,22 +484,22 @@ def test_an_interim_report_judges_the_claims_whose_configurations_are_complete(
                         seed=s, max_steps=150) for lab in ("a", "b") for s in range(2)]
 
     def judge(rows):
-        return f"{len(rows)} rows", "holds"
+        return Judgement(f"{len(rows)} rows", Verdict.HOLDS)
 
-    exp = definitions.Experiment("t", "0", "a study", specs, claims=(
-        definitions.Claim("claim on a", judge, needs=("a/",)),
-        definitions.Claim("claim on b", judge, needs=("b/",)),
-        definitions.Claim("claim on all", judge)))
-    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    exp = claims.Experiment("t", "0", "a study", specs, claims=(
+        claims.Claim("claim on a", judge, needs=("a/",)),
+        claims.Claim("claim on b", judge, needs=("b/",)),
+        claims.Claim("claim on all", judge)))
+    monkeypatch.setitem(studies.EXPERIMENTS, "t", exp)
     all_specs = specs(2, "full")
     run_specs([s for s in all_specs if s.label == "a/ekf"] + all_specs[2:3], tmp_path,
               progress=False)  # a complete, b one seed of two
     run_specs(all_specs, tmp_path, progress=False, compute=False)
     report = write_report(tmp_path).read_text()
     assert "| claim on a | 3 rows | **holds** |" in report
-    assert f"| claim on b | waits for b/ekf | **{INTERIM}** |" in report
-    assert f"| claim on all | waits for b/ekf | **{INTERIM}** |" in report
-    assert exp.claims[0].waits_for({"b/ekf": {}}) == [] and exp.claims[2].waits_for(["b/ekf"])
+    assert f"| claim on b | waits for b/ekf | **{INTERIM.text}** |" in report
+    assert f"| claim on all | waits for b/ekf | **{INTERIM.text}** |" in report
+    assert exp.claims[0].reads({"b/ekf": {}}) == [] and exp.claims[2].reads(["b/ekf"])
 
 
 def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
@@ -499,7 +507,8 @@ def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
     complete configurations that does not hold decides the claim before the rest are
     run; a complete part that holds or is inconclusive, or one with failed runs, does
     not; with everything complete the verdict is :func:`combine`'s."""
-    from uhs_lab.experiments.definitions import Claim, all_of, compare
+    from uhs_lab.experiments.claims import Claim, all_of
+    from uhs_lab.experiments.verdicts import compare
 
     def table(diff_ab, diff_ac, n=12):
         rng = np.random.default_rng(3)
@@ -516,7 +525,8 @@ def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
     assert claim.needs == ("a", "b", "c", "d") and [p.text for p in claim.parts] == \
         ["beats b", "beats c", "beats d"]
     rows = table(+0.5, -0.5)  # a is worse than b, better than c
-    text, verdict = claim.judge_early(rows, ["d"])
+    early = claim.judge_early(rows, ["d"])
+    text, verdict = early.measured, early.text
     assert verdict == "does not hold"
     assert text.startswith("beats b: a − b") and "(does not hold)" in text and "beats c:" in text
     assert "decided without beats d (waits for d" in text
@@ -526,8 +536,8 @@ def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
     assert claim.judge_early(rows, []) is None  # nothing waits: judge() decides
     failed = [dict(r, status="error") if r["label"] == "c" else r for r in rows]
     assert claim.judge_early(failed, ["d"]) is None  # a complete part is not run
-    assert claim.judge(table(-0.5, -0.5))[1] == "holds"
-    assert claim.judge(rows)[1] == "does not hold"
+    assert claim.judge(table(-0.5, -0.5)).text == "holds"
+    assert claim.judge(rows).text == "does not hold"
     assert Claim("plain", compare).judge_early(rows, ["d"]) is None
     with pytest.raises(ValueError, match="parts"):
         all_of("no parts")
@@ -536,22 +546,22 @@ def test_a_claim_of_parts_is_decided_once_a_complete_part_does_not_hold():
 
 
 def test_an_interim_report_shows_a_claim_decided_by_a_complete_part(tmp_path, monkeypatch):
-    from uhs_lab.experiments import definitions
+    from uhs_lab.experiments import claims, studies
 
     def specs(runs, scale):
         return [RunSpec(experiment="t", label=f"{lab}/ekf", scenario="clusters", filter="ekf",
                         seed=s, max_steps=150) for lab in ("a", "b") for s in range(2)]
 
     def fails(rows):
-        return "a fails", "does not hold"
+        return Judgement("a fails", Verdict.DOES_NOT_HOLD)
 
     def unknown(rows):
         raise AssertionError("a part still waiting is not judged")
 
-    exp = definitions.Experiment("t", "0", "a study", specs, claims=(
-        definitions.all_of("claim on a and b", definitions.Claim("part a", fails, ("a/",)),
-                           definitions.Claim("part b", unknown, ("b/",))),))
-    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    exp = claims.Experiment("t", "0", "a study", specs, claims=(
+        claims.all_of("claim on a and b", claims.Claim("part a", fails, ("a/",)),
+                           claims.Claim("part b", unknown, ("b/",))),))
+    monkeypatch.setitem(studies.EXPERIMENTS, "t", exp)
     all_specs = specs(2, "full")
     run_specs(all_specs[:3], tmp_path, progress=False)  # a complete, b one seed of two
     run_specs(all_specs, tmp_path, progress=False, compute=False)
@@ -559,11 +569,12 @@ def test_an_interim_report_shows_a_claim_decided_by_a_complete_part(tmp_path, mo
     assert ("| claim on a and b | part a: a fails (does not hold); decided without part b "
             "(waits for b/ekf, which cannot make the claim hold) | **does not hold** |") in report
     # a complete part that holds does not decide the claim: the report shows it, interim
-    exp = definitions.Experiment("t", "0", "a study", specs, claims=(
-        definitions.all_of("claim on a and b",
-                           definitions.Claim("part a", lambda rows: ("a wins", "holds"), ("a/",)),
-                           definitions.Claim("part b", unknown, ("b/",))),))
-    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    exp = claims.Experiment("t", "0", "a study", specs, claims=(
+        claims.all_of("claim on a and b",
+                      claims.Claim("part a", lambda rows: Judgement("a wins", Verdict.HOLDS),
+                                   ("a/",)),
+                      claims.Claim("part b", unknown, ("b/",))),))
+    monkeypatch.setitem(studies.EXPERIMENTS, "t", exp)
     report = write_report(tmp_path).read_text()
     assert ("| claim on a and b | waits for b/ekf; its complete parts so far: part a: a wins "
             "(holds) | **not run (interim: runs missing)** |") in report

@@ -242,8 +242,10 @@ def test_only_prefixes_match_whole_label_parts():
 
 
 def test_code_version_hashes_the_result_sources():
+    from uhs_lab.experiments import versions
+
     root = Path(store_mod.__file__).resolve().parents[2]
-    for rel in store_mod.RESULT_SOURCES:
+    for rel in versions.RESULT_SOURCES:
         assert (root / rel).exists(), rel
     assert len(code_version()) == 12 and code_version() == code_version()
 
@@ -288,12 +290,12 @@ def test_two_concurrent_runners_compute_each_run_once(tmp_path):
 
 
 def test_cli_exits_nonzero_with_the_first_error(tmp_path, capsys, monkeypatch):
-    from uhs_lab.experiments import definitions
+    from uhs_lab.experiments import claims, studies
 
     bad = RunSpec(experiment="t", label="bad", scenario="loop", filter="ekf", seed=0,
                   scenario_kwargs={"n_landmarks": -3})
-    exp = definitions.Experiment("t", "0", "a failing study", lambda runs, scale: [bad])
-    monkeypatch.setitem(definitions.EXPERIMENTS, "t", exp)
+    exp = claims.Experiment("t", "0", "a failing study", lambda runs, scale: [bad])
+    monkeypatch.setitem(studies.EXPERIMENTS, "t", exp)
     code = cli.main(["experiment", "t", "--out", str(tmp_path), "--quiet"])
     err = capsys.readouterr().err
     assert code == 1 and "1 of 1 runs of t failed" in err and "n_landmarks" in err
@@ -355,15 +357,16 @@ def test_report_names_the_code_versions_of_an_experiments_runs():
 
 
 def test_a_verdict_names_earlier_code_only_for_the_runs_its_claim_reads():
-    from uhs_lab.experiments.definitions import Claim
+    from uhs_lab.experiments.claims import Claim
     from uhs_lab.experiments.report import claim_code_note
+    from uhs_lab.experiments.verdicts import Judgement, Verdict
 
     rows = ([{"label": "a/ekf", "code_version": "new"}] * 2
             + [{"label": "a/uhs", "code_version": "old"}] * 2
             + [{"label": "b/uhs", "code_version": "new"}] * 3)
 
     def judge(rows):
-        return "", "holds"
+        return Judgement("", Verdict.HOLDS)
 
     assert claim_code_note(Claim("b", judge, needs=("b/",)), rows, "new") == ""
     assert claim_code_note(Claim("a", judge, needs=("a/uhs",)), rows, "new") == \
@@ -374,7 +377,7 @@ def test_a_verdict_names_earlier_code_only_for_the_runs_its_claim_reads():
 
 
 def test_plan_counts_this_codes_missing_runs_and_estimates_them_from_earlier_ones(tmp_path):
-    from uhs_lab.experiments.definitions import Claim, all_of
+    from uhs_lab.experiments.claims import Claim, all_of
     from uhs_lab.experiments.plan import plan_experiment, plan_text
     from uhs_lab.experiments.sweep import write_table
 

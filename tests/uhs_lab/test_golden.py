@@ -69,8 +69,8 @@ def test_a_run_computes_what_it_computed_before_the_move(spec):
 
     if spec.filter not in filters.available():
         pytest.skip(f"{spec.filter} needs its optional dependency (gtsam)")
-    if spec.scenario.startswith("dataset:"):
-        name = spec.scenario.split(":", 1)[1]
+    if spec.replay is not None:
+        name = spec.replay.dataset
         try:
             datasets.data_root(name)
         except FileNotFoundError as exc:

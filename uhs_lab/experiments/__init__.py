@@ -1,5 +1,5 @@
-"""Reproducible Monte Carlo experiments (thesis Chapter 5): definitions, runner, store,
-sweep, report.
+"""Reproducible Monte Carlo experiments (thesis Chapter 5): the studies, the verdict rule,
+the runner, store, sweep and report.
 
     python -m uhs_lab experiment loop_closing --runs 20 --jobs 2 --out results/
     python -m uhs_lab experiment loop_closing --backend ray --address auto --out results/
@@ -9,10 +9,15 @@ sweep, report.
 from dataclasses import replace
 from pathlib import Path
 
-from uhs_lab.experiments.definitions import EXPERIMENTS, Claim, Experiment
-from uhs_lab.experiments.runner import RunSpec, execute
-from uhs_lab.experiments.store import ResultsStore, code_version
+from uhs_lab.experiments.claims import Claim, Experiment, all_of
+from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.runner import execute
+from uhs_lab.experiments.spec import NoiseSpec, Replay, RunSpec
+from uhs_lab.experiments.store import ResultsStore
+from uhs_lab.experiments.studies import EXPERIMENTS
 from uhs_lab.experiments.sweep import BACKENDS, read_table, run_one, run_specs
+from uhs_lab.experiments.verdicts import Judgement, Verdict
+from uhs_lab.experiments.versions import RESULTS_VERSION, code_version
 
 
 def experiment_specs(name: str, runs: int | None = None, scale: str = "full") -> list[RunSpec]:
@@ -28,7 +33,7 @@ def experiment_specs(name: str, runs: int | None = None, scale: str = "full") ->
         raise ValueError(f"runs must be >= 1, got {runs}")
     specs = EXPERIMENTS[name].specs(runs, scale)
     if scale == "small":  # the report gives a smoke test's tables no verdicts
-        specs = [replace(s, params={**s.params, "scale": "small"}) for s in specs]
+        specs = [replace(s, scale="small") for s in specs]
     return specs
 
 
@@ -49,6 +54,7 @@ def run_experiment(name: str, runs: int | None = None, jobs: int = 1,
                      data_dir=data_dir, compute=compute, only=only)
 
 
-__all__ = ["BACKENDS", "EXPERIMENTS", "Claim", "Experiment", "ResultsStore", "RunSpec",
+__all__ = ["BACKENDS", "EXPERIMENTS", "RESULTS_VERSION", "Claim", "Config", "Experiment",
+           "Judgement", "NoiseSpec", "Replay", "ResultsStore", "RunSpec", "Verdict", "all_of",
            "code_version", "execute", "experiment_specs", "read_table", "run_one", "run_specs",
            "run_experiment"]

@@ -97,7 +97,7 @@ def plan_experiment(name: str, specs: list[RunSpec], out: str | Path, claims=(),
     a spec is missing unless ``code`` (default: this code) stored it without failing —
     or, with ``reuse_stale``, any code version did (what a ``--reuse-stale`` runner
     computes).
-    ``claims``: the experiment's :class:`~uhs_lab.experiments.definitions.Claim` s (those
+    ``claims``: the experiment's :class:`~uhs_lab.experiments.claims.Claim` s (those
     reading none of the specs' labels are left out)."""
     code = code or code_version()
     by_key: dict[str, list[dict]] = defaultdict(list)

@@ -3,7 +3,7 @@ spec into its table row and traces.
 
 This module and the simulation and filter code it calls are what a result depends on:
 their source is hashed into the results store's key
-(:func:`~uhs_lab.experiments.store.code_version`). Scheduling, storage and backends live
+(:func:`~uhs_lab.experiments.versions.code_version`). Scheduling, storage and backends live
 in :mod:`~uhs_lab.experiments.sweep` and :mod:`~uhs_lab.experiments.store`. A run that
 raises is a result too: ``status="error"`` with the error and a short traceback.
 """
@@ -11,64 +11,25 @@ raises is a result too: ``status="error"`` with the error and a short traceback.
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
 import time
 import traceback
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import filters
+from filters import SLAMBelief
 from uhs_gym import datasets
-from uhs_gym.models.noise import Gaussian, Mixture, StudentT
 from uhs_lab.episode import run_episode
+from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.slam_env import make_slam_env
+
+__all__ = ["CHECKPOINT_EVERY", "TRACE_KEYS", "Result", "RunSpec", "build_env", "execute"]
 
 TRACE_KEYS = ("time", "position_error", "orientation_error", "nees", "nis", "nis_dof",
               "pose_std", "pose_cov", "true_pose", "est_pose", "n_landmarks", "ess",
               "step_seconds", "dead_reckoning_error")
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One episode: where, with which filter and options, and which seed."""
-
-    experiment: str
-    label: str
-    scenario: str
-    filter: str
-    seed: int
-    scenario_kwargs: dict = field(default_factory=dict)
-    env_kwargs: dict = field(default_factory=dict)
-    filter_options: dict = field(default_factory=dict)
-    n_particles: int | None = None
-    max_steps: int | None = None
-    params: dict = field(default_factory=dict)  # the swept parameters, for the table
-
-    def identity(self) -> dict[str, Any]:
-        """The columns that say which run a table row is."""
-        return {"key": self.key(), "experiment": self.experiment, "label": self.label,
-                "scenario": self.scenario, "filter": self.filter, "seed": self.seed,
-                "n_particles": self.n_particles, **self.params}
-
-    def key(self) -> str:
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
-        return hashlib.sha1(text.encode()).hexdigest()[:16]
-
-
-def _noise(spec: dict | None):
-    """Noise models from JSON-able specs: {"kind": "gaussian"|"mixture"|"student_t", ...}."""
-    if spec is None:
-        return None
-    kind = spec.get("kind", "gaussian")
-    args = {k: v for k, v in spec.items() if k != "kind"}
-    cls = {"gaussian": Gaussian, "mixture": Mixture, "student_t": StudentT}.get(kind)
-    if cls is None:
-        raise ValueError(f"noise kind must be gaussian, mixture or student_t, got {kind!r}")
-    return cls(**args)
 
 
 Result = tuple[dict[str, Any], dict[str, np.ndarray]]
@@ -86,7 +47,7 @@ def execute(spec: RunSpec, data_dir: str | Path | None = None,
     t0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
     try:
-        if spec.scenario.startswith("dataset:"):
+        if spec.replay is not None:
             arrays = _run_dataset(spec, row, data_dir)
         else:
             arrays = _run_simulated(spec, row, checkpoint)
@@ -100,19 +61,29 @@ def execute(spec: RunSpec, data_dir: str | Path | None = None,
     return row, arrays
 
 
-def _run_simulated(spec: RunSpec, row: dict[str, Any],
-                   checkpoint: str | Path | None = None) -> dict[str, np.ndarray]:
-    env_kwargs = dict(spec.env_kwargs)
+def build_env(spec: RunSpec, *, filter_options: dict | None = None,
+              **env_kwargs: Any) -> SLAMBelief:
+    """The env and filter a simulated ``spec`` runs (:func:`execute`'s): ``filter_options``
+    added to the spec's, ``env_kwargs`` (``gym.make`` arguments, noise models included)
+    in place of the spec's — for diagnoses that replay a run with one thing changed."""
+    if spec.replay is not None:
+        raise ValueError(f"spec {spec.label!r} replays a dataset: it has no env")
+    kwargs: dict[str, Any] = dict(spec.env_kwargs)
     for name in ("motion_noise", "sensor_noise"):
-        if name in env_kwargs:
-            env_kwargs[name] = _noise(env_kwargs[name])
+        if getattr(spec, name) is not None:
+            kwargs[name] = getattr(spec, name).build()
+    kwargs.update(env_kwargs)
     # the options stay plain data (covariances as nested lists): they are the
     # env spec's record of the filter
-    env = make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
-                        scenario_seed=spec.seed if spec.params.get("field_per_seed") else 0,
-                        scenario_kwargs=spec.scenario_kwargs,
-                        filter_options=dict(spec.filter_options), info_joint_cov=False,
-                        **env_kwargs)
+    return make_slam_env(spec.scenario, filter=spec.filter, n_particles=spec.n_particles,
+                         scenario_kwargs=spec.scenario_kwargs, matched=spec.matched,
+                         filter_options={**spec.filter_options, **(filter_options or {})},
+                         info_joint_cov=False, **kwargs)
+
+
+def _run_simulated(spec: RunSpec, row: dict[str, Any],
+                   checkpoint: str | Path | None = None) -> dict[str, np.ndarray]:
+    env = build_env(spec)
     try:
         rec = run_episode(env, seed=spec.seed, max_steps=spec.max_steps,
                           checkpoint=checkpoint, checkpoint_every=CHECKPOINT_EVERY)
@@ -140,36 +111,34 @@ def _odometry_calibration(name: str, root: str):
 
 def _run_dataset(spec: RunSpec, row: dict[str, Any],
                  data_dir: str | Path | None) -> dict[str, np.ndarray]:
-    """Replay a recorded dataset through a filter (``scenario="dataset:NAME"``); traces:
-    ``time``, ``position_error``, ``est_xy``, ``ref_xy``, dead reckoning's ``dr_xy`` at the
+    """Replay a recorded dataset through a filter (``spec.replay``); traces: ``time``,
+    ``position_error``, ``est_xy``, ``ref_xy``, dead reckoning's ``dr_xy`` at the
     reference times, the final ``map_xy``."""
-    name = spec.scenario.split(":", 1)[1]
-    if name not in DATASET_LOADERS:
-        raise ValueError(f"dataset must be one of {sorted(DATASET_LOADERS)}, got {name!r}")
-    root = datasets.data_root(name, data_dir)
-    run = getattr(datasets, DATASET_LOADERS[name])(root)
+    rp = spec.replay
+    if rp.dataset not in DATASET_LOADERS:
+        raise ValueError(f"dataset must be one of {sorted(DATASET_LOADERS)}, got {rp.dataset!r}")
+    root = datasets.data_root(rp.dataset, data_dir)
+    run = getattr(datasets, DATASET_LOADERS[rp.dataset])(root)
     options = dict(spec.filter_options)
-    odometry = spec.params.get("odometry", "raw")
-    if odometry == "calibrated":  # one shared calibration: every filter gets the same
-        cal = _odometry_calibration(name, str(root))
+    if rp.odometry == "calibrated":  # one shared calibration: every filter gets the same
+        cal = _odometry_calibration(rp.dataset, str(root))
         run = cal.apply(run)
         options["motion_noise_cov"] = cal.motion_noise_cov
         row.update(odo_speed_scale=cal.speed_scale, odo_steer_scale=cal.steer_scale,
                    odo_steer_offset=cal.steer_offset, odo_sigma_v=cal.sigma_v,
                    odo_sigma_steer=cal.sigma_steer)
-    elif odometry != "raw":
-        raise ValueError(f"params['odometry'] must be 'raw' or 'calibrated', got {odometry!r}")
     if spec.n_particles is not None:
         options["n_particles"] = spec.n_particles
+    if spec.matched != "nominal":
+        options["matched"] = spec.matched
     filt = filters.make(spec.filter, vehicle=run.vehicle, **options)
-    ranges = {k: spec.params[k] for k in ("max_range", "min_range") if k in spec.params}
-    # ``duration``: seconds of data from the run's start (None: all of it)
-    duration = spec.params.get("duration")
-    t_end = None if duration is None else (
-        run.extras.get("start_time", float(run.odometry[0, 0])) + float(duration))
+    ranges = {k: getattr(rp, k) for k in ("max_range", "min_range")
+              if getattr(rp, k) is not None}
+    t_end = None if rp.duration is None else (
+        run.extras.get("start_time", float(run.odometry[0, 0])) + float(rp.duration))
     t0 = time.perf_counter()
-    res = datasets.replay(run, filt, association=spec.params.get("association", "known"),
-                          t_end=t_end, seed=spec.seed, **ranges)
+    res = datasets.replay(run, filt, association=rp.ids, t_end=t_end, seed=spec.seed,
+                          **ranges)
     wall = time.perf_counter() - t0
     dr = datasets.replay(run, None, t_end=t_end)
     steps = max(filt.counters["predicts"], 1)

@@ -9,9 +9,9 @@ Layout of a results folder ``OUT``::
 
 ``SPEC`` hashes the :class:`~uhs_lab.experiments.runner.RunSpec` (every field of the
 experiment definition's run: scenario, filter, options, seed, ...); ``CODE`` is
-:func:`code_version`, a hash of the package version and of the source that determines a
-result, so results of other code are never reused silently (``reuse_stale=True`` takes
-them deliberately).
+:func:`~uhs_lab.experiments.versions.code_version`, which names the code that determines a
+result (a hand-bumped results version and a hash of that code's syntax), so results of
+other code are never reused silently (``reuse_stale=True`` takes them deliberately).
 
 Guarantees:
 
@@ -31,8 +31,6 @@ Guarantees:
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import io
 import json
 import os
@@ -47,9 +45,8 @@ from typing import Any
 import numpy as np
 from filelock import FileLock, Timeout
 
-#: source whose change changes results: relative to the project root (folders recursively)
-RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
-                  "uhs_lab/experiments/runner.py")
+from uhs_lab.experiments.versions import code_version
+
 #: row fields that record the environment of a run, not its result
 TIMING_FIELDS = ("run_seconds", "wall_seconds", "ms_per_step", "resumes", "resumed_seconds")
 
@@ -59,24 +56,6 @@ def package_version() -> str:
         return metadata.version("uhs-gym")
     except metadata.PackageNotFoundError:  # a source tree that is not installed
         return "0+unknown"
-
-
-@functools.lru_cache(maxsize=1)
-def code_version() -> str:
-    """Hash (12 hex digits) of the package version and of every file in
-    :data:`RESULT_SOURCES` (paths and contents, in sorted order)."""
-    root = Path(__file__).resolve().parents[2]
-    h = hashlib.sha256(package_version().encode())
-    files: list[Path] = []
-    for rel in RESULT_SOURCES:
-        p = root / rel
-        files.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
-    for f in files:
-        h.update(f.relative_to(root).as_posix().encode())
-        h.update(b"\0")
-        h.update(f.read_bytes())
-        h.update(b"\0")
-    return h.hexdigest()[:12]
 
 
 def atomic_write(path: Path, data: bytes) -> None:

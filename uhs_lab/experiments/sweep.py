@@ -31,6 +31,7 @@ from typing import Any
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from uhs_lab.experiments.labels import label_matches
 from uhs_lab.experiments.runner import Result, RunSpec, execute
 from uhs_lab.experiments.store import ResultsStore
 
@@ -241,14 +242,6 @@ def run_specs(specs: list[RunSpec], out: str | Path, jobs: int = 1, progress: bo
                 deferred.clear()
     _write_results(store, specs, rows, out, reuse_stale)
     return [rows[i] for i in sorted(rows)]
-
-
-def label_matches(label: str, prefix: str) -> bool:
-    """Whether ``prefix`` names the leading ``/``-separated parts of ``label`` whole:
-    ``known/fastslam1/100`` matches itself and ``known/fastslam1/100/nospread``, not
-    ``known/fastslam1/1000``; ``uhs`` and ``uhs/`` match ``uhs/60``, not ``uhsx``."""
-    head = prefix.rstrip("/")
-    return bool(head) and (label == head or label.startswith(head + "/"))
 
 
 def selected(specs: list[RunSpec], only: tuple[str, ...] | None) -> list[int]:

@@ -1,0 +1,75 @@
+"""§5.4.1-5.4.2: uniform vs random landmark fields, unknown association for every filter."""
+
+from __future__ import annotations
+
+from uhs_lab.experiments.claims import Claim, Experiment
+from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.spec import RunSpec
+from uhs_lab.experiments.studies.options import (
+    NO_TRACK_MANAGEMENT,
+    SIM_ASSOCIATION,
+    notes,
+    particles,
+    specs_of,
+    steps,
+)
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value, mean_of
+
+NAME = "landmark_distribution"
+FIELDS = ("uniform", "random")
+FILTERS = ("ekf", "fastslam1", "fastslam2", "hybrid", "uhs")
+CONFIGS = {(s, f): Config(f, group=s) for s in FIELDS for f in FILTERS}
+
+
+def specs(runs: int, scale: str) -> list[RunSpec]:
+    """The uniform grid and the random field on the same route (§5.4.1-5.4.2), unknown
+    association for every filter (ML for FastSLAM, NN for the hybrids, NN for EKF), 100
+    particles."""
+    entries = []
+    for scen in FIELDS:
+        for f in FILTERS:
+            opts = {"association": SIM_ASSOCIATION[f]}
+            if f == "ekf":
+                opts.update(NO_TRACK_MANAGEMENT)
+            entries.append((CONFIGS[scen, f], dict(
+                scenario=scen, filter_options=opts,
+                n_particles=None if f == "ekf" else particles(scale, 100),
+                env_kwargs={"expose_ids": False}, max_steps=steps(scale, None, 300),
+                tags={"field": scen})))
+    return specs_of(NAME, runs, entries)
+
+
+def judge_errors(rows: Rows) -> Judgement:
+    """The thesis' error figures of UHS: ±0.30 m (uniform, §5.4.1), ±0.40 m (random,
+    Fig. 5.40), read as the map RMSE (the thesis quotes one landmark's spread)."""
+    return join([("", matches_value(rows, CONFIGS["uniform", "uhs"], 0.30, key="map_rmse")),
+                 ("", matches_value(rows, CONFIGS["random", "uhs"], 0.40, key="map_rmse"))])
+
+
+AMBIGUITY = ("fastslam1", "fastslam2", "hybrid", "uhs")
+
+
+def judge_ambiguity(rows: Rows) -> Judgement:
+    """Fig. 5.41: the share of landmarks outside the 2-sigma threshold falls from
+    FastSLAM (≈60 %) to HS (≈30 %) to UHS (≈15 %): UHS's share below HS's and HS's below
+    FastSLAM 1.0's (paired, random field)."""
+    rows = [dict(r, map_out_2sigma=1.0 - float(r["map_in_2sigma"]))
+            if r.get("map_in_2sigma") is not None else r for r in rows]  # the caller's stay
+    shares = ", ".join(f"{f} {100 * mean_of(rows, CONFIGS['random', f], 'map_out_2sigma'):.0f} %"
+                       for f in AMBIGUITY)
+    parts = join([("", compare(rows, CONFIGS["random", a], CONFIGS["random", b],
+                               key="map_out_2sigma"))
+                  for a, b in (("uhs", "hybrid"), ("hybrid", "fastslam1"))])
+    return Judgement(f"outside 2σ: {shares} (thesis 60 / 30 / 15 % FastSLAM / HS / UHS); "
+                     f"{parts.measured}", parts.verdict, parts.detail)
+
+
+EXPERIMENT = Experiment(
+    NAME, "5.4", "uniform vs random landmark fields, unknown association for every filter",
+    specs, notes=notes(NAME), runs=30, claims=(
+        Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform field and "
+              "≈±0.40 m on the random one", judge_errors,
+              needs=(CONFIGS["uniform", "uhs"], CONFIGS["random", "uhs"])),
+        Claim("Fig. 5.41: about 60 % (FastSLAM), 30 % (HS) and 15 % (UHS) of the estimates "
+              "lie outside the 2σ threshold — UHS below HS below FastSLAM", judge_ambiguity,
+              needs=tuple(CONFIGS["random", f] for f in AMBIGUITY))))

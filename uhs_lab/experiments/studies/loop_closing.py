@@ -1,0 +1,39 @@
+"""§5.2.1: consistency through loop closure (NEES/NIS and sigma bounds over time)."""
+
+from __future__ import annotations
+
+from uhs_lab.experiments.claims import Claim, Experiment
+from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.spec import RunSpec
+from uhs_lab.experiments.studies.options import particles, specs_of, steps, with_smoother
+from uhs_lab.experiments.verdicts import Judgement, Rows, consistent
+
+NAME = "loop_closing"
+UHS = Config("uhs", 200)
+# the small-sample factor was tuned after seeing NEES: reported off too
+UHS_NOSPREAD = Config("uhs", 200, variant="nospread")
+UKF = Config("ukf")
+ISAM2 = Config("isam2")
+
+
+def specs(runs: int, scale: str) -> list[RunSpec]:
+    n = particles(scale, 200)
+    kw = dict(scenario="loop", max_steps=steps(scale, None, 600))
+    entries = [(UHS, dict(n_particles=n, **kw)),
+               (UHS_NOSPREAD, dict(n_particles=n, filter_options={"spread_correction": False},
+                                   **kw)),
+               (UKF, kw)]
+    return specs_of(NAME, runs, with_smoother(entries, ISAM2, **kw))
+
+
+def judge(rows: Rows) -> Judgement:
+    j = consistent(rows, UHS)
+    off = consistent(rows, UHS_NOSPREAD)
+    return Judgement(f"{j.measured}; without the small-sample factor: {off.measured}",
+                     j.verdict, j.detail)
+
+
+EXPERIMENT = Experiment(
+    NAME, "5.2.1", "loop closing: NEES/NIS and sigma bounds over time", specs, runs=30,
+    claims=(Claim("§5.2.1: UHS stays consistent through loop closure (NEES and NIS, Figs "
+                  "5.18-5.19)", judge, needs=(UHS,)),))

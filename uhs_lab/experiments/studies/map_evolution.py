@@ -1,0 +1,58 @@
+"""§5.3: the domestic map and the few-landmark clusters."""
+
+from __future__ import annotations
+
+from uhs_lab.experiments.claims import Claim, Experiment
+from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.spec import RunSpec
+from uhs_lab.experiments.studies.options import (
+    ALL_FILTERS,
+    notes,
+    particles,
+    specs_of,
+    steps,
+    with_smoother,
+)
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value
+
+NAME = "map_evolution"
+FIELDS = ("domestic", "clusters")
+CONFIGS = {(s, f): Config(f, group=s) for s in FIELDS for f in (*ALL_FILTERS, "isam2")}
+
+
+def specs(runs: int, scale: str) -> list[RunSpec]:
+    """§5.3: the domestic map with 300 particles (the thesis: RMSE ≈0.35 m, ≈0.02 rad)
+    and the few-landmark clusters of Fig. 5.23, every filter with known ids."""
+    entries = []
+    for scen in FIELDS:
+        kw = dict(scenario=scen, max_steps=steps(scale, None, 300), tags={"field": scen})
+        for f in ALL_FILTERS:
+            entries.append((CONFIGS[scen, f], dict(
+                n_particles=None if f in ("ekf", "ukf") else particles(scale, 300), **kw)))
+        if scen == "clusters" or scale == "small":  # see the notes: the domestic map's
+            with_smoother(entries, CONFIGS[scen, "isam2"], **kw)  # iSAM2 run is too costly
+    return specs_of(NAME, runs, entries)
+
+
+def judge_domestic(rows: Rows) -> Judgement:
+    uhs = CONFIGS["domestic", "uhs"]
+    return join([("", matches_value(rows, uhs, 0.35)),
+                 ("", matches_value(rows, uhs, 0.02, key="orientation_rmse", unit="rad"))])
+
+
+CLUSTER_RIVALS = ("ekf", "ukf", "fastslam1", "hybrid")
+
+
+def judge_clusters(rows: Rows) -> Judgement:
+    return join([("", compare(rows, CONFIGS["clusters", "uhs"], CONFIGS["clusters", other]))
+                 for other in CLUSTER_RIVALS])
+
+
+EXPERIMENT = Experiment(
+    NAME, "5.3", "the domestic map and the few-landmark clusters, every filter (300 "
+    "particles), known ids", specs, notes=notes(NAME), runs=30, claims=(
+        Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of ≈0.35 m "
+              "and ≈0.02 rad", judge_domestic, needs=(CONFIGS["domestic", "uhs"],)),
+        Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate than "
+              "EKF/UKF-SLAM, FastSLAM and HS", judge_clusters,
+              needs=tuple(CONFIGS["clusters", f] for f in ("uhs", *CLUSTER_RIVALS)))))

@@ -1,0 +1,84 @@
+"""§5.1.2: the thesis' corridor of nearby landmarks under its non-Gaussian noise."""
+
+from __future__ import annotations
+
+from uhs_lab.experiments.claims import Claim, Experiment, all_of
+from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.spec import RunSpec
+from uhs_lab.experiments.studies.options import (
+    MIXTURE,
+    MIXTURE_R,
+    NO_TRACK_MANAGEMENT,
+    SIM_ASSOCIATION,
+    notes,
+    particles,
+    specs_of,
+    steps,
+)
+from uhs_lab.experiments.verdicts import compare, equivalent
+
+NAME = "nearby_landmarks"
+ASSOCIATIONS = ("unknown", "known")
+#: the thesis' particle counts per filter (EKF-SLAM: none)
+RUNS = (("fastslam1", 100), ("fastslam1", 1000), ("fastslam2", 100), ("fastslam2", 1000),
+        ("hybrid", 100), ("uhs", 100), ("ekf", None))
+#: not run, for compute: deviation (6) of the notes
+NOT_RUN = {("unknown", "fastslam2", 1000)}
+CONFIGS = {(a, f, n): Config(f, n, group=a) for a in ASSOCIATIONS for f, n in RUNS}
+
+
+def specs(runs: int, scale: str) -> list[RunSpec]:
+    """The thesis' corridor (1,800 landmarks, ~4.5 km) under its non-Gaussian noise,
+    every filter told the true noise models, the thesis' particle counts; the whole set
+    twice: unknown association for every filter (ML for the particle filters, NN for the
+    hybrids' fusion, NN for EKF-SLAM) and known ids for every filter."""
+    # the route winds in lanes inside the thesis' box (Figs 5.4a, 5.5a): stated, so the
+    # runs on the road that ran away in x (before 2026-12-18) are never read as these
+    road = {"n_landmarks": 1800 if scale == "full" else 200, "width": 500.0,
+            "lane_spacing": 20.0}
+    entries = []
+    for assoc in ASSOCIATIONS:
+        for f, n in RUNS:
+            if (assoc, f, n) in NOT_RUN:
+                continue
+            opts: dict = {}
+            if assoc == "unknown":
+                opts["association"] = SIM_ASSOCIATION[f]
+                if f == "ekf":
+                    opts.update(NO_TRACK_MANAGEMENT)
+            entries.append((CONFIGS[assoc, f, n], dict(
+                scenario="corridor", scenario_kwargs=dict(road),
+                env_kwargs={"expose_ids": False} if assoc == "unknown" else {},
+                motion_noise=MIXTURE, sensor_noise=MIXTURE_R, matched="true",
+                filter_options=opts, n_particles=particles(scale, n) if n else None,
+                max_steps=steps(scale, None, 500), tags={"association": assoc})))
+    # no iSAM2 yardstick: on the whole corridor it would cost CPU-hours a run (notes)
+    return specs_of(NAME, runs, entries)
+
+
+def claim(text: str, assoc: str) -> Claim:
+    """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
+    tests), against the thesis' FastSLAM (1.0) and, with known ids, FastSLAM 2.0 (with
+    unknown association it is not run: deviation (6) of the notes); "EKF fails" is EKF's
+    RMSE above UHS's (paired). Each part decided on its own configurations."""
+    uhs, ekf = CONFIGS[assoc, "uhs", 100], CONFIGS[assoc, "ekf", None]
+    parts = [Claim(f"matches FastSLAM {v} (1000)",
+                   lambda rows, b=CONFIGS[assoc, f, 1000]: equivalent(rows, uhs, b, margin=0.10),
+                   needs=(uhs, CONFIGS[assoc, f, 1000]))
+             for v, f in (("1.0", "fastslam1"), ("2.0", "fastslam2"))
+             if (assoc, f, 1000) not in NOT_RUN]
+    parts.append(Claim("EKF-SLAM fails (above UHS)", lambda rows: compare(rows, uhs, ekf),
+                       needs=(uhs, ekf)))
+    return all_of(text, *parts)
+
+
+EXPERIMENT = Experiment(
+    NAME, "5.1.2", "the whole corridor of nearby landmarks under the thesis' non-Gaussian "
+    "noise (every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
+    "particles, HS and UHS with 100, EKF-SLAM; unknown association for every filter "
+    "(FastSLAM 2.0 with 100 only, for compute), and known ids for every filter", specs,
+    notes=notes(NAME), claims=(
+        claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and EKF-SLAM with "
+              "unknown association fails (every filter with unknown association)", "unknown"),
+        claim("the same with known ids for every filter (the association removed from the "
+              "comparison)", "known")))

@@ -1,0 +1,59 @@
+"""Reading a results folder's runs: their trace files, the traces of a configuration,
+the NEES-in-band share drawn from them, and the world a run drives through."""
+
+from __future__ import annotations
+
+import re
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from uhs_gym.metrics import chi2_band
+
+
+def trace_file(out: Path, row: dict) -> Path:
+    """The ``.npz`` of a row (named by its store entry; older folders: by its key)."""
+    return out / "runs" / f"{row.get('entry') or row['key']}.npz"
+
+def natural(label: str):
+    """Sort key: numbers inside labels compare as numbers (fastslam2/30 < /100)."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(label))]
+
+def traces(out: Path, rows, key: str) -> dict[str, list[np.ndarray]]:
+    by_label: dict[str, list[np.ndarray]] = defaultdict(list)
+    for r in rows:
+        f = trace_file(out, r)
+        if r.get("status") == "ok" and f.exists():
+            with np.load(f) as d:
+                if key in d.files:
+                    by_label[r["label"]].append(d[key])
+    return by_label
+
+def without_traces(out: Path, rows) -> list[dict]:
+    """The usable runs whose traces are not in ``out/runs/`` (restored from the table)."""
+    return [r for r in rows if r.get("status") == "ok" and not trace_file(out, r).exists()]
+
+def nees_in_band(out: Path, rows) -> dict[str, float]:
+    """Per label whose usable runs all have their traces: the share of steps (after the
+    first scan) at which the Monte Carlo average pose NEES lies inside its 95 % chi-square
+    band (3 dof, ``runs`` runs)."""
+    share = {}
+    partial = {r["label"] for r in without_traces(out, rows)}
+    for lab, series in traces(out, rows, "nees").items():
+        if lab in partial:
+            continue
+        n = min(len(s) for s in series)
+        if n <= 8:
+            continue
+        m = np.mean([s[8:n] for s in series], axis=0)
+        lo, hi = chi2_band(3, len(series))
+        share[lab] = float(np.mean((m >= lo) & (m <= hi)))
+    return share
+
+WORLD_KEYS = ("scenario", "side", "area", "field", "noise", "variant", "association")
+
+def world_key(row) -> tuple:
+    """What the runs of a configuration drive through (scenario and its swept settings):
+    configurations in the same world share a smoother reference."""
+    return tuple(str(row.get(k)) for k in WORLD_KEYS)

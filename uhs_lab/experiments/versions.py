@@ -1,0 +1,107 @@
+"""Which code made a result: :func:`code_version`, the second half of a results-store key.
+
+A stored run is reused only by code that computes the same thing. Two things decide it:
+
+* :data:`RESULTS_VERSION`, bumped by hand with any change meant to alter what a run
+  computes (Gymnasium's ``-vN`` rule), and regenerated golden files
+  (``tests/uhs_lab/golden/``) pinning the new behaviour;
+* the *code* of :data:`RESULT_SOURCES`, hashed from its syntax tree with docstrings
+  removed — comments, docstrings and formatting never make a stored run stale, while an
+  unannounced change of code does (the golden-trace tests then say whether it changed a
+  result).
+
+Code versions named before this scheme (a hash of the source bytes) are kept in
+:data:`PUBLISHED`: the digest of the same code, verified by the golden-trace tests, maps to
+the name its stored runs carry.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+from pathlib import Path
+
+#: bump when a change alters what a run computes (and regenerate the golden files)
+RESULTS_VERSION = 1
+
+#: source whose change can change results: relative to the project root (folders
+#: recursively)
+RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
+                  "uhs_lab/experiments/runner.py", "uhs_lab/experiments/spec.py")
+
+#: digest (see :func:`source_digest`) -> the code version its stored runs are named by:
+#: code whose runs were stored under a name of the earlier byte-hash scheme, verified
+#: against them by the golden-trace tests
+PUBLISHED: dict[str, str] = {
+    # the typed study layer (#42): spec keys and all 147 golden runs unchanged
+    "e8aefcb67e8a": "fd7b8321d01c",
+}
+
+
+def _canonical(node: object) -> str:
+    """A node's class and non-empty fields, recursively. Fields a newer Python adds
+    (empty lists, ``None``) are left out, so the text does not depend on the version that
+    parsed it; line numbers are attributes, not fields, and are never included."""
+    if isinstance(node, ast.AST):
+        fields = []
+        for name in node._fields:
+            value = getattr(node, name, None)
+            if value is None or value == []:
+                continue
+            fields.append(f"{name}={_canonical(value)}")
+        return f"{type(node).__name__}({','.join(fields)})"
+    if isinstance(node, list):
+        return "[" + ",".join(_canonical(v) for v in node) + "]"
+    return repr(node)
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def code_text(source: str) -> str:
+    """The part of a module's ``source`` that can change what it computes: its syntax tree
+    without docstrings, as canonical text (comments and formatting are not in the tree)."""
+    return _canonical(_strip_docstrings(ast.parse(source)))
+
+
+def _root() -> Path:
+    return Path(__file__).resolve().parents[2]
+
+
+def source_files(root: Path | None = None) -> list[Path]:
+    """The ``.py`` files of :data:`RESULT_SOURCES`, in a fixed order."""
+    root = root or _root()
+    files: list[Path] = []
+    for rel in RESULT_SOURCES:
+        p = root / rel
+        files.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
+    return files
+
+
+def source_digest(root: Path | None = None) -> str:
+    """Hash (12 hex digits) of :data:`RESULTS_VERSION` and of the code (:func:`code_text`)
+    of every file of :data:`RESULT_SOURCES`, with its path."""
+    root = root or _root()
+    h = hashlib.sha256(f"results-version {RESULTS_VERSION}".encode())
+    for f in source_files(root):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(code_text(f.read_text(encoding="utf-8")).encode())
+        h.update(b"\0")
+    return h.hexdigest()[:12]
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """The version results of this code are stored under: :func:`source_digest`, or the
+    earlier name of the same code (:data:`PUBLISHED`)."""
+    digest = source_digest()
+    return PUBLISHED.get(digest, digest)

@@ -426,6 +426,25 @@ def test_smoother_ratio_is_per_seed_within_the_same_world():
     assert np.isnan(smoother_ratio(rows, "missing")[0])
 
 
+def test_the_smoother_reference_shares_what_the_filter_is_told():
+    """Told the nominal noise, a filter's ratio is to the smoother told the nominal noise,
+    not to the one told the true noise in the same world; two smoother runs under one key
+    give no ratio (the key would not say which is the reference)."""
+    from uhs_lab.experiments.report import smoother_ratio
+
+    rows = []
+    for s in range(3):
+        for model, smoother in (("nominal", 2.0), ("true", 1.0)):
+            rows += [dict(label=f"ekf/{model}", filter="ekf", scenario="loop", noise="mixture",
+                          model=model, seed=s, status="ok", position_rmse=4.0),
+                     dict(label=f"isam2/{model}", filter="isam2", scenario="loop",
+                          noise="mixture", model=model, seed=s, status="ok",
+                          position_rmse=smoother)]
+    assert smoother_ratio(rows, "ekf/nominal", ("noise", "model"))[0] == pytest.approx(2.0)
+    assert smoother_ratio(rows, "ekf/true", ("noise", "model"))[0] == pytest.approx(4.0)
+    assert np.isnan(smoother_ratio(rows, "ekf/nominal", ("noise",))[0])  # ambiguous
+
+
 def test_infinite_nees_is_never_dropped_from_the_reported_mean():
     from uhs_lab.experiments.report import _nees_cell
 

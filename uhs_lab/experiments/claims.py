@@ -118,6 +118,10 @@ class Experiment:
     notes: str = ""
     runs: int = 10
     kind: Kind = "thesis"
+    #: the table columns (beside the scenario) that a configuration shares with its iSAM2
+    #: reference in the report's *RMSE / smoother* column: the world and what the filters
+    #: are told of it
+    reference_columns: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:

@@ -18,7 +18,13 @@ from uhs_lab.experiments.figures import draw_figures, table_figures
 from uhs_lab.experiments.store import code_version
 from uhs_lab.experiments.studies import EXPERIMENTS
 from uhs_lab.experiments.sweep import read_coverage, read_table
-from uhs_lab.experiments.traces import natural, nees_in_band, without_traces, world_key
+from uhs_lab.experiments.traces import (
+    WORLD_KEYS,
+    natural,
+    nees_in_band,
+    without_traces,
+    world_key,
+)
 from uhs_lab.experiments.verdicts import VERDICT_RULE, Judgement, Verdict
 
 
@@ -84,25 +90,36 @@ def _interim_text(cov: dict) -> str:
             f"runs missing (stored/planned seeds): {', '.join(parts)}")
 
 
-def smoother_reference(rows) -> dict[tuple, float]:
-    """Mean position RMSE of the iSAM2 smoother's runs per world (the report's accuracy
-    yardstick; filters' RMSE are shown as a ratio to it)."""
+def _smoother_runs(rows, columns: tuple[str, ...]) -> dict[tuple, list[float]]:
+    """The iSAM2 smoother's RMSE per (reference key, seed)."""
     acc: dict[tuple, list[float]] = defaultdict(list)
     for r in rows:
         if str(r.get("filter")) == "isam2" and r.get("status") == "ok":
-            acc[world_key(r)].append(float(r["position_rmse"]))
+            acc[(world_key(r, columns), r.get("seed"))].append(float(r["position_rmse"]))
+    return acc
+
+
+def smoother_reference(rows, columns: tuple[str, ...] = WORLD_KEYS) -> dict[tuple, float]:
+    """Mean position RMSE of the iSAM2 smoother's runs per world (``columns``: see
+    :func:`~uhs_lab.experiments.traces.world_key`; the report's accuracy yardstick,
+    filters' RMSE are shown as a ratio to it)."""
+    acc: dict[tuple, list[float]] = defaultdict(list)
+    for (world, _), v in _smoother_runs(rows, columns).items():
+        acc[world] += v
     return {w: float(np.mean(v)) for w, v in acc.items()}
 
 
-def smoother_ratio(rows, label: str) -> tuple[float, float]:
+def smoother_ratio(rows, label: str, columns: tuple[str, ...] = WORLD_KEYS
+                   ) -> tuple[float, float]:
     """Mean and 95 % half-width over seeds of ``label``'s RMSE divided by the iSAM2
-    smoother's in the same world and seed (the same noise draws); NaN without pairs."""
-    smooth = {(world_key(r), r["seed"]): float(r["position_rmse"]) for r in rows
-              if str(r.get("filter")) == "isam2" and r.get("status") == "ok"}
-    ratios = [float(r["position_rmse"]) / smooth[(world_key(r), r["seed"])] for r in rows
-              if r.get("label") == label and r.get("status") == "ok"
+    smoother's with the same reference key (``columns``) and seed (the same noise draws);
+    NaN without pairs. A seed with two smoother runs under one key has no ratio: the key
+    does not say which is the reference."""
+    smooth = {k: v[0] for k, v in _smoother_runs(rows, columns).items() if len(v) == 1}
+    ratios = [float(r["position_rmse"]) / smooth[(world_key(r, columns), r["seed"])]
+              for r in rows if r.get("label") == label and r.get("status") == "ok"
               and str(r.get("filter")) != "isam2"
-              and smooth.get((world_key(r), r.get("seed")), 0) > 0]
+              and smooth.get((world_key(r, columns), r.get("seed")), 0) > 0]
     return monte_carlo_summary(np.array(ratios, dtype=float))
 
 
@@ -285,7 +302,8 @@ def _heading(name: str, exp: Experiment | None) -> str:
     return f"## {name} (thesis §{exp.section}): {exp.description}"
 
 
-def _runs_table(sub: list[dict], in_band: dict[str, float]) -> list[str]:
+def _runs_table(sub: list[dict], in_band: dict[str, float],
+               reference: tuple[str, ...] = WORLD_KEYS) -> list[str]:
     """One line per configuration, then the runs, seeds and CPU time of the experiment."""
     lines = ["| configuration | runs | failed | position RMSE [m] | final error [m] "
              "| mean NEES | NEES in band | NIS/dof | map RMSE [m] | ms/step | "
@@ -298,7 +316,7 @@ def _runs_table(sub: list[dict], in_band: dict[str, float]) -> list[str]:
         def col(k, rows_=ok):
             return _column(rows_, k)
 
-        ratio = _fmt(*smoother_ratio(sub, lab), 2)
+        ratio = _fmt(*smoother_ratio(sub, lab, reference), 2)
         cpu = sum(float(r.get("run_seconds") or 0.0) for r in rr)
         band = f"{100 * in_band[lab]:.1f} %" if lab in in_band else "—"
         lines.append(f"| {lab} | {len(rr)} | {len(rr) - len(ok)} | "
@@ -330,7 +348,8 @@ def _experiment_section(out: Path, name: str, exp: Experiment | None, sub: list[
         return (lines + [f"**Not run**: none of its {coverage[name]['planned']} planned runs "
                          "is stored."] + table + [""], judged, None)
     in_band, absent, record = _band_shares(out, sub, earlier)
-    lines += _runs_table(sub, in_band) + ["", code_versions_text(sub, current)]
+    reference = exp.reference_columns if exp else WORLD_KEYS
+    lines += _runs_table(sub, in_band, reference) + ["", code_versions_text(sub, current)]
     lines += _trajectory_table(sub)
     lines += _dataset_summary(sub)
     errors = [r for r in sub if r.get("status") == "error"]

@@ -51,9 +51,13 @@ def nees_in_band(out: Path, rows) -> dict[str, float]:
         share[lab] = float(np.mean((m >= lo) & (m <= hi)))
     return share
 
-WORLD_KEYS = ("scenario", "side", "area", "field", "noise", "variant", "association")
+#: the table columns beside the scenario that name the world a run drives through (its
+#: swept settings), where an experiment does not name its own
+WORLD_KEYS = ("side", "area", "field", "noise", "variant", "association")
 
-def world_key(row) -> tuple:
-    """What the runs of a configuration drive through (scenario and its swept settings):
-    configurations in the same world share a smoother reference."""
-    return tuple(str(row.get(k)) for k in WORLD_KEYS)
+
+def world_key(row: dict, columns: tuple[str, ...] = WORLD_KEYS) -> tuple:
+    """The scenario and the ``columns`` of a run: runs with the same key drive through the
+    same world (and, with an experiment's ``reference_columns``, share a smoother
+    reference)."""
+    return tuple(str(row.get(k)) for k in ("scenario", *columns))

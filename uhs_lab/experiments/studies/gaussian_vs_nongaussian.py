@@ -64,7 +64,8 @@ def judge_uhs_beats_gaussian_filters(world: dict[str, Config]):
 
 EXPERIMENT = Experiment(
     NAME, "5.1.1", "every filter under Gaussian vs exponential/Gaussian mixture noise, told "
-    "the nominal Gaussian or the true noise", specs, notes=notes(NAME), runs=30, claims=(
+    "the nominal Gaussian or the true noise", specs, notes=notes(NAME), runs=30,
+    reference_columns=("noise", "model"), claims=(
         Claim("EKF-SLAM is fragile under non-Gaussian (exponential + Gaussian) noise when it "
               "assumes Gaussian noise", judge_ekf, needs=(GAUSSIAN["ekf"], NOMINAL["ekf"])),
         Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every filter "

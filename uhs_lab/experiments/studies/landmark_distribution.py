@@ -66,7 +66,7 @@ def judge_ambiguity(rows: Rows) -> Judgement:
 
 EXPERIMENT = Experiment(
     NAME, "5.4", "uniform vs random landmark fields, unknown association for every filter",
-    specs, notes=notes(NAME), runs=30, claims=(
+    specs, notes=notes(NAME), reference_columns=("field",), runs=30, claims=(
         Claim("§5.4.1-5.4.2: UHS estimates landmarks within ≈±0.30 m on the uniform field and "
               "≈±0.40 m on the random one", judge_errors,
               needs=(CONFIGS["uniform", "uhs"], CONFIGS["random", "uhs"])),

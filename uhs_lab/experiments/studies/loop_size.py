@@ -117,7 +117,8 @@ NEEDS = tuple(dict.fromkeys(Config(f) for f, _, _ in VARIANTS))
 
 LOOP_SIZE = Experiment(
     "loop_size", "5.2.2", "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 "
-    "particles", loop_size_specs, notes=notes("loop_size"), runs=30, claims=(
+    "particles", loop_size_specs, notes=notes("loop_size"), runs=30,
+    reference_columns=("area",), claims=(
         Claim("§5.2.2: UHS stays consistent up to 1000 m², HS to 500 m², FastSLAM to 200 m² — "
               "UHS up to a larger area than HS and FastSLAM", judge_area, needs=NEEDS),
         Claim("Fig. 5.21: UHS's position RMSE is below FastSLAM's at every area",
@@ -126,6 +127,6 @@ LOOP_SIZE = Experiment(
 LOOP_SIZE_EXTENSION = Experiment(
     "loop_size_extension", "5.2.2 (extension)", "the project's extension: square loops of "
     "60-200 m side at a fixed landmark density per metre of route", extension_specs,
-    runs=30, kind="extension", claims=(
+    runs=30, kind="extension", reference_columns=("side",), claims=(
         Claim("UHS stays consistent up to larger loops than HybridSLAM and FastSLAM (the "
               "project's extension of §5.2.2)", judge_side, needs=NEEDS),))

@@ -50,7 +50,8 @@ def judge_clusters(rows: Rows) -> Judgement:
 
 EXPERIMENT = Experiment(
     NAME, "5.3", "the domestic map and the few-landmark clusters, every filter (300 "
-    "particles), known ids", specs, notes=notes(NAME), runs=30, claims=(
+    "particles), known ids", specs, notes=notes(NAME), runs=30, reference_columns=("field",),
+    claims=(
         Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of ≈0.35 m "
               "and ≈0.02 rad", judge_domestic, needs=(CONFIGS["domestic", "uhs"],)),
         Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate than "

@@ -77,7 +77,7 @@ EXPERIMENT = Experiment(
     "noise (every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
     "particles, HS and UHS with 100, EKF-SLAM; unknown association for every filter "
     "(FastSLAM 2.0 with 100 only, for compute), and known ids for every filter", specs,
-    notes=notes(NAME), claims=(
+    notes=notes(NAME), reference_columns=("association",), claims=(
         claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and EKF-SLAM with "
               "unknown association fails (every filter with unknown association)", "unknown"),
         claim("the same with known ids for every filter (the association removed from the "

@@ -46,7 +46,7 @@ def judge_mismatch_large(rows: Rows) -> Judgement:
 
 EXPERIMENT = Experiment(
     NAME, "5.1.3", "the whole dense road, zero motion noise / 0.1 m laser and the reverse",
-    specs, notes=notes(NAME), claims=(
+    specs, notes=notes(NAME), reference_columns=("variant",), claims=(
         Claim("§5.1.3: UHS copes with both noise extremes better than FastSLAM with the same "
               "particles (200)", judge_mismatch,
               needs=tuple(CONFIGS[v, f, 200] for v in VARIANTS

@@ -88,7 +88,8 @@ def _within(ids: str, odometry: str, factor: float):
 
 EXPERIMENT = Experiment(
     NAME, None, "every filter on the ACFR car park (known and unknown association), against "
-    "kinematic GPS and surveyed beacons", specs, notes=notes(NAME), kind="real_data", claims=(
+    "kinematic GPS and surveyed beacons", specs, notes=notes(NAME), kind="real_data",
+    reference_columns=("association", "odometry"), claims=(
         Claim("SLAM on real car data stays within a metre of GPS, far below dead reckoning",
               lambda rows: below_dead_reckoning(rows, _c("ukf", "known"), "UKF-SLAM", 0.5, 1.0)),
         Claim("known ids: HybridSLAM and UHS at most 1.05x the better of EKF/UKF-SLAM (#14's "

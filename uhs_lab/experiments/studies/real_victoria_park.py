@@ -73,7 +73,8 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 EXPERIMENT = Experiment(
     NAME, None, "Victoria Park, unknown association, RMSE against GPS at GPS times (dropouts "
-    "and jumps skipped) and NIS", specs, notes=notes(NAME), kind="real_data", claims=(
+    "and jumps skipped) and NIS", specs, notes=notes(NAME), kind="real_data",
+    reference_columns=("association",), claims=(
         Claim("SLAM keeps the Victoria Park track far below dead reckoning",
               lambda rows: below_dead_reckoning(rows, EKF_NN, "EKF-SLAM", 0.2)),
         Claim("HybridSLAM and UHS at most 1.1x EKF-SLAM's RMSE (#14's target)",

@@ -27,7 +27,7 @@ def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1
     both). ``filter`` is a name of :func:`filters.available`, built for the env with
     ``filter_options`` (and ``n_particles``); ``decision_period`` control steps per
     decision (default: one decision per laser scan, ``steps_per_scan`` = 8; 1 is the
-    control rate, at which ``examples/results/ppo_explore`` was trained);
+    control rate);
     ``env_kwargs`` go to ``CarLikeSLAM-v0`` (``max_steps`` counts control steps)."""
     env_kwargs.setdefault("randomize_field", True)
     # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field

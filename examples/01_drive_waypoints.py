@@ -1,4 +1,5 @@
-"""01 — Drive a scenario with the waypoint controller.
+"""01 — Drive a scenario with the waypoint controller
+==================================================
 
 The car-like robot follows the preset's route from its ground-truth pose, as the classic
 SLAM simulators do, while the laser scans the landmark field. At the end we print how

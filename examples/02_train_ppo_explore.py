@@ -1,4 +1,5 @@
-"""02 — Train PPO to explore, then compare it with the baselines.
+"""02 — Train PPO to explore, then compare it with the baselines
+=============================================================
 
 A PPO agent (Stable-Baselines3, ``MultiInputPolicy`` on the belief ``Dict``) learns
 ``CarLikeSLAM-Explore-v0``: a new random field of 100 landmarks each episode, EKF-SLAM
@@ -8,8 +9,13 @@ and a Markdown table of the trained policy against the random, lawn-mower, greed
 information-gain and frontier baselines on the same evaluation seeds.
 
     python examples/02_train_ppo_explore.py --timesteps 300000 --n-envs 2 \\
-        --out examples/results/ppo_explore
+        --out runs/ppo_explore
+
+.. image:: ../../examples/results/ppo_explore_tuned/learning_curve.png
+   :alt: learning_curve.png
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/ppo_explore_tuned/learning_curve.png"
 
 from __future__ import annotations
 
@@ -34,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--eval-freq", type=int, default=20_000)
-    p.add_argument("--out", default="examples/results/ppo_explore")
+    p.add_argument("--out", default="runs/ppo_explore")
     p.add_argument("--env-kwargs", default="{}", help="JSON task keyword arguments")
     args = p.parse_args(argv)
     out = Path(args.out)

@@ -1,4 +1,5 @@
-"""03 — A trained active-SLAM policy against every baseline, on paired episodes.
+"""03 — A trained active-SLAM policy against every baseline, on paired episodes
+============================================================================
 
 Every policy drives the same seeded episodes (the same random field and noise per seed),
 so the per-seed difference of the primary metric between the trained policy and the best
@@ -7,7 +8,12 @@ baseline is paired; the verdict needs its 95 % interval to exclude zero. Writes
 ``learning_curve.png`` (from the training's evaluation callback) and ``episode.gif``.
 
     python examples/03_evaluate_policies.py examples/results/ppo_explore_tuned --episodes 30
+
+.. image:: ../../examples/results/ppo_explore_tuned/episode.gif
+   :alt: episode.gif
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/ppo_explore_tuned/episode.gif"
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Why the hybrids lose to their parts on the ACFR car park (known ids): a diagnosis.
+"""04 — Why the hybrids lose to their parts on the ACFR car park (known ids)
+=========================================================================
 
 For every submap fusion it records, against the ground truth, the consistency of each
 identity constraint (its chi-square value), of the submap's landmarks and pose, and of
@@ -9,7 +10,12 @@ data, see the README's Datasets section)::
 
     python examples/04_diagnose_hybrids_acfr.py [--sigma-v 0.3 --sigma-steer-deg 2.0]
     python examples/04_diagnose_hybrids_acfr.py --calibrated
+
+.. image:: ../../examples/results/real_data/real_acfr_time_known_raw.png
+   :alt: real_acfr_time_known_raw.png
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/real_data/real_acfr_time_known_raw.png"
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""How often the real datasets' detectors report a landmark in view (issue #14).
+"""05 — How often the real datasets' detectors report a landmark in view
+=====================================================================
 
 For ACFR and Victoria Park: EKF-SLAM (the report's settings, unknown association) maps
 the run; then, from its track, every scan's landmarks of that map inside the 180°, 30-m

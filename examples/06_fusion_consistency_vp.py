@@ -1,4 +1,5 @@
-"""Per-fusion consistency of the hybrids on Victoria Park (issue #14).
+"""06 — Per-fusion consistency of the hybrids on Victoria Park
+===========================================================
 
 Replays the report's ``real_victoria_park`` configurations (exactly its run specs: the
 same options and seeds) and records every submap fusion: the accepted constraints' joint
@@ -10,7 +11,12 @@ project root (needs the Victoria Park data, see the README's Datasets section)::
 
     python examples/06_fusion_consistency_vp.py --label uhs/nn/100 --seeds 0,2,19
     python examples/06_fusion_consistency_vp.py --label uhs/nn/100/fastslam1-local
+
+.. image:: ../../examples/results/real_data/real_victoria_park_paths.png
+   :alt: real_victoria_park_paths.png
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/real_data/real_victoria_park_paths.png"
 
 from __future__ import annotations
 

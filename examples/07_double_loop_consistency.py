@@ -1,4 +1,5 @@
-"""Where the double loop's consistency goes (thesis §5.4.2.2, issue #13's diagnosis).
+"""07 — Where the double loop's consistency goes (thesis §5.4.2.2)
+===============================================================
 
 Replays the report's ``double_loop`` configurations (exactly its run specs: the same
 options and seeds) and measures, against the simulator's truth:
@@ -19,7 +20,12 @@ HybridSLAM run). A UHS run costs about a CPU-minute. Run from the project root::
     python examples/07_double_loop_consistency.py --label uhs/500 --seeds 0-9
     python examples/07_double_loop_consistency.py --label uhs/500 --as-filter hybrid
     python examples/07_double_loop_consistency.py --label ekf --seeds 0-9
+
+.. image:: ../../examples/results/thesis_ch5/double_loop_time.png
+   :alt: double_loop_time.png
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/thesis_ch5/double_loop_time.png"
 
 from __future__ import annotations
 

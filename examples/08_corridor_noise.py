@@ -1,4 +1,5 @@
-"""What the §5.1.1 mixture does on the corridor (thesis §5.1.2, issue #13's diagnosis).
+"""08 — What the §5.1.1 mixture does on the corridor (thesis §5.1.2)
+=================================================================
 
 Replays a ``nearby_landmarks`` configuration (its run spec: the same filter, options,
 route and seeds; every filter told the true noise) over the first ``--steps`` steps
@@ -45,7 +46,12 @@ project root::
     python examples/08_corridor_noise.py --label known/hybrid/100 --seeds 0-4 \
         --worlds mixture --steps 4000 --filter-options '{"local": "fastslam2"}'
     python examples/08_corridor_noise.py --stored-runs examples/results/thesis_ch5
+
+.. image:: ../../examples/results/thesis_ch5/nearby_landmarks_time_known.png
+   :alt: nearby_landmarks_time_known.png
 """
+
+# sphinx_gallery_thumbnail_path = "../examples/results/thesis_ch5/nearby_landmarks_time_known.png"
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""Where the car model holds the steering, measured (output in
-``examples/results/thesis_ch5/steering_hold_diagnosis.txt``).
+"""09 — Where the car model holds the steering
+===========================================
+
+Measured; the output is in ``examples/results/thesis_ch5/steering_hold_diagnosis.txt``.
 
 1. ``bias``: in each world, the share of steps at full lock and the mean error of the
    steering the filters see there — the reading itself, held at the wheels' limit, held at
@@ -98,7 +100,7 @@ def reproduce(per_experiment: int) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("part", choices=("bias", "reproduce"))
     p.add_argument("--per-experiment", type=int, default=2,
                    help="reproduce: configurations per experiment (seed 0 of each)")

@@ -26,7 +26,7 @@ QUICK = {("loop_closing", "uhs/200"), ("loop_closing", "ukf"), ("loop_closing", 
          ("gaussian_vs_nongaussian", "ekf/mixture/true"),
          ("gaussian_vs_nongaussian", "fastslam1/mixture/true"),
          ("nearby_landmarks", "unknown/fastslam2/100"), ("nearby_landmarks", "known/hybrid/100"),
-         ("landmark_distribution", "uniform/ekf"), ("real_acfr", "hybrid/unknown"),
+         ("landmark_distribution", "uniform/ekf"), ("real_acfr", "hybrid/unknown/raw"),
          ("real_victoria_park", "uhs/nn/100")}
 
 

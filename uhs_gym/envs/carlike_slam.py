@@ -64,8 +64,10 @@ class CarLikeSLAMEnv(gym.Env):
     ``gym.make_vec`` needs), ``new_landmarks``, ``n_seen``, ``time`` [s] and ``event``
     (``None``, ``"left_arena"`` or ``"collision"``).
 
-    Args (each checked up front; a value outside its range raises a ``ValueError``
-    naming the parameter and the range):
+    Every argument is checked up front: a value outside its range raises a
+    ``ValueError`` naming the parameter and the range.
+
+    Args:
         scenario: preset name (see :func:`uhs_gym.list_scenarios`) or a
             :class:`~uhs_gym.Scenario`.
         scenario_seed, scenario_kwargs: seed (integer >= 0) and parameters of the

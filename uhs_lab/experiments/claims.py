@@ -69,9 +69,9 @@ class Claim:
                          Verdict.DOES_NOT_HOLD)
 
     def judged_parts(self, rows: Rows, incomplete: Iterable[str]) -> str:
-        """The measured text of the parts whose configurations are complete (``part
-        text: measured (verdict)``, joined by ``; ``), shown while the claim waits for
-        the others; empty for a claim without parts or with none complete."""
+        """The measured text of the parts whose configurations are complete (``part text:
+        measured (verdict)``, joined by semicolons), shown while the claim waits for the
+        others; empty for a claim without parts or with none complete."""
         done = self.complete_parts(incomplete)
         if not done or len(done) == len(self.parts):
             return ""

@@ -86,8 +86,8 @@ def combine(parts: Iterable[Judgement]) -> Judgement:
 
 
 def join(parts: Sequence[tuple[str, Judgement]]) -> Judgement:
-    """Several named judgements as one: the texts joined (``name: measured (verdict)``,
-    by ``; ``) and the verdicts :func:`combine`'d."""
+    """Several named judgements as one: the texts ``name: measured (verdict)`` joined by
+    semicolons, and the verdicts :func:`combine`'d."""
     texts = [f"{name}{': ' if name else ''}{j.measured} ({j.text})" for name, j in parts]
     return Judgement("; ".join(texts), Verdict.NOT_RUN).combined(j for _, j in parts)
 

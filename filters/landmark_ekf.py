@@ -9,7 +9,7 @@ batch of any leading shape (particles, observations x particles, particles x lan
 costs a few dozen element-wise array operations instead of batched matrix products,
 which numpy runs slowly on 2x2 blocks. The formulas are those of
 :func:`uhs_gym.models.sensor.observe_with_jacobians` (tested against it and against
-finite differences in ``tests/test_landmark_ekf.py``).
+finite differences in ``tests/filters/test_landmark_ekf.py``).
 """
 
 from __future__ import annotations

@@ -21,13 +21,18 @@ import numpy as np
 from agents.baselines import make_baselines
 from agents.tasks import TASKS
 from agents.threads import pin_threads
+from uhs_gym import commandline
 
 
 def record(policy, env: gym.Env, out: str | Path, seed: int = 0, max_frames: int = 400,
            every: int = 1, fps: int = 10, shrink: int = 2) -> Path:
     """Run one episode of ``policy`` on ``env`` (made with ``render_mode="rgb_array"``)
     and write every ``every``-th frame (at most ``max_frames``, every ``shrink``-th
-    pixel) to the GIF ``out``."""
+    pixel) to the animation ``out`` (:data:`FORMATS`)."""
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f"every must be an integer >= 1, got {every!r}")
+    if isinstance(max_frames, bool) or not isinstance(max_frames, int) or max_frames < 1:
+        raise ValueError(f"max_frames must be an integer >= 1, got {max_frames!r}")
     try:
         import imageio.v2 as imageio
     except ImportError as exc:
@@ -56,9 +61,13 @@ def record(policy, env: gym.Env, out: str | Path, seed: int = 0, max_frames: int
     return out
 
 
-def main(argv: list[str] | None = None, prog: str = "python -m agents.record") -> int:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+#: the formats ``record`` writes (imageio: GIF, animated PNG, MP4 with ffmpeg)
+FORMATS = (".gif", ".png", ".apng", ".mp4")
+
+
+def build_parser(prog: str = "python -m agents.record") -> argparse.ArgumentParser:
+    p = commandline.ArgumentParser(prog=prog, description=__doc__,
+                                formatter_class=commandline.HelpFormatter)
     p.add_argument("model", nargs="?", help="SB3 model .zip (or --baseline)")
     p.add_argument("--baseline", default=None,
                    help="record a baseline instead: random, lawnmower, greedy_info, frontier")
@@ -68,33 +77,48 @@ def main(argv: list[str] | None = None, prog: str = "python -m agents.record") -
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--every", type=int, default=1, help="keep every n-th decision's frame")
     p.add_argument("--max-frames", type=int, default=400, help="frames at most")
-    p.add_argument("--out", default="episode.gif", help="GIF path")
-    args = p.parse_args(argv)
-    pin_threads(1)
-    try:
-        from agents.train import load_config, load_model
+    p.add_argument("--out", default="episode.gif",
+                   help=f"animation path, one of {', '.join(FORMATS)}")
+    return commandline.add_debug(p)
 
-        if (args.model is None) == (args.baseline is None):
-            raise ValueError("give a model or --baseline NAME (one of them)")
-        cfg = load_config(args.model) if args.model else {}
-        task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
-        env_kwargs = (json.loads(args.env_kwargs) if args.env_kwargs is not None
-                      else cfg.get("env_kwargs", {}))
-        env = gym.make(task, filter=cfg.get("filter", "ekf"), render_mode="rgb_array",
-                       **env_kwargs)
-        if args.model:
-            policy = load_model(args.model, env)
-        else:
-            pols = make_baselines(env)
-            if args.baseline not in pols:
-                raise ValueError(f"--baseline must be one of {sorted(pols)}, "
-                                 f"got {args.baseline!r}")
-            policy = pols[args.baseline]
-        out = record(policy, env, args.out, args.seed, args.max_frames, args.every)
-    except (ValueError, ImportError, json.JSONDecodeError) as exc:
-        p.exit(2, f"{prog}: error: {exc}\n")
+
+def _main(args: argparse.Namespace) -> int:
+    from agents.model_files import check_model, load_model, read_config
+
+    if (args.model is None) == (args.baseline is None):
+        raise ValueError("give a model or --baseline NAME (one of them)")
+    if args.every < 1:
+        raise ValueError(f"--every must be >= 1, got {args.every}")
+    if args.max_frames < 1:
+        raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
+    commandline.output_file("--out", args.out, FORMATS)
+    pin_threads(1)
+    cfg = read_config(check_model(args.model)) if args.model else {}
+    task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
+    if args.env_kwargs is not None:
+        try:
+            env_kwargs = json.loads(args.env_kwargs)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--env-kwargs is not JSON: {exc}") from None
+    else:
+        env_kwargs = cfg.get("env_kwargs", {})
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    env = gym.make(task, filter=cfg.get("filter", "ekf"), render_mode="rgb_array", **env_kwargs)
+    if args.model:
+        policy = load_model(args.model, env)
+    else:
+        pols = make_baselines(env)
+        if args.baseline not in pols:
+            raise ValueError(f"--baseline must be one of {sorted(pols)}, got {args.baseline!r}")
+        policy = pols[args.baseline]
+    out = record(policy, env, args.out, args.seed, args.max_frames, args.every)
     print(f"wrote {out}")
     return 0
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m agents.record") -> int:
+    return commandline.run(build_parser(prog), _main, argv)
 
 
 if __name__ == "__main__":

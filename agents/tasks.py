@@ -15,7 +15,7 @@ import numpy as np
 
 import uhs_gym  # noqa: F401  (registers CarLikeSLAM-v0)
 from agents.rewards import ActiveSLAMReward
-from filters import SLAMBelief
+from filters import SLAMBelief, merge_options
 
 
 def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1600,
@@ -32,9 +32,7 @@ def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1
     env_kwargs.setdefault("randomize_field", True)
     # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
     env_kwargs.setdefault("collision_radius", 0.25)
-    options = dict(filter_options or {})
-    if n_particles is not None:
-        options["n_particles"] = n_particles
+    options = merge_options(filter_options, n_particles=n_particles)
     env = gym.make("CarLikeSLAM-v0", scenario="random", max_steps=max_steps,
                    scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
     if decision_period is None:

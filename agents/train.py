@@ -32,8 +32,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.model_files import (  # NormalizedPolicy, load_model: imported from here too
+    NormalizedPolicy,  # noqa: F401
+    check_model,
+    load_model,  # noqa: F401
+    load_policy_model,
+    read_config,
+    read_vecnormalize,
+)
 from agents.tasks import TASKS, register_tasks
 from agents.threads import pin_threads
+from uhs_gym import commandline
 from uhs_gym.metrics import pose_nees, position_error
 
 ALGOS = ("ppo", "sac")
@@ -50,9 +59,8 @@ def _sb3():
     return sb3
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter,
-                    argparse.RawDescriptionHelpFormatter):
-    """``--help`` with the module docstring as written and every default shown."""
+#: the project's ``--help`` layout (tune imports it from here)
+HelpFormatter = commandline.HelpFormatter
 
 
 # ---------------------------------------------------------------------- hyperparameters
@@ -111,6 +119,21 @@ def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = Non
 
 
 VEC_ENVS = ("auto", "dummy", "subproc")
+
+
+def check_env_kwargs(task: str, filter: str, env_kwargs: dict) -> None:
+    """Build one env of ``task`` with ``env_kwargs`` in this process (and close it): a bad
+    keyword or value is a ``ValueError`` here, naming it, rather than a worker's failure."""
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
+    register_tasks()
+    try:
+        env = gym.make(task, filter=filter, **env_kwargs)
+    except TypeError as exc:  # an unexpected keyword of the task's constructor
+        # Gymnasium appends "was raised from the environment creator ..." per layer
+        first = str(exc).split(" was raised from the environment creator")[0]
+        raise ValueError(f"env_kwargs {env_kwargs}: {first}") from None
+    env.close()
 
 
 def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | None = None,
@@ -205,7 +228,8 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
           eval_freq: int = 10_000, eval_episodes: int = 5, algo_kwargs: dict | None = None,
           verbose: int = 0, threads: int | None = 1, normalize: bool | None = None,
           resume: str | Path | None = None, progress_bar: bool = False,
-          use_defaults: bool = False, vec_env: str = "auto"):
+          use_defaults: bool = False, vec_env: str = "auto",
+          overrides: dict | None = None):
     """Train and save; returns the SB3 model.
 
     ``algo_kwargs`` go to the SB3 algorithm, on top of the shipped hyperparameters of
@@ -214,7 +238,9 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
     model (and its ``vecnormalize.pkl``). ``threads``: torch and BLAS threads of the
     learner (``None``: the libraries' defaults); env workers always run one. ``vec_env``:
     see :func:`make_vec` (the same episodes either way). Everything is validated before
-    ``out`` is created.
+    ``out`` is created (one env is built in this process first, so a bad ``env_kwargs``
+    is an error here, not a worker's broken pipe). ``overrides``: recorded in
+    ``config.json`` (what a resumed training changed of its model's settings).
     """
     sb3 = _sb3()
     if algo not in ALGOS:
@@ -225,13 +251,22 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
 
     if filter not in filters.available():
         raise ValueError(f"filter must be one of {filters.available()}, got {filter!r}")
-    hp = default_hyperparams(algo, task) if use_defaults else {}
+    out = commandline.output_dir("out", out)
+    if resume is not None:
+        resume = check_model(resume)
+        if algo_kwargs:
+            raise ValueError(f"algo_kwargs {sorted(algo_kwargs)} do not apply when resuming: "
+                             f"the model {str(resume)!r} keeps its own hyperparameters")
+        resumed = read_config(resume)  # a damaged config.json beside the model is an error
+    hp = default_hyperparams(algo, task) if use_defaults and resume is None else {}
     hp.update(algo_kwargs or {})
     timesteps = int(timesteps if timesteps is not None else hp.get("n_timesteps", 100_000))
     n_envs = int(n_envs if n_envs is not None else hp.get("n_envs", 1))
     normalize = bool(normalize if normalize is not None else hp.get("normalize", False))
     env_kwargs = {**hp.get("env_kwargs", {}), **(env_kwargs or {})}
     kwargs = {k: v for k, v in hp.items() if k not in SPECIAL}
+    if resume is not None:  # recorded only: the model brings its own
+        kwargs = dict(resumed.get("algo_kwargs") or {})
     if timesteps < 1 or n_envs < 1:
         raise ValueError(f"timesteps and n_envs must be >= 1, got {timesteps}, {n_envs}")
     if vec_env not in VEC_ENVS:
@@ -240,27 +275,30 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    out = Path(out)
+    check_env_kwargs(task, filter, env_kwargs)  # here, not as a worker's broken pipe
     venv = make_vec(task, filter, n_envs, seed, env_kwargs, vec_env)
     eval_env = make_vec(task, filter, 1, seed + 10_000, env_kwargs)
     cls = sb3.PPO if algo == "ppo" else sb3.SAC
     try:
         if normalize:
-            if resume is not None and (Path(resume).parent / "vecnormalize.pkl").exists():
-                venv = VecNormalize.load(str(Path(resume).parent / "vecnormalize.pkl"), venv)
+            stats = None if resume is None else resume.parent / "vecnormalize.pkl"
+            if stats is not None and stats.exists():
+                venv = read_vecnormalize(stats, venv)
             else:
                 venv = VecNormalize(venv, norm_obs=True, norm_reward=True)
             eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
         tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
         if resume is not None:
-            model = cls.load(resume, env=venv, device="cpu", tensorboard_log=tb)
+            model = load_policy_model(resume, algo, env=venv, tensorboard_log=tb)
         else:
             model = cls("MultiInputPolicy", venv, seed=seed, verbose=verbose,
                         tensorboard_log=tb, device="cpu", **kwargs)
-    except (TypeError, ValueError) as exc:  # a bad hyperparameter: no output folder
+    except (TypeError, ValueError, AssertionError) as exc:  # a bad hyperparameter or model
         venv.close()
         eval_env.close()
-        raise ValueError(f"cannot build {algo} with {kwargs}: {exc}") from None
+        what = f"the model {str(resume)!r}" if resume is not None else \
+            f"{algo} with hyperparameters {algo_kwargs or {}}"
+        raise ValueError(f"cannot build {what}: {exc or type(exc).__name__}") from None
     out.mkdir(parents=True, exist_ok=True)
     if normalize:
         eval_env.obs_rms = venv.obs_rms  # evaluate with the learner's statistics
@@ -283,11 +321,13 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
     config = dict(algo=algo, task=task, timesteps=timesteps, filter=filter, n_envs=n_envs,
                   seed=seed, env_kwargs=env_kwargs, algo_kwargs=kwargs, normalize=normalize,
                   resume=None if resume is None else str(resume), threads=threads,
-                  vec_env=vec_env,
+                  vec_env=vec_env, eval_freq=eval_freq, eval_episodes=eval_episodes,
+                  overrides=dict(overrides or {}),
                   wall_seconds=wall, fps=timesteps / wall, versions=versions(),
                   git_commit=commit,
                   command=_command(algo, task, timesteps, filter, n_envs, seed, out,
-                                   env_kwargs, kwargs, normalize, resume, vec_env))
+                                   env_kwargs, kwargs, normalize, resume, vec_env, eval_freq,
+                                   progress_bar))
     (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     venv.close()
     eval_env.close()
@@ -295,12 +335,15 @@ def train(algo: str = "ppo", task: str = "CarLikeSLAM-Explore-v0",
 
 
 def _command(algo, task, timesteps, filter, n_envs, seed, out, env_kwargs, kwargs,
-             normalize, resume, vec_env="auto") -> str:
+             normalize, resume, vec_env="auto", eval_freq=10_000, progress=False) -> str:
     """A command that reruns this training as written (resolved values, no defaults)."""
     args = ["python", "-m", "agents.train", "--algo", algo, "--task", task, "--timesteps",
             str(timesteps), "--filter", filter, "--n-envs", str(n_envs), "--seed", str(seed),
-            "--out", str(out), "--env-kwargs", json.dumps(env_kwargs), "--no-defaults"]
-    if kwargs:
+            "--eval-freq", str(eval_freq), "--out", str(out), "--env-kwargs",
+            json.dumps(env_kwargs)]
+    args += ["--no-defaults"] if resume is None else []
+    args += ["--progress"] if progress else []
+    if kwargs and resume is None:
         args += ["--hyperparams", *(f"{k}={json.dumps(v)}" for k, v in kwargs.items())]
     args += ["--normalize"] if normalize else []
     args += ["--resume", str(resume)] if resume is not None else []
@@ -308,95 +351,105 @@ def _command(algo, task, timesteps, filter, n_envs, seed, out, env_kwargs, kwarg
     return shlex.join(args)
 
 
-class NormalizedPolicy:
-    """A saved model behind SB3's ``predict``, normalising observations with the
-    ``VecNormalize`` statistics it was trained with."""
-
-    def __init__(self, model, vecnormalize) -> None:
-        self.model, self.norm = model, vecnormalize
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        return self.model.predict(self.norm.normalize_obs(obs), state, episode_start,
-                                  deterministic)
-
-
-def load_config(path: str | Path) -> dict:
-    """``config.json`` saved beside a model (empty when there is none)."""
-    cfg = Path(path).parent / "config.json"
-    return json.loads(cfg.read_text()) if cfg.exists() else {}
-
-
-def load_model(path: str | Path, env: gym.Env | None = None):
-    """Load a saved model (the algorithm from ``config.json`` beside it). A model trained
-    with ``normalize`` comes back as a policy that normalises its input with the saved
-    ``vecnormalize.pkl``; that needs the ``env`` it will act in."""
-    sb3 = _sb3()
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"model {path} does not exist")
-    algo = load_config(path).get("algo", "ppo")
-    model = (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
-    stats = path.parent / "vecnormalize.pkl"
-    if not stats.exists():
-        return model
-    if env is None:
-        raise ValueError(f"{path} was trained with VecNormalize: pass the env to load_model")
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-    norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: env]))
-    norm.training, norm.norm_reward = False, False
-    return NormalizedPolicy(model, norm)
+#: what ``load_config`` was: the strict reader of ``config.json``
+load_config = read_config
 
 
 def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
-    p.add_argument("--task", default="CarLikeSLAM-Explore-v0", choices=sorted(TASKS),
-                   help="task id")
+    p = commandline.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--algo", choices=ALGOS, default=None,
+                   help="SB3 algorithm (default: ppo; with --resume, the model's)")
+    p.add_argument("--task", default=None, choices=sorted(TASKS),
+                   help="task id (default: CarLikeSLAM-Explore-v0; with --resume, the model's)")
     p.add_argument("--timesteps", type=int, default=None,
                    help="agent decisions to train (default: the hyperparameter file's)")
-    p.add_argument("--filter", default="ekf", help="filter name (filters.available())")
+    p.add_argument("--filter", default=None,
+                   help="filter name, filters.available() (default: ekf; with --resume, the "
+                   "model's)")
     p.add_argument("--n-envs", type=int, default=None,
                    help="parallel envs, SubprocVecEnv if > 1 (default: the file's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the model and the envs")
-    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the model and the envs (default: 0; with --resume, the model's)")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="steps between evaluations (default: 10000; with --resume, the model's)")
     p.add_argument("--out", default="runs/train", help="output folder")
-    p.add_argument("--env-kwargs", default="{}", help="JSON dict of task keyword arguments")
+    p.add_argument("--env-kwargs", default=None,
+                   help="JSON dict of task keyword arguments (default: {}; with --resume, the "
+                   "model's)")
     p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
                    help="override hyperparameters (values read as YAML)")
     p.add_argument("--no-defaults", action="store_true",
                    help="ignore agents/hyperparams.yml (SB3's defaults plus --hyperparams)")
     p.add_argument("--normalize", action="store_true", default=None,
                    help="VecNormalize observations and rewards (default: the file's)")
-    p.add_argument("--resume", default=None, help="continue training this saved model")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto",
+    p.add_argument("--resume", default=None,
+                   help="continue training this saved model on its own task, filter, env "
+                   "kwargs and vec-env settings (its config.json); flags given override them")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default=None,
                    help="envs in worker processes (subproc) or in the learner's (dummy); "
-                   "auto: subproc when n_envs > 1")
+                   "auto (the default): subproc when n_envs > 1")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--threads", type=int, default=1,
                    help="torch/BLAS threads of the learner (0: the libraries' defaults)")
-    return p
+    return commandline.add_debug(p)
+
+
+#: settings a resumed training takes from its model's ``config.json`` unless given
+RESUMED = ("algo", "task", "filter", "n_envs", "seed", "env_kwargs", "normalize", "vec_env",
+           "eval_freq")
+#: their defaults for a new training
+DEFAULTS = {"algo": "ppo", "task": "CarLikeSLAM-Explore-v0", "filter": "ekf", "seed": 0,
+            "eval_freq": 10_000, "env_kwargs": {}, "vec_env": "auto", "n_envs": None,
+            "normalize": None}
+
+
+def _settings(args: argparse.Namespace) -> tuple[dict, dict]:
+    """The training's settings and, when resuming, which explicit flags override the
+    model's own (``config.json`` beside it)."""
+    given = {k: getattr(args, k) for k in RESUMED}
+    if given["env_kwargs"] is not None:
+        try:
+            given["env_kwargs"] = json.loads(given["env_kwargs"])
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--env-kwargs is not JSON: {exc}") from None
+        if not isinstance(given["env_kwargs"], dict):
+            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    if args.resume is None:
+        return {k: DEFAULTS[k] if v is None else v for k, v in given.items()}, {}
+    if args.hyperparams:
+        raise ValueError("--hyperparams do not apply with --resume: the model keeps its own")
+    cfg = read_config(check_model(args.resume))
+    if cfg.get("normalize") is None:  # a model trained with VecNormalize has its statistics
+        cfg["normalize"] = (Path(args.resume).parent / "vecnormalize.pkl").exists()
+    settings, overrides = {}, {}
+    for k, v in given.items():
+        own = cfg.get(k)
+        settings[k] = v if v is not None else (own if own is not None else DEFAULTS[k])
+        if v is not None and own is not None and v != own:
+            overrides[k] = {"model": own, "now": v}
+    return settings, overrides
+
+
+def _main(args: argparse.Namespace) -> int:
+    settings, overrides = _settings(args)
+    hp = parse_overrides(args.hyperparams)
+    if args.timesteps is not None and args.timesteps < 1:
+        raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
+    if args.threads < 0:
+        raise ValueError(f"--threads must be >= 0, got {args.threads}")
+    train(settings["algo"], settings["task"], args.timesteps, settings["filter"],
+          settings["n_envs"], settings["seed"], args.out, settings["env_kwargs"],
+          settings["eval_freq"], verbose=1, threads=args.threads or None, algo_kwargs=hp,
+          normalize=settings["normalize"], resume=args.resume, progress_bar=args.progress,
+          use_defaults=not args.no_defaults, vec_env=settings["vec_env"], overrides=overrides)
+    if overrides:
+        print(f"resumed {args.resume} with {sorted(overrides)} changed (config.json says so)")
+    print(f"saved {Path(args.out) / 'model.zip'}")
+    return 0
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m agents.train") -> int:
-    parser = build_parser(prog)
-    args = parser.parse_args(argv)
-    try:
-        env_kwargs = json.loads(args.env_kwargs)
-        if not isinstance(env_kwargs, dict):
-            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
-        hp = parse_overrides(args.hyperparams)
-        train(args.algo, args.task, args.timesteps, args.filter, args.n_envs, args.seed,
-              args.out, env_kwargs, args.eval_freq, verbose=1, threads=args.threads or None,
-              algo_kwargs=hp, normalize=args.normalize, resume=args.resume,
-              progress_bar=args.progress, use_defaults=not args.no_defaults,
-              vec_env=args.vec_env)
-    except json.JSONDecodeError as exc:
-        parser.exit(2, f"{prog}: error: --env-kwargs is not JSON: {exc}\n")
-    except (ValueError, ImportError) as exc:
-        parser.exit(2, f"{prog}: error: {exc}\n")
-    print(f"saved {Path(args.out) / 'model.zip'}")
-    return 0
+    return commandline.run(build_parser(prog), _main, argv)
 
 
 if __name__ == "__main__":

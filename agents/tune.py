@@ -43,6 +43,7 @@ from agents.train import (
     make_vec,
     versions,
 )
+from uhs_gym import commandline
 
 #: network sizes a trial may pick (policy_kwargs.net_arch)
 NET_ARCH = {"small": [64, 64], "medium": [128, 128], "large": [256, 256]}
@@ -362,7 +363,7 @@ def confirm_best(study, out: Path, algo: str, task: str, k: int, seeds: int, job
 
 
 def build_parser(prog: str = "python -m agents.tune") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
+    p = commandline.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
     p.add_argument("--task", default="CarLikeSLAM-Explore-v0", choices=sorted(TASKS),
                    help="task id")
@@ -386,27 +387,28 @@ def build_parser(prog: str = "python -m agents.tune") -> argparse.ArgumentParser
     return p
 
 
-def main(argv: list[str] | None = None, prog: str = "python -m agents.tune") -> int:
-    parser = build_parser(prog)
-    args = parser.parse_args(argv)
+def _main(args: argparse.Namespace, command: str) -> int:
     try:
         import optuna  # noqa: F401
     except ImportError:
-        parser.exit(2, f"{prog}: error: tuning needs the 'tune' extra: "
-                       "pip install -c constraints.txt -e '.[tune]'\n")
-    command = shlex.join(["python", "-m", "agents.tune", *(argv if argv is not None
-                                                           else sys.argv[1:])])
-    try:
-        s = tune(args.algo, args.task, args.trials, args.timesteps, args.out, args.jobs,
-                 args.seed, args.eval_seed, args.eval_episodes, args.n_evaluations,
-                 args.startup, args.filter, command=command, confirm=args.confirm,
-                 confirm_seeds=args.confirm_seeds)
-    except ValueError as exc:
-        parser.exit(2, f"{prog}: error: {exc}\n")
+        raise ImportError("tuning needs the 'tune' extra: pip install -c constraints.txt -e "
+                          "'.[tune]'") from None
+    commandline.output_dir("--out", args.out)
+    s = tune(args.algo, args.task, args.trials, args.timesteps, args.out, args.jobs,
+             args.seed, args.eval_seed, args.eval_episodes, args.n_evaluations,
+             args.startup, args.filter, command=command, confirm=args.confirm,
+             confirm_seeds=args.confirm_seeds)
     print(json.dumps({k: s[k] for k in ("best", "states", "confirmed") if k in s}, indent=2,
                      default=str))
     print(f"wrote {Path(args.out) / 'best.yml'}")
     return 0
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m agents.tune") -> int:
+    command = shlex.join(["python", "-m", "agents.tune", *(argv if argv is not None
+                                                           else sys.argv[1:])])
+    return commandline.run(commandline.add_debug(build_parser(prog)),
+                           lambda args: _main(args, command), argv)
 
 
 if __name__ == "__main__":

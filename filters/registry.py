@@ -127,6 +127,29 @@ def matched_noise_models(env):
 MATCHED = ("nominal", "true")
 
 
+def merge_options(filter_options: dict | None, **named: Any) -> dict:
+    """``filter_options`` (a dict or ``None``) with the settings passed as named arguments
+    (those that are not ``None``) added — the one place where a convenience argument such
+    as ``n_particles=`` meets the options dict. A setting given both ways with different
+    values is a ``ValueError`` naming it; the caller's dict is not changed.
+
+    >>> merge_options({"association": "nn"}, n_particles=50)
+    {'association': 'nn', 'n_particles': 50}
+    """
+    if filter_options is not None and not isinstance(filter_options, dict):
+        raise ValueError(f"filter_options must be a dict or None, got "
+                         f"{type(filter_options).__name__} {filter_options!r}")
+    out = dict(filter_options or {})
+    for key, value in named.items():
+        if value is None:
+            continue
+        if key in out and out[key] != value:
+            raise ValueError(f"{key} is given twice: {key}={value!r} and "
+                             f"filter_options[{key!r}]={out[key]!r}; give it once")
+        out[key] = value
+    return out
+
+
 def make(name: str, env=None, matched: str = "nominal", **options: Any) -> SLAMFilter:
     """Build filter ``name`` (one of :func:`available`) with ``options``.
 

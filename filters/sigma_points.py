@@ -14,6 +14,7 @@ summing to one) and every deviation is wrapped.
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 
@@ -205,10 +206,34 @@ class CentralDifference(SigmaRule):
         return 0.5 * (p_yy + np.swapaxes(p_yy, 1, 2)), p_xy
 
 
-def make_rule(name: str, **kwargs) -> SigmaRule:
-    """``"merwe"`` -> :class:`MerweScaled`, ``"cdkf"`` -> :class:`CentralDifference`."""
-    if name == "merwe":
-        return MerweScaled(**kwargs)
+#: the options of each rule (``sigma_options``)
+RULE_OPTIONS = {"merwe": ("alpha", "beta", "kappa"), "cdkf": ("h",)}
+
+
+def make_rule(name: str, options: dict | None = None, *, min_dim: int = 1) -> SigmaRule:
+    """``"merwe"`` -> :class:`MerweScaled`, ``"cdkf"`` -> :class:`CentralDifference`, with
+    ``options`` (a dict of the rule's numbers, :data:`RULE_OPTIONS`) checked up front —
+    including, for ``merwe``, that every transform of at least ``min_dim`` dimensions
+    has ``n + lambda > 0`` (``kappa > -min_dim``)."""
+    if name not in RULE_OPTIONS:
+        raise ValueError(f"sigma_points must be one of {list(RULE_OPTIONS)}, got {name!r}")
+    if options is None:
+        options = {}
+    if not isinstance(options, dict):
+        raise ValueError(f"sigma_options must be a dict of {list(RULE_OPTIONS[name])}, got "
+                         f"{type(options).__name__} {options!r}")
+    unknown = sorted(set(options) - set(RULE_OPTIONS[name]))
+    if unknown:
+        raise ValueError(f"sigma_options {unknown} do not apply to sigma_points={name!r}; it "
+                         f"takes {list(RULE_OPTIONS[name])}")
+    for key, value in options.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"sigma_options[{key!r}] must be a real number, got {value!r}")
     if name == "cdkf":
-        return CentralDifference(**kwargs)
-    raise ValueError(f"sigma_points must be one of ['merwe', 'cdkf'], got {name!r}")
+        return CentralDifference(**options)
+    rule = MerweScaled(**options)
+    if min_dim + rule.kappa <= 0:
+        raise ValueError(f"sigma_options kappa={rule.kappa:g} gives n + lambda <= 0 for the "
+                         f"{min_dim}-dimensional transforms of this filter; kappa must be "
+                         f"> {-min_dim}")
+    return rule

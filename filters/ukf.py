@@ -51,11 +51,9 @@ class UKFSLAM(GaussianSLAM):
                  sigma_points: str = "merwe", sigma_options: dict | None = None,
                  **options) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, **options)
-        if sigma_points not in ("merwe", "cdkf"):
-            raise ValueError(f"sigma_points must be one of ['merwe', 'cdkf'], "
-                             f"got {sigma_points!r}")
+        # the smallest transform: prediction over (pose, control noise), 5 dimensions
+        self.rule: SigmaRule = make_rule(sigma_points, sigma_options, min_dim=5)
         self.sigma_points = sigma_points
-        self.rule: SigmaRule = make_rule(sigma_points, **(sigma_options or {}))
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
         n = self.n

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 
 import gymnasium as gym
 import numpy as np
@@ -105,6 +106,11 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
                                                  info_joint_cov=info_joint_cov,
                                                  decision_period=decision_period)
         gym.ObservationWrapper.__init__(self, env)
+        inner = _slam_wrapper_or_none(env)
+        if inner is not None:
+            raise ValueError(f"env is already wrapped in a SLAMBelief (running "
+                             f"{type(inner.filter).__name__}): wrap the raw env, one filter "
+                             "per env")
         if isinstance(filter, str):
             if filter_options is not None and not isinstance(filter_options, dict):
                 raise ValueError(f"filter_options must be a dict or None, got {filter_options!r}")
@@ -128,6 +134,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         for attr in ("dt", "arena", "true_pose", "set_render_layer"):
             if not hasattr(base, attr):
                 raise ValueError(f"env must be a CarLikeSLAM-v0 environment (missing {attr!r})")
+        _claim(filter, self)
         self.filter = filter
         self.info_joint_cov = bool(info_joint_cov)
         self.k = int(k_nearest)
@@ -170,6 +177,7 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     # ------------------------------------------------------------------ Gymnasium API
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        _claim(self.filter, self)  # an unpickled copy claims its own filter
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
             # a seed for the filter derived from (not equal to) the env's
@@ -323,13 +331,35 @@ class SLAMBelief(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         return self._belief
 
 
+#: which wrapper runs each filter instance (weak on both sides: neither is kept alive)
+_OWNERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _claim(filt: SLAMFilter, wrapper: SLAMBelief) -> None:
+    """Make ``wrapper`` the one that runs ``filt``: a filter instance stepped by two
+    wrappers would take both envs' resets and odometry and track neither."""
+    ref = _OWNERS.get(filt)
+    owner = ref() if ref is not None else None
+    if owner is not None and owner is not wrapper:
+        raise ValueError(f"this {type(filt).__name__} instance already runs in another "
+                         "SLAMBelief wrapper; give each wrapper its own filter (a name, or "
+                         "a new instance)")
+    _OWNERS[filt] = weakref.ref(wrapper)
+
+
+def _slam_wrapper_or_none(env: gym.Env) -> SLAMBelief | None:
+    e = env
+    while e is not None:
+        if isinstance(e, SLAMBelief):
+            return e
+        e = getattr(e, "env", None)
+    return None
+
+
 def find_slam_wrapper(env: gym.Env) -> SLAMBelief:
     """The :class:`SLAMBelief` in ``env``'s wrapper chain (Gymnasium 1.x wrappers do not
     forward attributes)."""
-    e = env
-    while True:
-        if isinstance(e, SLAMBelief):
-            return e
-        if not hasattr(e, "env"):
-            raise ValueError(f"no SLAMBelief wrapper in {env}")
-        e = e.env
+    found = _slam_wrapper_or_none(env)
+    if found is None:
+        raise ValueError(f"no SLAMBelief wrapper in {env}")
+    return found

@@ -254,24 +254,28 @@ CONVERTERS = {"acfr": convert_acfr_car_park, "victoria": convert_victoria_park}
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m uhs_gym.dataset_convert {acfr,victoria} RAW_DIR OUT_DIR``."""
-    import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m uhs_gym.dataset_convert",
+    from uhs_gym import commandline
+
+    ap = commandline.ArgumentParser(prog="python -m uhs_gym.dataset_convert",
                                  description="write a dataset's text files from its "
-                                 "published .mat files")
+                                 "published .mat files",
+                                 formatter_class=commandline.HelpFormatter)
     ap.add_argument("dataset", choices=sorted(CONVERTERS),
                     help="acfr: data_set.mat + beac_juan3.mat; victoria: "
                          + " + ".join(VICTORIA_FILES))
     ap.add_argument("raw_dir", help="folder with the original .mat files")
     ap.add_argument("out_dir", help="folder for the text files (e.g. DATA/acfr_car_park)")
-    args = ap.parse_args(argv)
-    try:
-        paths = CONVERTERS[args.dataset](args.raw_dir, args.out_dir)
-    except (FileNotFoundError, ValueError) as exc:
-        ap.exit(2, f"error: {exc}\n")
-    for path in paths.values():
-        print(path)
-    return 0
+    commandline.add_debug(ap)
+
+    def convert(args) -> int:
+        commandline.input_dir("RAW_DIR", args.raw_dir)
+        commandline.output_dir("OUT_DIR", args.out_dir)
+        for path in CONVERTERS[args.dataset](args.raw_dir, args.out_dir).values():
+            print(path)
+        return 0
+
+    return commandline.run(ap, convert, argv)
 
 
 if __name__ == "__main__":

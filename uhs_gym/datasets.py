@@ -48,6 +48,10 @@ def data_root(name: str, data_dir: str | Path | None = None) -> Path:
     base = Path(data_dir).expanduser().resolve() if data_dir is not None else \
         default_data_dir()
     folder = base / name
+    for p in (base, folder):
+        if p.exists() and not p.is_dir():
+            raise FileNotFoundError(f"dataset {name!r}: {p} is a file, not the folder of the "
+                                    "datasets (given data dir, or $UHS_GYM_DATA)")
     missing = [f for f in DATASET_FILES[name] if not (folder / f).is_file()]
     if missing:
         how = ("pass --data-dir DIR (or data_dir=) or set $UHS_GYM_DATA to the folder "
@@ -322,6 +326,27 @@ def _landmark_rmse(run: RecordedRun, belief, association: str) -> float:
     return float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
 
 
+def _replay_span(run: RecordedRun, association: str, t_end, max_range, min_range
+                 ) -> tuple[float, float]:
+    """The checked arguments of :func:`replay`: its start and end times on the run's clock."""
+    if association not in ("known", "unknown"):
+        raise ValueError(f"association must be 'known' or 'unknown', got {association!r}")
+    if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
+        raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
+    if not (math.isfinite(min_range) and 0 <= min_range < (max_range or math.inf)):
+        raise ValueError(f"min_range must be in [0, max_range), got {min_range!r}")
+    odo = run.odometry
+    t0 = run.extras.get("start_time", float(odo[0, 0]))
+    if t_end is None:
+        return t0, float(odo[-1, 0])
+    if isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.integer, np.floating)):
+        raise ValueError(f"t_end must be a time [s] on the run's clock or None, got {t_end!r}")
+    if not (math.isfinite(t_end) and t_end > t0):
+        raise ValueError(f"t_end must be finite and after the run's start ({t0:.3f} s on its "
+                         f"clock), got {t_end!r}")
+    return t0, float(t_end)
+
+
 def replay(run: RecordedRun, filt=None, association: str = "known", update: bool = True,
            t_end: float | None = None, max_range: float | None = None,
            min_range: float = 0.0, seed: int = 0) -> ReplayResult:
@@ -333,15 +358,8 @@ def replay(run: RecordedRun, filt=None, association: str = "known", update: bool
     re-associated and would start a new landmark each time). Positions are interpolated
     to the reference times from the start on (until ``t_end``, on the dataset's clock).
     ``seed``: the filter's generator seed (its particles' draws)."""
-    if association not in ("known", "unknown"):
-        raise ValueError(f"association must be 'known' or 'unknown', got {association!r}")
-    if max_range is not None and not (math.isfinite(max_range) and max_range > 0):
-        raise ValueError(f"max_range must be > 0 or None, got {max_range!r}")
-    if not (math.isfinite(min_range) and 0 <= min_range < (max_range or math.inf)):
-        raise ValueError(f"min_range must be in [0, max_range), got {min_range!r}")
+    t0, t_end = _replay_span(run, association, t_end, max_range, min_range)
     odo, veh = run.odometry, run.vehicle
-    t0 = run.extras.get("start_time", float(odo[0, 0]))
-    t_end = float(odo[-1, 0]) if t_end is None else float(t_end)
     start = int(np.searchsorted(odo[:, 0], t0))
     pose = run.start_pose.copy()
     if filt is not None:

@@ -25,6 +25,7 @@ Example:
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,16 +44,38 @@ class LandmarkMap:
     meta: dict = field(default_factory=dict)
 
 
+#: the largest landmark id a map holds: ids are stored as int64
+MAX_ID = np.iinfo(np.int64).max
+
+
+def _ids(ids, where: str) -> np.ndarray:
+    """Landmark ids as int64: integers (no bools, floats, complex or strings) within the
+    int64 range — a uint64 id beyond it is refused, never wrapped."""
+    raw = np.asarray(ids)
+    if raw.size and (raw.dtype == bool or not np.issubdtype(raw.dtype, np.integer)):
+        raise ValueError(f"{where}: ids must be integers, got dtype {raw.dtype}")
+    if raw.size and np.issubdtype(raw.dtype, np.unsignedinteger) and int(raw.max()) > MAX_ID:
+        raise ValueError(f"{where}: ids must fit in int64 (at most {MAX_ID}), got "
+                         f"{int(raw.max())}")
+    return raw.astype(np.int64)
+
+
+def _floats(name: str, value, where: str) -> np.ndarray:
+    """A real float array: complex, boolean, string and object arrays are refused."""
+    raw = np.asarray(value)
+    if raw.size and raw.dtype.kind not in "iuf":
+        raise ValueError(f"{where}: {name} must be real numbers, got dtype {raw.dtype}")
+    return raw.astype(float)
+
+
 def _check(ids, means, covs, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    ids = np.asarray(ids)
-    means = np.asarray(means, dtype=float)
-    covs = np.asarray(covs, dtype=float)
+    ids = _ids(ids, where)
+    means = _floats("means", means, where)
+    covs = _floats("covs", covs, where)
     k = ids.shape[0] if ids.ndim == 1 else -1
     if k < 0 or means.shape != (k, 2) or covs.shape != (k, 2, 2):
         raise ValueError(f"{where}: need ids (K,), means (K, 2), covs (K, 2, 2); got "
                          f"{ids.shape}, {means.shape}, {covs.shape}")
-    if k and not np.issubdtype(ids.dtype, np.integer):
-        raise ValueError(f"{where}: ids must be integers, got dtype {ids.dtype}")
     if len(np.unique(ids)) != k:
         raise ValueError(f"{where}: ids must be unique")
     if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
@@ -65,18 +88,32 @@ def _check(ids, means, covs, where: str) -> tuple[np.ndarray, np.ndarray, np.nda
         if low < -1e-9 * max(1.0, float(np.abs(covs).max())):
             raise ValueError(f"{where}: covs must be positive semi-definite (eigenvalue "
                              f"{low:.3g})")
-    return ids.astype(np.int64), means, covs
+    return ids, means, covs
+
+
+def _meta_text(meta, where: str) -> str:
+    if meta is None:
+        meta = {}
+    if not isinstance(meta, dict):
+        raise ValueError(f"{where}: meta must be a dict, got {type(meta).__name__}")
+    try:
+        return json.dumps(meta, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: meta must be JSON data (dicts, lists, strings, finite "
+                         f"numbers): {exc}") from None
 
 
 def save_map(path: str | Path, ids, means, covs, meta: dict | None = None) -> Path:
-    """Write a map (validated first; nothing is written when it is invalid)."""
+    """Write a map (validated first — the same checks :func:`load_map` makes; nothing is
+    written when it is invalid)."""
     ids, means, covs = _check(ids, means, covs, "save_map")
+    text = _meta_text(meta, "save_map")
     path = Path(path)
     if path.suffix != ".npz":
         raise ValueError(f"path must end in .npz, got {str(path)!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, ids=ids, means=means, covs=covs, format=np.array(FORMAT),
-             meta=np.array(json.dumps(meta or {})))
+             meta=np.array(text))
     return path
 
 
@@ -87,16 +124,52 @@ def save_belief_map(path: str | Path, belief, meta: dict | None = None) -> Path:
                     meta)
 
 
+def _read_meta(data, where: str) -> dict:
+    if "meta" not in data.files:
+        return {}
+    raw = data["meta"]
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise ValueError(f"{where}: meta must be one JSON string, got an array of dtype "
+                         f"{raw.dtype} and shape {raw.shape}")
+    try:
+        meta = json.loads(str(raw))
+    except ValueError as exc:
+        raise ValueError(f"{where}: meta is not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{where}: meta must be a JSON object, got {type(meta).__name__}")
+    return meta
+
+
 def load_map(path: str | Path) -> LandmarkMap:
-    """Read a map written by :func:`save_map` (checked: format tag, shapes, values)."""
+    """Read a map written by :func:`save_map` (checked: the file is an ``.npz`` without
+    pickled data, its format tag, shapes and values, a JSON-object ``meta``); every error
+    names the file."""
     path = Path(path)
-    with np.load(path, allow_pickle=False) as data:
-        missing = {"ids", "means", "covs", "format"} - set(data.files)
-        if missing:
-            raise ValueError(f"{path}: not a uhs-gym map (missing {sorted(missing)})")
-        fmt = str(data["format"])
-        if fmt != FORMAT:
-            raise ValueError(f"{path}: format {fmt!r}, this version reads {FORMAT!r}")
-        ids, means, covs = _check(data["ids"], data["means"], data["covs"], str(path))
-        meta = json.loads(str(data["meta"])) if "meta" in data.files else {}
+    where = str(path)
+    with open(path, "rb") as fh:  # FileNotFoundError / IsADirectoryError name the path
+        magic = fh.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise ValueError(f"{where}: not a uhs-gym map: an .npz (zip) file starts with 'PK', "
+                         f"this one with {magic!r}")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{where}: a damaged map file ({type(exc).__name__}: {exc})") from None
+    with data:
+        try:
+            missing = {"ids", "means", "covs", "format"} - set(data.files)
+            if missing:
+                raise ValueError(f"{where}: not a uhs-gym map (missing {sorted(missing)})")
+            fmt = data["format"]
+            if fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
+                raise ValueError(f"{where}: format {fmt!r}, this version reads {FORMAT!r}")
+            ids, means, covs = _check(data["ids"], data["means"], data["covs"], where)
+            meta = _read_meta(data, where)
+        except (OSError, EOFError, zipfile.BadZipFile) as exc:  # a member cut short
+            raise ValueError(f"{where}: a damaged map file ({type(exc).__name__}: "
+                             f"{exc})") from None
+        except ValueError as exc:
+            if str(exc).startswith(where):
+                raise
+            raise ValueError(f"{where}: {exc}") from None  # numpy's own (e.g. pickled data)
     return LandmarkMap(ids=ids, means=means, covs=covs, meta=meta)

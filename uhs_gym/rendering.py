@@ -83,6 +83,13 @@ class Renderer:
         self._clock = None
         self._font = None
 
+    def __getstate__(self) -> dict:
+        """Pickled without pygame's module, surfaces, window and font: they are rebuilt at
+        the next frame (a pickled env renders again after unpickling)."""
+        state = dict(self.__dict__)
+        state.update(_pygame=None, _surface=None, _window=None, _clock=None, _font=None)
+        return state
+
     def _init(self):
         if self._pygame is None:
             import pygame  # lazy: only rendering needs it

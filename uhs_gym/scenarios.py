@@ -30,6 +30,9 @@ from uhs_gym.models.noise import (
 from uhs_gym.models.sensor import SensorParams
 from uhs_gym.validation import as_float_array, check_int, check_positive
 
+#: the largest coordinate a landmark, waypoint or start may have [m]: 1000 km, beyond any
+#: field the laser and the float32 observation can resolve
+MAX_COORDINATE = 1e6
 
 @dataclass(frozen=True)
 class Scenario:
@@ -77,6 +80,10 @@ class Scenario:
         if len(wp) < 1:
             raise ValueError("waypoints must hold at least one point, got shape (0, 2)")
         start = as_float_array("start_pose", self.start_pose, (3,))
+        for name, arr in (("landmarks", lm), ("waypoints", wp), ("start_pose", start[:2])):
+            if arr.size and float(np.abs(arr).max()) > MAX_COORDINATE:
+                raise ValueError(f"{name} must lie within +-{MAX_COORDINATE:g} m of the origin, "
+                                 f"got a coordinate of {float(np.abs(arr).max()):g} m")
         for arr in (lm, wp, start):
             arr.setflags(write=False)
         if len(lm) > 1:
@@ -107,7 +114,8 @@ class Scenario:
             object.__setattr__(self, "arena", tuple(float(v) for v in arena))
         else:
             arena = tuple(float(v) for v in self.arena)
-            if len(arena) != 4 or not all(math.isfinite(v) for v in arena) or not (
+            if len(arena) != 4 or not all(math.isfinite(v) and abs(v) <= 2 * MAX_COORDINATE
+                                          for v in arena) or not (
                 arena[0] < arena[1] and arena[2] < arena[3]
             ):
                 raise ValueError(

@@ -47,21 +47,60 @@ def write_tum(path: str | Path, times, poses, comment: str | None = None) -> Pat
     return path
 
 
+def _rows(path: Path) -> tuple[np.ndarray, list[int]]:
+    """The file's pose rows (8 finite numbers each) and their line numbers; every error
+    names the file and the line."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a TUM text file (not UTF-8: {exc.reason} at byte "
+                         f"{exc.start})") from None
+    rows, lines = [], []
+    for n, line in enumerate(text.splitlines(), start=1):
+        fields = line.split()
+        if not fields or fields[0].startswith("#"):
+            continue
+        if len(fields) != 8:
+            raise ValueError(f"{path}:{n}: a TUM pose has 8 fields (timestamp x y z qx qy "
+                             f"qz qw), this line has {len(fields)}")
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise ValueError(f"{path}:{n}: non-numeric field in {line.strip()!r}") from None
+        if not all(np.isfinite(values)):
+            raise ValueError(f"{path}:{n}: non-finite value (NaN or inf) in {line.strip()!r}")
+        rows.append(values)
+        lines.append(n)
+    if not rows:
+        raise ValueError(f"{path}: no poses (a TUM file has one 'timestamp x y z qx qy qz qw' "
+                         "line per pose)")
+    return np.array(rows), lines
+
+
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """``(times (T,), poses (T, 3))`` of a TUM file of planar poses (the heading is the
-    rotation about z; a file with rotations out of the plane is an error)."""
+    rotation about z). The file must hold what :func:`write_tum` writes: at least one
+    pose, finite numbers, strictly increasing times, a non-zero quaternion (normalised)
+    for a rotation about z only; each error names the file and the line."""
     path = Path(path)
-    data = np.loadtxt(path, comments="#", ndmin=2)
-    if data.shape[1] != 8:
-        raise ValueError(f"{path}: a TUM file has 8 columns, this one has {data.shape[1]}")
+    data, lines = _rows(path)
+    t = data[:, 0]
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise ValueError(f"{path}:{lines[k]}: times must increase strictly, {t[k]!r} after "
+                         f"{t[k - 1]!r}")
     qx, qy, qz, qw = data[:, 4], data[:, 5], data[:, 6], data[:, 7]
-    tilt = np.abs(qx) + np.abs(qy)
+    norm = np.sqrt(qx**2 + qy**2 + qz**2 + qw**2)
+    if np.any(norm < 1e-9):
+        k = int(np.flatnonzero(norm < 1e-9)[0])
+        raise ValueError(f"{path}:{lines[k]}: a zero quaternion is no rotation")
+    tilt = (np.abs(qx) + np.abs(qy)) / norm
     if np.any(tilt > 1e-9) or np.any(np.abs(data[:, 3]) > 1e-9):
         k = int(np.flatnonzero((tilt > 1e-9) | (np.abs(data[:, 3]) > 1e-9))[0])
-        raise ValueError(f"{path}: pose {k} is not planar (z = {data[k, 3]!r}, "
+        raise ValueError(f"{path}:{lines[k]}: pose {k} is not planar (z = {data[k, 3]!r}, "
                          f"qx = {qx[k]!r}, qy = {qy[k]!r})")
     phi = wrap_angle(2.0 * np.arctan2(qz, qw))
-    return data[:, 0], np.column_stack([data[:, 1], data[:, 2], phi])
+    return t, np.column_stack([data[:, 1], data[:, 2], phi])
 
 
 __all__ = ["write_tum", "read_tum"]

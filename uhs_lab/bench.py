@@ -8,7 +8,6 @@ SLAM step costs more in synchronisation than it gains.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -20,6 +19,7 @@ import numpy as np
 
 from agents.train import make_vec
 from filters import EKFSLAM, UKFSLAM, FastSLAM1, FastSLAM2, HybridSLAM, UnscentedHybridSLAM
+from uhs_gym import commandline
 from uhs_gym.models import VehicleParams, motion, observe
 from uhs_lab.episode import run_episode
 from uhs_lab.slam_env import make_slam_env
@@ -493,9 +493,9 @@ def _single_thread(argv: list[str]) -> None:
 
 def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    helper = argparse.ArgumentDefaultsHelpFormatter
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    helper = commandline.HelpFormatter
+    parser = commandline.ArgumentParser(prog=prog, description=__doc__,
+                                     formatter_class=commandline.HelpFormatter)
     parser.add_argument("--threads", action="store_true",
                         help="keep the BLAS thread settings of the environment")
     sub = parser.add_subparsers(dest="what", required=True)

@@ -16,12 +16,13 @@ from pathlib import Path
 
 import filters
 from filters.registry import BUILTIN_NAMES
+from uhs_gym import commandline
 from uhs_gym.metrics import chi2_band
 from uhs_gym.scenarios import list_scenarios, make_scenario
 from uhs_lab.episode import run_episode
 from uhs_lab.slam_env import make_slam_env
 
-HELP = argparse.ArgumentDefaultsHelpFormatter
+HELP = commandline.HelpFormatter
 
 
 def _prog() -> str:
@@ -42,8 +43,13 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the image formats a frame is written in (pygame's)
+FRAME_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tga")
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     """SLAM demo: drive the route with the waypoint controller while a filter maps."""
+    commandline.output_file("--out", args.out, FRAME_SUFFIXES)
     options = {"association": args.association}
     env = make_slam_env(args.scenario, filter=args.filter, render_mode="rgb_array",
                         scenario_seed=args.seed, filter_options=options,
@@ -80,11 +86,13 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     names = list(EXPERIMENTS) if args.names == ["all"] else args.names
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
-        print(f"error: experiment names must be among {sorted(EXPERIMENTS)} or 'all', "
-              f"got {unknown}", file=sys.stderr)
-        return 2
+        raise ValueError(f"experiment names must be among {sorted(EXPERIMENTS)} or 'all', "
+                         f"got {unknown}")
+    commandline.output_dir("--out", args.out)
     if args.plan:
         return _plan(names, args)
+    if not args.stored_only:
+        _check_datasets(names, args.data_dir, args.only, args.runs, args.scale)
     status = 0
     for name in names:
         rows = run_experiment(name, runs=args.runs, jobs=args.jobs, out=args.out,
@@ -110,32 +118,59 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return status
 
 
+def _check_datasets(names: list[str], data_dir, only, runs, scale) -> None:
+    """The recorded datasets the runs to compute replay are there (before any is run)."""
+    from uhs_gym import datasets
+    from uhs_lab.experiments import experiment_specs
+    from uhs_lab.experiments.sweep import selected
+
+    if data_dir is not None:
+        commandline.input_dir("--data-dir", data_dir)
+    needed = set()
+    for name in names:
+        specs = experiment_specs(name, runs, scale)
+        specs = [specs[i] for i in selected(specs, None if only is None else tuple(only))]
+        needed |= {s.replay.dataset for s in specs if s.replay is not None}
+    for dataset in sorted(needed):
+        datasets.data_root(dataset, data_dir)  # FileNotFoundError naming what is missing
+
+
 def _plan(names: list[str], args: argparse.Namespace) -> int:
     """``experiment --plan``: what is left to compute, per configuration and claim."""
     from uhs_lab.experiments import EXPERIMENTS, experiment_specs
     from uhs_lab.experiments.plan import plan_experiment, plan_text
     from uhs_lab.experiments.sweep import selected
 
-    total = 0.0
+    total, blind, missing = 0.0, 0, 0
     for name in names:
         specs = experiment_specs(name, args.runs, args.scale)
         try:
             specs = [specs[i] for i in selected(specs, args.only)]
         except ValueError as exc:
-            print(f"error: {name}: {exc}", file=sys.stderr)
-            return 2
+            raise ValueError(f"{name}: {exc}") from None
         p = plan_experiment(name, specs, args.out, EXPERIMENTS[name].claims,
                             reuse_stale=args.reuse_stale)
         total += p.seconds
+        blind += sum(lp.missing - lp.estimated for lp in p.labels)
+        missing += p.missing
         print(plan_text(p))
     if len(names) > 1:
-        print(f"total: about {total / 3600:.1f} CPU-hours (one core per run)")
+        if missing and blind == missing:
+            print(f"total: {missing} runs to compute, cost unknown (no earlier run to "
+                  "estimate from)")
+        else:
+            more = f" + {blind} runs of unknown cost" if blind else ""
+            print(f"total: about {total / 3600:.1f} CPU-hours (one core per run){more}")
     return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from uhs_lab.experiments.report import write_report
 
+    folder = commandline.input_dir("DIR", args.dir)
+    if not any((folder / f).exists() for f in ("results.csv", "coverage.json", "runs")):
+        raise ValueError(f"DIR {args.dir!r} is not a results folder of 'experiment' (no "
+                         "results.csv, coverage.json or runs/)")
     print(f"report written to {write_report(args.dir)}")
     return 0
 
@@ -176,8 +211,8 @@ PASSTHROUGH = {"bench": _cmd_bench, "train": _cmd_train, "tune": _cmd_tune,
 
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=prog or _prog(), description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = commandline.ArgumentParser(prog=prog or _prog(), description=__doc__,
+                                     formatter_class=commandline.HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("scenarios", help="list the scenario presets", formatter_class=HELP)
     p.add_argument("--seed", type=int, default=0, help="generator seed of the presets")
@@ -234,6 +269,10 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
                        formatter_class=HELP)
     p.add_argument("dir", help="results folder of 'experiment'")
     p.set_defaults(func=_cmd_report)
+    parser.commands = dict(sub.choices)  # type: ignore[attr-defined]
+    for name, command in parser.commands.items():
+        if name not in PASSTHROUGH:
+            commandline.add_debug(command)
     for name, text in (
             ("bench", "benchmarks: env, filters, rl (see 'bench --help')"),
             ("train", "train an active-SLAM policy with SB3 (see 'train --help')"),
@@ -251,10 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         return PASSTHROUGH[argv[0]](argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, ImportError) as exc:  # bad input: the message says what is allowed
-        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
+    # the command's own parser (its prog names the command) parses again for run()
+    command = parser.commands[args.command]
+    return commandline.run(command, lambda a: a.func(a), argv[1:])
 
 
 if __name__ == "__main__":

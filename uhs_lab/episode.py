@@ -11,6 +11,7 @@ import math
 import os
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,6 +192,8 @@ def run_episode(env: gym.Env, filter: SLAMFilter | None = None, controller=None,
             last_save = time.perf_counter()
     wall = earlier + time.perf_counter() - t_start
     if bar is not None:
+        bar.total = steps  # the route (or the episode) is done: the bar ends full
+        bar.refresh()
         bar.close()
     arrays = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
     final = info["belief"]
@@ -284,12 +287,23 @@ def _save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
 
 def _load_checkpoint(path: str | Path, calling: dict[str, Any]) -> dict[str, Any] | None:
     """The state saved at ``path`` (``None`` if there is none); ``ValueError`` if it was
-    saved by a call with other arguments (``calling``)."""
+    saved by a call with other arguments (``calling``). A file that cannot be read as a
+    checkpoint (cut short, overwritten) is moved aside to ``*.corrupt`` with a warning
+    naming it, and the run starts from the beginning (``None``)."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
             saved = cloudpickle.load(fh)
+        if not isinstance(saved, dict) or not {"calling", "resumes"} <= set(saved):
+            raise ValueError(f"holds a {type(saved).__name__}, not run_episode's state")
     except FileNotFoundError:
+        return None
+    except Exception as exc:  # whatever unpickling raises on foreign bytes
+        bad = path.with_name(path.name + ".corrupt")
+        warnings.warn(f"checkpoint {path} cannot be read ({type(exc).__name__}: {exc}); "
+                      f"moved to {bad.name}, the run starts from the beginning",
+                      stacklevel=3)
+        os.replace(path, bad)
         return None
     if saved.get("calling") != calling:
         raise ValueError(f"checkpoint {str(path)!r} was saved by run_episode("

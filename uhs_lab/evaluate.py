@@ -18,6 +18,7 @@ import numpy as np
 import agents  # noqa: F401  (registers the active-SLAM tasks)
 from agents.baselines import make_baselines
 from agents.threads import pin_threads
+from uhs_gym import commandline
 from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.episode import run_episode
 
@@ -56,7 +57,9 @@ def format_table(results: dict[str, dict]) -> str:
     every reward term (episode sums), mean ± 95 % half-width."""
     terms = sorted({k for s in results.values() for k in s if k.startswith("term_")})
     cols = [*TABLE_COLUMNS, *terms]
-    lines = ["| policy | " + " | ".join(c.removeprefix("term_") for c in cols) + " |",
+    # a reward term is "NAME term": LoopClose's "return" term is not the episode return
+    heads = [f"{c.removeprefix('term_')} term" if c.startswith("term_") else c for c in cols]
+    lines = ["| policy | " + " | ".join(heads) + " |",
              "|---" * (len(cols) + 1) + "|"]
     for name, s in results.items():
         cells = []
@@ -68,8 +71,8 @@ def format_table(results: dict[str, dict]) -> str:
 
 
 def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = commandline.ArgumentParser(prog=prog, description=__doc__,
+                                formatter_class=commandline.HelpFormatter)
     p.add_argument("model", nargs="?", help="SB3 model .zip (omit with --baselines)")
     p.add_argument("--task", default=None,
                    help="task id (default: the model's, else CarLikeSLAM-Explore-v0)")
@@ -79,42 +82,68 @@ def build_parser(prog: str = "python -m uhs_lab evaluate") -> argparse.ArgumentP
     p.add_argument("--episodes", type=int, default=10, help="seeded episodes per policy")
     p.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
     p.add_argument("--baselines", action="store_true", help="also evaluate the baselines")
-    p.add_argument("--json", help="write the results here")
-    return p
+    p.add_argument("--json", help="write the results here (strict JSON; null where a "
+                   "one-episode interval is undefined)")
+    return commandline.add_debug(p)
 
 
-def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab evaluate") -> int:
-    parser = build_parser(prog)
-    args = parser.parse_args(argv)
+def _json_safe(value):
+    """Results as strict JSON: NaN and infinities as ``null``."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _main(args: argparse.Namespace) -> int:
+    from agents.model_files import check_model, load_model, read_config
+
+    if args.model is None and not args.baselines:
+        raise ValueError("give a model, --baselines, or both")
+    if isinstance(args.episodes, bool) or args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.json is not None:
+        commandline.output_file("--json", args.json, (".json",))
     pin_threads(1)
+    cfg = read_config(check_model(args.model)) if args.model else {}
+    task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
+    filt = args.filter or cfg.get("filter", "ekf")
+    if args.env_kwargs is not None:
+        try:
+            env_kwargs = json.loads(args.env_kwargs)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--env-kwargs is not JSON: {exc}") from None
+    else:
+        env_kwargs = cfg.get("env_kwargs", {})
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     try:
-        from agents.train import load_config, load_model
-
-        cfg = load_config(args.model) if args.model else {}
-        task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
-        filt = args.filter or cfg.get("filter", "ekf")
-        env_kwargs = (json.loads(args.env_kwargs) if args.env_kwargs is not None
-                      else cfg.get("env_kwargs", {}))
-        if not isinstance(env_kwargs, dict):
-            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
         env = gym.make(task, filter=filt, **env_kwargs)
-        results = {}
-        if args.model:
-            policy = load_model(args.model, env)
-            results["trained"] = evaluate(policy, env, args.episodes, args.seed)
-        if args.baselines or not args.model:
-            for name, pol in make_baselines(env).items():
-                results[name] = evaluate(pol, env, args.episodes, args.seed)
-    except json.JSONDecodeError as exc:
-        parser.exit(2, f"{prog}: error: --env-kwargs is not JSON: {exc}\n")
-    except (ValueError, ImportError, gym.error.Error) as exc:
-        parser.exit(2, f"{prog}: error: {exc}\n")
+    except gym.error.Error as exc:
+        raise ValueError(str(exc)) from None
+    results = {}
+    if args.model:
+        policy = load_model(args.model, env)
+        results["trained"] = evaluate(policy, env, args.episodes, args.seed)
+    if args.baselines:
+        for name, pol in make_baselines(env).items():
+            results[name] = evaluate(pol, env, args.episodes, args.seed)
     print(f"{task}, filter {filt}, env_kwargs {env_kwargs}; {args.episodes} episodes from "
           f"seed {args.seed}")
     print(format_table(results))
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2, default=float))
+        Path(args.json).write_text(json.dumps(_json_safe(results), indent=2,
+                                              allow_nan=False))
     return 0
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab evaluate") -> int:
+    return commandline.run(build_parser(prog), _main, argv)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 
 import uhs_gym  # noqa: F401  (registers CarLikeSLAM-v0)
-from filters import SLAMBelief
+from filters import SLAMBelief, merge_options
 
 SUBMAP_KEYS = ("submap_steps", "submap_distance", "min_ess", "max_spread")
 
@@ -45,11 +45,8 @@ def make_slam_env(scenario: Any = "loop", filter: str = "ukf", *, k_nearest: int
         >>> info["belief"].pose_mean.shape
         (3,)
     """
-    options = dict(filter_options or {})
-    if matched != "nominal":
-        options.setdefault("matched", matched)
-    if n_particles is not None:
-        options["n_particles"] = n_particles
+    options = merge_options(filter_options, n_particles=n_particles,
+                            matched=None if matched == "nominal" else matched)
     if submap is not None:
         if filter not in ("hybrid", "uhs"):
             raise ValueError(f"submap applies to the hybrid filters, not filter={filter!r}")

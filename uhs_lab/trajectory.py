@@ -71,10 +71,22 @@ def evaluate_trajectory(est_times, est_poses, ref_times, ref_poses, *, align: st
         raise ValueError(f"align must be one of {list(ALIGNMENTS)}, got {align!r}")
     if not (math.isfinite(rpe_delta) and rpe_delta > 0):
         raise ValueError(f"rpe_delta must be > 0 metres, got {rpe_delta!r}")
+    for name, t, p in (("estimate", est_times, est_poses), ("reference", ref_times, ref_poses)):
+        _check_track(name, t, p)
     metrics, sync, trajectory, unit = _evo()
+    from evo.core.filters import FilterException
+    from evo.core.sync import SyncException
+
     ref = to_evo(ref_times, ref_poses)
     est = to_evo(est_times, est_poses)
-    ref, est = sync.associate_trajectories(ref, est, max_diff=max_time_diff)
+    try:
+        ref, est = sync.associate_trajectories(ref, est, max_diff=max_time_diff)
+    except SyncException as exc:
+        raise ValueError(f"the estimate and the reference share no time stamps within "
+                         f"{max_time_diff} s ({exc})") from None
+    if ref.num_poses < 2:
+        raise ValueError(f"the estimate and the reference share {ref.num_poses} time stamp "
+                         f"within {max_time_diff} s; APE needs at least 2")
     if align == "umeyama":
         est.align(ref, correct_scale=False)
         est.project(trajectory.Plane.XY)
@@ -92,10 +104,24 @@ def evaluate_trajectory(est_times, est_poses, ref_times, ref_poses, *, align: st
                               all_pairs=False)
             try:
                 rpe.process_data((ref, est))
-            except metrics.MetricsException:  # a path shorter than rpe_delta
+            except (metrics.MetricsException, FilterException):  # shorter than rpe_delta
                 continue
             out[key] = float(rpe.get_statistic(metrics.StatisticsType.rmse))
     return out
+
+
+def _check_track(name: str, times, poses) -> None:
+    t = np.asarray(times, dtype=float)
+    p = np.asarray(poses, dtype=float)
+    if t.ndim != 1 or p.ndim != 2 or p.shape[0] != t.shape[0] or p.shape[1] not in (2, 3):
+        raise ValueError(f"{name}: times must be (T,) and poses (T, 3) or (T, 2), got "
+                         f"{t.shape} and {p.shape}")
+    if t.size < 2:
+        raise ValueError(f"{name}: needs at least 2 poses, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
+        raise ValueError(f"{name}: times and poses must be finite (no NaN or inf)")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError(f"{name}: times must increase strictly")
 
 
 def evaluate_episode(record: EpisodeRecord, **kwargs) -> dict[str, Any]:

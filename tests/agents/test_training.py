@@ -44,11 +44,12 @@ def test_train_saves_a_rerunnable_config_and_evaluate_reads_it(tmp_path):
     rerun = shlex.split(cfg["command"].replace(str(out), str(tmp_path / "again")))
     assert rerun[:3] == ["python", "-m", "agents.train"]
     r2 = subprocess.run([sys.executable, *rerun[1:]], capture_output=True, text=True,
-                        cwd=ROOT, timeout=600, check=False)
+                        cwd=ROOT, timeout=SUBPROCESS_TIMEOUT, check=False)
     assert r2.returncode == 0, r2.stderr
     again = json.loads((tmp_path / "again" / "config.json").read_text())
     assert again["algo_kwargs"] == cfg["algo_kwargs"] and again["env_kwargs"] == cfg[
         "env_kwargs"]
+    assert "--eval-freq 10000" in cfg["command"] and again["eval_freq"] == 10000
     ev = cli("evaluate", str(out / "model.zip"), "--episodes", "2")
     assert ev.returncode == 0, ev.stderr
     assert "decision_period': 8" in ev.stdout and "| trained |" in ev.stdout

@@ -1,6 +1,7 @@
 """Every filter's inputs: the footprint passed by the registry, degenerate noise and bad
 types refused, option ranges, pickling mid-run."""
 
+import copy
 import math
 import pickle
 
@@ -87,3 +88,45 @@ def test_envs_with_every_filter_pickle_and_copy_mid_run(name):
             np.testing.assert_allclose(twin.final.pose_mean, env.final.pose_mean, atol=1e-4)
         else:
             assert twin.final == env.final
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"alpha": "1"}, r"sigma_options\['alpha'\] must be a real number"),
+    ([1, 2], "sigma_options must be a dict"),
+    ({"bogus": 1}, r"sigma_options \['bogus'\] do not apply"),
+    ({"kappa": -10.0}, "kappa must be > -5"),
+    ({"h": 2.0}, r"\['h'\] do not apply to sigma_points='merwe'"),
+])
+def test_sigma_options_are_checked_when_the_filter_is_built(options, message):
+    env = gym.make("CarLikeSLAM-v0", scenario="loop")
+    with pytest.raises(ValueError, match=message):
+        filters.make("ukf", env, sigma_options=options)
+    filters.make("ukf", env, sigma_options={"kappa": -4.0})  # n + lambda > 0 at n = 5
+    filters.make("ukf", env, sigma_points="cdkf", sigma_options={"h": 2.0})
+
+
+def test_a_setting_given_twice_is_refused():
+    from uhs_lab import make_slam_env
+
+    with pytest.raises(ValueError, match="n_particles is given twice"):
+        make_slam_env("loop", filter="fastslam1", n_particles=10,
+                      filter_options={"n_particles": 20})
+    make_slam_env("loop", filter="fastslam1", n_particles=10,
+                  filter_options={"n_particles": 10})  # the same value twice is one
+    with pytest.raises(ValueError, match="filter_options must be a dict"):
+        gym.make("CarLikeSLAM-Explore-v0", filter="fastslam2",
+                 filter_options=[("n_particles", 10)])
+
+
+def test_a_filter_instance_runs_in_one_wrapper():
+    from filters import SLAMBelief
+
+    f = filters.make("ekf", gym.make("CarLikeSLAM-v0", scenario="loop"))
+    a = SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop"), f)
+    with pytest.raises(ValueError, match="already runs in another SLAMBelief"):
+        SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop"), f)
+    with pytest.raises(ValueError, match="already wrapped in a SLAMBelief"):
+        SLAMBelief(a, "ekf")
+    a.reset(seed=0)
+    copy.deepcopy(a).reset(seed=1)  # a copy runs its own copy of the filter
+    pickle.loads(pickle.dumps(a)).reset(seed=2)

@@ -142,3 +142,21 @@ def test_utias_cut_down_barcodes_are_refused(tmp_path, utias_dir):
     (d / "Barcodes.dat").write_text("".join(lines[:-8]))  # the last 8 subjects' barcodes
     with pytest.raises(ValueError, match=r"Barcodes.dat: no barcode for subjects \[13, "):
         load_utias(d, robot=1)
+
+
+def test_replay_refuses_an_end_before_the_start_or_not_finite(acfr_run):
+    from uhs_gym.datasets import replay
+
+    t0 = acfr_run.extras["start_time"]
+    for t_end in (0.0, t0, float("nan"), float("inf"), "30", True):
+        with pytest.raises(ValueError, match="t_end"):
+            replay(acfr_run, None, t_end=t_end)
+    assert replay(acfr_run, None, t_end=t0 + 10.0).position_rmse > 0
+
+
+def test_a_data_dir_that_is_a_file_is_named(tmp_path):
+    from uhs_gym.datasets import data_root
+
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(FileNotFoundError, match="is a file, not the folder"):
+        data_root("acfr_car_park", tmp_path / "afile")

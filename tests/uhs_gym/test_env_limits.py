@@ -73,3 +73,48 @@ def test_non_numeric_or_complex_actions_are_refused(action):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be 2 real numbers"):
         env.unwrapped.step(np.array(action))
+
+
+def test_reset_options_take_a_start_pose_and_refuse_other_keys():
+    env = gym.make("CarLikeSLAM-v0", scenario="loop")
+    _, info = env.reset(seed=0, options={"start_pose": [1.0, 2.0, 0.5]})
+    np.testing.assert_allclose(info["true_pose"], [1.0, 2.0, 0.5])
+    _, info = env.reset(seed=0)
+    np.testing.assert_allclose(info["true_pose"], env.unwrapped.scenario.start_pose)
+    for options, message in (({"foo": 1}, r"unknown keys \['foo'\]"), ("x", "must be a dict"),
+                             ({"start_pose": [1e9, 0, 0]}, "outside the arena"),
+                             ({"start_pose": [0, 0]}, "start_pose")):
+        with pytest.raises(ValueError, match=message):
+            env.reset(seed=0, options=options)
+
+
+def test_coordinates_beyond_the_bound_are_refused():
+    from uhs_gym.scenarios import MAX_COORDINATE
+
+    with pytest.raises(ValueError, match="landmarks must lie within"):
+        Scenario(landmarks=[[1e300, 5.0]], waypoints=[[30, 0]], start_pose=[0, 0, 0])
+    with pytest.raises(ValueError, match="waypoints must lie within"):
+        Scenario(landmarks=[[10, 5.0]], waypoints=[[2 * MAX_COORDINATE, 0]],
+                 start_pose=[0, 0, 0])
+    Scenario(landmarks=[[0.5 * MAX_COORDINATE, 5.0]], waypoints=[[30, 0]], start_pose=[0, 0, 0])
+
+
+@pytest.mark.parametrize("mode", ["rgb_array", "human"])
+def test_envs_and_wrappers_pickle_after_rendering(mode):
+    import copy
+    import pickle
+
+    from filters import SLAMBelief
+
+    for env in (gym.make("CarLikeSLAM-v0", scenario="loop", render_mode=mode),
+                SLAMBelief(gym.make("CarLikeSLAM-v0", scenario="loop", render_mode=mode),
+                           "ekf")):
+        env.reset(seed=0)
+        env.step(np.array([0.5, 0.0], np.float32))
+        frame = env.render()
+        back = pickle.loads(pickle.dumps(env))
+        twin = copy.deepcopy(env)
+        if mode == "rgb_array":  # the surfaces are rebuilt: the same picture
+            np.testing.assert_array_equal(back.render(), frame)
+            np.testing.assert_array_equal(twin.render(), frame)
+        env.close()

@@ -1,7 +1,9 @@
 """The command line and the numbered examples run (at small size) and do what they say."""
 
 import importlib.util
+import json
 import math
+import re
 import subprocess
 import sys
 
@@ -53,9 +55,17 @@ def test_every_command_has_help_with_defaults():
     train = run("uhs_lab", "train", "--help")
     assert train.returncode == 0, train.stderr
     assert train.stdout.startswith("usage: python -m uhs_lab train")
-    assert "(default: CarLikeSLAM-Explore-v0)" in train.stdout
+    assert "default: CarLikeSLAM-Explore-v0" in train.stdout
     evaluate = run("uhs_lab", "evaluate", "--help")
     assert evaluate.returncode == 0 and "(default: 1000)" in evaluate.stdout
+    record = run("uhs_lab", "record", "--help")
+    assert record.stdout.startswith("usage: python -m uhs_lab record")
+    for page in (demo, train, evaluate, record):  # one default each, never "None"
+        text = " ".join(page.stdout.split())
+        assert "(default: None)" not in text, text
+        assert not re.search(r"\(default: [^)]*\)\s*\(default:", text), text
+    # the docstring's example commands keep their own lines
+    assert "\n    python -m uhs_lab evaluate MODEL.zip" in evaluate.stdout
 
 
 @pytest.mark.integration
@@ -353,3 +363,23 @@ def test_example_08_stored_runs_summarises_the_traces_it_finds(tmp_path):
     with pytest.raises(ValueError, match="folder must be a results folder"):
         mod.stored_rotation(str(tmp_path / "absent"))
     assert not (tmp_path / "absent").exists()
+
+
+def test_evaluate_writes_strict_json_and_names_reward_terms_apart():
+    from uhs_lab.evaluate import _json_safe, format_table
+
+    results = {"trained": {"return": (5.0, float("nan")), "term_return": (1.0, 0.5),
+                           "mapped": (3.0, float("inf"))}}
+    text = json.dumps(_json_safe(results), allow_nan=False)  # raises on NaN
+    assert json.loads(text)["trained"]["return"] == [5.0, None]
+    header = format_table(results).splitlines()[0]
+    assert "| return |" in header and "| return term |" in header
+
+
+def test_the_progress_bar_ends_full_when_the_route_is_done(capsys):
+    from uhs_lab import make_slam_env, run_episode
+
+    rec = run_episode(make_slam_env("clusters", filter="ekf"), seed=0, progress=True)
+    assert rec.summary["completed"]
+    last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    assert "100%" in last and f"{rec.summary['steps']}/{rec.summary['steps']}" in last

@@ -442,8 +442,11 @@ def test_plan_cli_runs_nothing_and_names_a_bad_prefix(tmp_path, capsys):
     assert cli.main(["experiment", "loop_closing", "double_loop", "--plan", "--out",
                      str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "loop_closing: 120 of 120 planned runs to compute" in out and "total:" in out
+    assert "loop_closing: 120 of 120 planned runs to compute" in out
+    assert "total: 330 runs to compute, cost unknown" in out  # not "0.0 CPU-hours"
     assert "claim: §5.2.1" in out and not (tmp_path / "results.csv").exists()
-    assert cli.main(["experiment", "loop_closing", "--plan", "--only", "nope", "--out",
-                     str(tmp_path)]) == 2
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["experiment", "loop_closing", "--plan", "--only", "nope", "--out",
+                  str(tmp_path)])
+    assert exit_.value.code == 2
     assert "only must name label prefixes" in capsys.readouterr().err

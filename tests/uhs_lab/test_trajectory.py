@@ -119,3 +119,20 @@ def test_episode_ape_is_its_position_rmse_and_exports_for_evo(tmp_path):
     est, ref = export_episode(rec, tmp_path)
     assert file_interface.read_tum_trajectory_file(str(est)).num_poses == 300
     assert file_interface.read_tum_trajectory_file(str(ref)).num_poses == 300
+
+
+def test_evaluation_refuses_tracks_it_cannot_score():
+    _need_evo()
+    from uhs_lab.trajectory import evaluate_trajectory
+
+    t, poses = _path(50)
+    bad = poses.copy()
+    bad[3, 0] = np.nan
+    for args, message in (((t, bad, t, poses), "finite"),
+                          ((t[:1], poses[:1], t, poses), "at least 2 poses"),
+                          ((t[::-1], poses, t, poses), "increase strictly"),
+                          ((t + 1e3, poses, t, poses), "share no time stamps")):
+        with pytest.raises(ValueError, match=message):
+            evaluate_trajectory(*args)
+    short = evaluate_trajectory(t[:5], poses[:5], t[:5], poses[:5], rpe_delta=1e3)
+    assert np.isnan(short["rpe_trans_rmse"]) and short["ape_rmse"] == pytest.approx(0.0)

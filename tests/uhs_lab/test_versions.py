@@ -79,3 +79,16 @@ def test_every_result_source_exists_and_is_python():
     files = versions.source_files()
     assert files and all(f.suffix == ".py" and f.is_file() for f in files)
     assert any(f.name == "spec.py" for f in files) and any(f.name == "runner.py" for f in files)
+
+
+def test_this_code_is_published():
+    """The code of the result sources is registered, so a change of it is a decision:
+    if the golden runs still pass (``pytest -m integration tests/uhs_lab/test_golden.py``),
+    add ``source_digest(): <its published name>`` to ``versions.PUBLISHED`` — the stored
+    runs stay this code's; if results changed on purpose, bump ``RESULTS_VERSION``,
+    regenerate the golden runs and register the new digest under itself."""
+    digest = versions.source_digest()
+    assert digest in versions.PUBLISHED, (
+        f"the result sources' code changed (digest {digest}, unregistered): run the golden "
+        "tests and register it in uhs_lab/experiments/versions.py PUBLISHED (see this "
+        "test's docstring)")

@@ -15,7 +15,13 @@ from uhs_gym.models.vehicle import VehicleParams
 from uhs_gym.rendering import Renderer, RenderLayer
 from uhs_gym.scenarios import Scenario, make_scenario
 from uhs_gym.simulation import World
-from uhs_gym.validation import check_choice, check_int, check_positive, check_range
+from uhs_gym.validation import (
+    as_float_array,
+    check_choice,
+    check_int,
+    check_positive,
+    check_range,
+)
 
 ACTION_MODES = ("speed", "accel")
 
@@ -269,12 +275,17 @@ class CarLikeSLAMEnv(gym.Env):
     # ------------------------------------------------------------------ Gymnasium API
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode. ``options`` (all optional): ``start_pose`` — ``(x, y, phi)``
+        [m, m, rad] to start from instead of the scenario's, inside the arena and farther
+        than ``collision_radius`` from every landmark. Another key, or options that are
+        not a dict, raise a ``ValueError`` (and change nothing)."""
+        start = self._reset_options(options)
         super().reset(seed=seed)
         if self.randomize_field:
             field_seed = int(self.np_random.integers(2**31 - 1))
             self._set_scenario(make_scenario(self._scenario_spec, seed=field_seed,
                                              **self._scenario_kwargs))
-        self.world.reset(self.scenario.start_pose)
+        self.world.reset(self.scenario.start_pose if start is None else start)
         self._seen = np.zeros(self.n_landmarks, dtype=bool)
         self._n_seen = 0
         self._ended: str | None = None
@@ -287,6 +298,34 @@ class CarLikeSLAMEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    #: the keys ``reset(options=...)`` takes
+    RESET_OPTIONS = ("start_pose",)
+
+    def _reset_options(self, options) -> np.ndarray | None:
+        """The start pose ``reset(options)`` asks for (``None``: the scenario's)."""
+        if options is None:
+            return None
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict (keys {list(self.RESET_OPTIONS)}) or "
+                             f"None, got {type(options).__name__}")
+        unknown = sorted(set(options) - set(self.RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"options: unknown keys {unknown}; CarLikeSLAM-v0's reset takes "
+                             f"{list(self.RESET_OPTIONS)}")
+        if "start_pose" not in options:
+            return None
+        start = as_float_array("options['start_pose']", options["start_pose"], (3,))
+        xmin, xmax, ymin, ymax = self.arena
+        if not (xmin < start[0] < xmax and ymin < start[1] < ymax):
+            raise ValueError(f"options['start_pose'] {start.tolist()} lies outside the arena "
+                             f"{self.arena}")
+        if self.collision_radius > 0 and self.n_landmarks:
+            d = np.hypot(*(self.scenario.landmarks - start[:2]).T).min()
+            if d <= self.collision_radius:
+                raise ValueError(f"options['start_pose'] {start.tolist()} lies {d:.3g} m from "
+                                 f"a landmark, within collision_radius {self.collision_radius}")
+        return start
 
     def _require_reset(self) -> None:
         if not hasattr(self, "_seen"):

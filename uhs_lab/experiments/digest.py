@@ -22,6 +22,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from uhs_lab.experiments.store import set_aside
+
 DIGEST = "digest.json"
 
 
@@ -33,8 +35,20 @@ def runs_id(rows: list[dict[str, Any]]) -> str:
 
 
 def read_digest(out: str | Path) -> dict[str, dict]:
+    """``OUT/digest.json`` (``{}`` when there is none). An unreadable file is set aside:
+    the report then draws what it can from the traces that are there, and writes it anew."""
     path = Path(out) / DIGEST
-    return json.loads(path.read_text()) if path.exists() else {}
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+            raise ValueError("not a digest (a JSON object of experiments)")
+    except ValueError as exc:
+        set_aside(path, f"unreadable ({type(exc).__name__}: {exc})",
+                  "the report draws from the traces that are here and writes it anew")
+        return {}
+    return data
 
 
 def write_digest(out: str | Path, digest: dict[str, dict]) -> Path:

@@ -15,13 +15,14 @@ from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.digest import read_digest, recorded_share, share_record, write_digest
 from uhs_lab.experiments.figures import draw_figures, table_figures
-from uhs_lab.experiments.store import code_version
+from uhs_lab.experiments.store import ResultsStore, code_version, set_aside
 from uhs_lab.experiments.studies import EXPERIMENTS
 from uhs_lab.experiments.sweep import read_coverage, read_table
 from uhs_lab.experiments.traces import (
     WORLD_KEYS,
     natural,
     nees_in_band,
+    scrub_traces,
     without_traces,
     world_key,
 )
@@ -347,6 +348,7 @@ def _experiment_section(out: Path, name: str, exp: Experiment | None, sub: list[
         table, judged = _claims_table(exp, sub, {}, coverage[name]["incomplete"])
         return (lines + [f"**Not run**: none of its {coverage[name]['planned']} planned runs "
                          "is stored."] + table + [""], judged, None)
+    scrub_traces(out, sub)  # unreadable traces are set aside: those runs have none
     in_band, absent, record = _band_shares(out, sub, earlier)
     reference = exp.reference_columns if exp else WORLD_KEYS
     lines += _runs_table(sub, in_band, reference) + ["", code_versions_text(sub, current)]
@@ -394,12 +396,32 @@ def _matplotlib():
     return plt
 
 
+def _rows(out: Path) -> tuple[list[dict], list[str]]:
+    """The table's rows, and the lines that say so when ``results.csv`` is unreadable or
+    absent and the rows are rebuilt from the store's entries (the file is set aside)."""
+    path = out / "results.csv"
+    try:
+        return read_table(out), []
+    except FileNotFoundError:
+        why = "absent"
+    except ValueError as exc:
+        set_aside(path, str(exc).removeprefix(f"{path}: "),
+                  "the report is built from the store's entries")
+        why = "unreadable (set aside as results.csv.corrupt)"
+    if not (out / "runs").is_dir():
+        raise ValueError(f"{out}: no readable results.csv and no runs/ to rebuild it from")
+    rows = ResultsStore(out).all_rows()
+    return rows, [f"**The results table was {why}**: these tables are the {len(rows)} "
+                  "entries of the store (`runs/`), of every code version; the next "
+                  "`experiment` call writes `results.csv` again.", ""]
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
-    rows = read_table(out)
+    rows, rebuilt = _rows(out)
     plt = _matplotlib()
-    lines = _preamble()
+    lines = _preamble() + rebuilt
     current = code_version()
     verdicts = []
     digest, new_digest = read_digest(out), {}

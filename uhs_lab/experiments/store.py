@@ -58,6 +58,18 @@ def package_version() -> str:
         return "0+unknown"
 
 
+def set_aside(path: Path, why: str, then: str) -> Path:
+    """Move an unreadable file aside to ``NAME.corrupt`` (kept for inspection), with a
+    warning naming it, ``why`` and what happens ``then``; returns the new path."""
+    bad = path.with_name(path.name + ".corrupt")
+    warnings.warn(f"{path}: {why}; moved to {bad.name}, {then}", stacklevel=3)
+    try:
+        os.replace(path, bad)
+    except FileNotFoundError:  # another process moved it first
+        pass
+    return bad
+
+
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically and durably (temp file, fsync, rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -115,13 +127,8 @@ class ResultsStore:
         except FileNotFoundError:
             return None
         except (ValueError, UnicodeDecodeError) as exc:
-            bad = path.with_name(path.name + ".corrupt")
-            warnings.warn(f"corrupt results entry {path} ({type(exc).__name__}: {exc}); "
-                          f"moved to {bad.name}, the run is recomputed", stacklevel=3)
-            try:
-                os.replace(path, bad)
-            except FileNotFoundError:  # another runner moved it first
-                pass
+            set_aside(path, f"a corrupt results entry ({type(exc).__name__}: {exc})",
+                      "the run is recomputed")
             return None
         return row
 
@@ -165,6 +172,11 @@ class ResultsStore:
                     out.append(row)
         return out
 
+    def all_rows(self) -> list[dict[str, Any]]:
+        """Every readable entry of any code version (what rebuilds an unreadable table)."""
+        return [row for path in sorted(self.runs.glob("*.json"))
+                if (row := self._read(path)) is not None]
+
     def restore(self, rows: list[dict[str, Any]]) -> int:
         """Write the entry of every row (of a committed ``results.csv``) whose entry is
         absent here — a fresh clone has the table but not ``runs/`` — so that the runs are
@@ -181,6 +193,13 @@ class ResultsStore:
             atomic_write(path, json.dumps(row, default=float).encode())
             n += 1
         return n
+
+    def discard(self, entry: str, why: str) -> None:
+        """Set a stored run aside (its entry and traces, ``*.corrupt``) so that the next
+        call computes it again: e.g. its traces are unreadable."""
+        for path in (self.runs / f"{entry}.npz", self.runs / f"{entry}.json"):
+            if path.exists():
+                set_aside(path, why, "the run is recomputed by the next 'experiment'")
 
     def has_traces(self, row: dict[str, Any]) -> bool:
         """Whether the traces of a stored ``row`` are here (a restored row has none)."""

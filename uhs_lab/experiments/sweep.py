@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import io
 import json
 import os
 import sys
@@ -33,7 +34,7 @@ from tqdm import tqdm
 
 from uhs_lab.experiments.labels import label_matches
 from uhs_lab.experiments.runner import Result, RunSpec, execute
-from uhs_lab.experiments.store import ResultsStore
+from uhs_lab.experiments.store import ResultsStore, set_aside
 
 BACKENDS = ("local", "ray")
 #: variables that make OpenMP/BLAS libraries start with one thread in a new worker
@@ -324,9 +325,23 @@ def write_coverage(specs: list[RunSpec], stored: set[int], out: Path) -> Path:
 
 def read_coverage(out: str | Path) -> dict[str, dict]:
     """``out/coverage.json`` (see :func:`write_coverage`); ``{}`` when there is none
-    (a folder made before coverage was recorded: every experiment counts as complete)."""
+    (a folder made before coverage was recorded: every experiment counts as complete).
+    An unreadable file is set aside (the next ``experiment`` call writes it anew)."""
     path = Path(out) / "coverage.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict) or not all(
+                isinstance(v, dict) and isinstance(v.get("incomplete", {}), dict)
+                for v in data.values()):
+            raise ValueError("not a coverage record (a JSON object of experiments)")
+    except ValueError as exc:  # JSON and UTF-8 errors are ValueErrors
+        set_aside(path, f"unreadable ({type(exc).__name__}: {exc})",
+                  "every experiment counts as complete until the next 'experiment' call "
+                  "records its coverage again")
+        return {}
+    return data
 
 
 #: ``results.csv`` columns that are text even when they read as a number (hex hashes)
@@ -352,10 +367,14 @@ def restore_table(out: str | Path) -> int:
     path = Path(out) / "results.csv"
     if not path.exists():
         return 0
-    with open(path, newline="") as fh:
+    try:
         # an empty cell stays as None: the row's columns and their order are the table's
         table = [{k: None if v in ("", None) else _cell(k, v) for k, v in r.items()}
-                 for r in csv.DictReader(fh)]
+                 for r in _csv_records(path)]
+    except ValueError as exc:
+        set_aside(path, str(exc).removeprefix(f"{path}: "),
+                  "the table is rebuilt from the store's entries")
+        return 0
     n = ResultsStore(out).restore(table)
     if n:
         print(f"{out}: {n} runs of results.csv restored to the store (without their "
@@ -390,14 +409,38 @@ def write_table(rows: list[dict[str, Any]], out: Path) -> Path:
     return path
 
 
+#: the columns every row of ``results.csv`` has
+REQUIRED_COLUMNS = ("key", "status")
+
+
+def _csv_records(path: Path) -> list[dict[str, str]]:
+    """The records of a ``results.csv``, checked: UTF-8 text, the required columns, every
+    row with the header's number of fields; errors name the file and the line."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a results table (not UTF-8 text: {exc.reason} at byte "
+                         f"{exc.start})") from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    missing = [c for c in REQUIRED_COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ValueError(f"{path}: not a results table (no column {missing})")
+    records = []
+    for r in reader:
+        if None in r or None in r.values():
+            raise ValueError(f"{path}:{reader.line_num}: a row with "
+                             f"{'more' if None in r else 'fewer'} fields than the header")
+        if not r["key"]:
+            raise ValueError(f"{path}:{reader.line_num}: a row without its key")
+        records.append(r)
+    return records
+
+
 def read_table(out: str | Path) -> list[dict[str, Any]]:
-    """Rows of ``results.csv`` with numbers parsed."""
-    rows = []
-    with open(Path(out) / "results.csv", newline="") as fh:
-        for r in csv.DictReader(fh):
-            rows.append({k: None if v in ("", "None") else v if k in TEXT_COLUMNS else
-                         _number(v) for k, v in r.items()})
-    return rows
+    """Rows of ``results.csv`` with numbers parsed (``ValueError`` naming the file and
+    line when it is not a results table)."""
+    return [{k: None if v in ("", "None") else v if k in TEXT_COLUMNS else _number(v)
+             for k, v in r.items()} for r in _csv_records(Path(out) / "results.csv")]
 
 
 def _number(v: str) -> float | str:

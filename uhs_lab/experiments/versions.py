@@ -10,9 +10,10 @@ A stored run is reused only by code that computes the same thing. Two things dec
   unannounced change of code does (the golden-trace tests then say whether it changed a
   result).
 
-Code versions named before this scheme (a hash of the source bytes) are kept in
-:data:`PUBLISHED`: the digest of the same code, verified by the golden-trace tests, maps to
-the name its stored runs carry.
+Every code whose results are known is registered in :data:`PUBLISHED` (a test fails until
+it is): a refactor verified by the golden-trace tests maps its digest to the name its
+stored runs carry (for the code before this scheme, a hash of the source bytes); a change
+of results bumps :data:`RESULTS_VERSION` and registers the new digest under itself.
 """
 
 from __future__ import annotations
@@ -30,12 +31,20 @@ RESULTS_VERSION = 1
 RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.py",
                   "uhs_lab/experiments/runner.py", "uhs_lab/experiments/spec.py")
 
+#: files under :data:`RESULT_SOURCES` that no run reads (file formats, drawing, the command
+#: line's error discipline, the dataset converter): their changes never stale a result
+RESULT_EXCLUDE = ("uhs_gym/commandline.py", "uhs_gym/dataset_convert.py",
+                  "uhs_gym/detection.py", "uhs_gym/mapfile.py", "uhs_gym/rendering.py",
+                  "uhs_gym/tum.py")
+
 #: digest (see :func:`source_digest`) -> the code version its stored runs are named by:
 #: code whose runs were stored under a name of the earlier byte-hash scheme, verified
 #: against them by the golden-trace tests
 PUBLISHED: dict[str, str] = {
     # the typed study layer (#42): spec keys and all 147 golden runs unchanged
     "e8aefcb67e8a": "fd7b8321d01c",
+    # hardening (#46): checks of input and files only; all 147 golden runs unchanged
+    "18bb4a4bd240": "fd7b8321d01c",
 }
 
 
@@ -77,13 +86,14 @@ def _root() -> Path:
 
 
 def source_files(root: Path | None = None) -> list[Path]:
-    """The ``.py`` files of :data:`RESULT_SOURCES`, in a fixed order."""
+    """The ``.py`` files of :data:`RESULT_SOURCES` but :data:`RESULT_EXCLUDE`, in a fixed
+    order."""
     root = root or _root()
     files: list[Path] = []
     for rel in RESULT_SOURCES:
         p = root / rel
         files.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
-    return files
+    return [f for f in files if f.relative_to(root).as_posix() not in RESULT_EXCLUDE]
 
 
 def source_digest(root: Path | None = None) -> str:

@@ -102,6 +102,10 @@ class ResultsStore:
         self.root = Path(root)
         self.runs = self.root / "runs"
         self.locks = self.root / "locks"
+        for folder in (self.root, self.runs, self.locks):
+            if folder.exists() and not folder.is_dir():
+                raise ValueError(f"results folder {str(self.root)!r}: {str(folder)!r} is a "
+                                 "file, not a folder")
         self.runs.mkdir(parents=True, exist_ok=True)
         self.locks.mkdir(parents=True, exist_ok=True)
         self.code = code or code_version()

@@ -6,7 +6,8 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 # one BLAS/OpenMP thread per test process: the tests' matrices are small, and threads
 # slow them down several times (worse with two pytest-xdist workers on two cores)
-for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 

@@ -8,7 +8,8 @@ import importlib.util
 
 
 def pin_threads(n: int | None = 1) -> None:
-    """Limit torch (when installed) and the BLAS/OpenMP pools (threadpoolctl) to ``n``
+    """Limit torch (when installed), the BLAS/OpenMP pools (threadpoolctl) and the
+    compiled particle kernels (numba, :func:`filters.kernels.set_threads`) to ``n``
     threads in this process; ``None`` leaves the libraries' defaults."""
     if n is None:
         return
@@ -18,6 +19,9 @@ def pin_threads(n: int | None = 1) -> None:
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(limits=n)
+    from filters import kernels
+
+    kernels.set_threads(n)
     if importlib.util.find_spec("torch") is not None:
         import torch
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from filters import kernels
 from filters.association import distances
 from filters.landmark_store import LandmarkStore, SlotBounds
 from uhs_gym.geometry import wrap_angle
@@ -124,13 +125,18 @@ class Existence:
 
     def merge_duplicates(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
                          touched: np.ndarray, sensor_noise_cov: np.ndarray,
-                         bounds: SlotBounds | None = None) -> None:
+                         bounds: SlotBounds | None = None, compiled: bool = False) -> None:
         """Remove the younger of two landmarks of a particle that are statistically the
         same point; only pairs involving a landmark touched this scan (``(N, k)`` slots)
         are checked. The pair's covariance is the sum of theirs plus the laser noise in
         Cartesian at the landmark (``G_z R G_z^T``). ``bounds``: the store's
         :class:`SlotBounds`, current; with them only the slots some particle may hold
-        near enough to pair are looked at (the same result)."""
+        near enough to pair are looked at (the same result). ``compiled`` (with
+        ``bounds``): the pairs tested by :func:`filters.kernels.merge_pairs`, the
+        candidates from the slots' boxes alone (the same pairs)."""
+        if compiled and bounds is not None:
+            self._merge_compiled(store, n_slots, poses, touched, sensor_noise_cov, bounds)
+            return
         lm = store.get_all(n_slots)
         n, k = touched.shape
         r = np.arange(n)[:, None]
@@ -194,3 +200,45 @@ class Existence:
             victim = cols[victim]
         pairs = np.unique(np.stack([rows, victim], axis=1), axis=0)
         store.set_many(pairs[:, 0], pairs[:, 1], active=np.zeros(len(pairs), bool))
+
+    def _merge_compiled(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
+                        touched: np.ndarray, sensor_noise_cov: np.ndarray,
+                        bounds: SlotBounds) -> None:
+        """:meth:`merge_duplicates` by the compiled kernels, the candidate pairs from
+        boxes: observation ``t``'s landmarks lie in their box over the particles
+        (:func:`filters.kernels.touched_boxes`), slot ``c``'s in its
+        :class:`SlotBounds` box, so ``|d|`` is at least the boxes' gap and the pair's
+        trace at most the two largest; only the ``(t, c)`` whose gap passes the cheap
+        test for that trace go to :func:`filters.kernels.merge_pairs`, which tests each
+        particle. ``G_z R G_z^T`` there is computed from the landmark's direction, not
+        through ``observe`` and back: the same matrix to rounding."""
+        nis = self.merge_nis
+        lm = store.slot_major(n_slots)
+        touched = np.ascontiguousarray(touched, dtype=np.int64)
+        k = touched.shape[1]
+        lo_t, hi_t = np.empty((k, 2)), np.empty((k, 2))
+        tr_max = np.empty(k)
+        kernels.touched_boxes(lm["means"], lm["covs"], lm["active"], touched, poses,
+                              float(sensor_noise_cov[0, 0]), float(sensor_noise_cov[0, 1]),
+                              float(sensor_noise_cov[1, 1]), lo_t, hi_t, tr_max)
+        live = np.flatnonzero(np.isfinite(tr_max))
+        if not live.size:
+            return
+        slot_tr = bounds.traces(n_slots)
+        radius = math.sqrt(nis * max(tr_max[live].max() + slot_tr.max(initial=0.0), 0.0))
+        cols = bounds.near(n_slots, np.concatenate([lo_t[live], hi_t[live]]), radius)
+        if not cols.size:
+            return
+        gap = np.maximum(np.maximum(bounds.lo[cols][None] - hi_t[live, None],
+                                    lo_t[live, None] - bounds.hi[cols][None]), 0.0)
+        d2 = gap[..., 0] ** 2 + gap[..., 1] ** 2  # (k', K)
+        limit = nis * (tr_max[live, None] + slot_tr[cols][None])
+        t_idx, c_idx = np.nonzero(d2 * (1.0 - 1e-9) - 1e-9 < limit)
+        if not t_idx.size:
+            return
+        victims = kernels.merge_pairs(lm["means"], lm["covs"], lm["active"], lm["labels"],
+                                      touched, poses, sensor_noise_cov, live[t_idx],
+                                      cols[c_idx], nis, n_slots)
+        rows, slots = np.nonzero(victims)
+        if rows.size:
+            store.set_many(rows, slots, active=np.zeros(rows.size, dtype=bool))

@@ -29,7 +29,7 @@ from abc import abstractmethod
 
 import numpy as np
 
-from filters import moments
+from filters import kernels, moments
 from filters.association import (
     beyond_reach,
     distances,
@@ -88,6 +88,16 @@ class _Rows:
         if self.rows is None:
             return [np.reshape(a, (1, -1)) for a in parts]
         return [a[self.rows] for a in parts]
+
+
+class _Terms:
+    """EKF terms ``(K, N, 5)`` from :func:`filters.kernels.weigh_known` in
+    :class:`~filters.landmark_ekf.RangeBearingEKF`'s attribute names."""
+
+    __slots__ = ("nu0", "nu1", "s00", "s01", "s11")
+
+    def __init__(self, innov: np.ndarray) -> None:
+        self.nu0, self.nu1, self.s00, self.s01, self.s11 = np.moveaxis(innov, -1, 0)
 
 
 def _mixture_innovation(terms: list[_Rows], logw: np.ndarray
@@ -161,6 +171,9 @@ class FastSLAM(SLAMFilter):
             (over a long run all particles descend from one ancestor and the factor
             saturates); the hybrid filters turn it on for their short submaps, where it
             makes the fused map consistent with 100 particles.
+        backend: ``"numba"`` (default): the hot loops as compiled kernels
+            (:mod:`filters.kernels`); ``"numpy"``: the reference implementation. The same
+            results (the tests compare them on seeded episodes).
 
     The belief's ``ess`` is the effective sample size of the last scan's weights,
     before any resampling (after resampling the weights are uniform).
@@ -180,10 +193,12 @@ class FastSLAM(SLAMFilter):
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
                  max_detections: int | None = None, occlusion_radius: float = 0.0,
-                 belief_map: str = "best", spread_correction: bool = False) -> None:
+                 belief_map: str = "best", spread_correction: bool = False,
+                 backend: str = "numba") -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
         check_int("n_particles", n_particles, minimum=1, maximum=MAX_PARTICLES)
+        self.backend = kernels.check_backend(backend)
         if resampling not in RESAMPLERS:
             raise ValueError(f"resampling must be one of {list(RESAMPLERS)}, "
                              f"got {resampling!r}")
@@ -224,6 +239,8 @@ class FastSLAM(SLAMFilter):
         s0 = 2.0 * self.sensor_noise_cov
         self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)
         self._log_det_r = math.log(np.linalg.det(self.sensor_noise_cov))
+        self._prune_limit = kernels.prune_limit(self.log_p0, self.new_landmark_nis,
+                                                new_landmark == "gate", self._log_det_r)
         self._scan_columns = None
         self._sample_motion_model = self.motion_noise is not None and \
             not isinstance(self.motion_noise, Gaussian)
@@ -295,14 +312,17 @@ class FastSLAM(SLAMFilter):
         self.last_innovation = None
         n = self.n_particles
         # at most len(z) new slots this scan: size ``used`` once
-        used = np.zeros((n, self.n_slots + len(z)), dtype=bool)
+        # slot-major (a transposed view): a slot's particles are contiguous, for the
+        # compiled association
+        used = np.zeros((self.n_slots + len(z), n), dtype=bool).T
         if self.association == "known":
             slots_per_obs, n_new_obs = self._update_known(z, ids, used)
         else:
             slots_per_obs, n_new_obs = self._update_ml(z, used)
         n_obs = slots_per_obs.shape[1]
         if self.existence or self.association != "known":  # the bounds' only readers
-            self._bounds.refresh(self.store, np.unique(slots_per_obs))
+            self._bounds.refresh(self.store, np.unique(slots_per_obs),
+                                 compiled=self.backend == "numba")
         if self.existence and self.n_slots:
             ex = self.existence_model
             bounds = self._bounds if self.prune_association else None
@@ -311,7 +331,8 @@ class FastSLAM(SLAMFilter):
                                  self.half_fov, z, self.occlusion_radius, bounds=bounds)
             if ex.merge_nis > 0 and n_obs:
                 ex.merge_duplicates(self.store, self.n_slots, self.poses, slots_per_obs,
-                                    self.sensor_noise_cov, bounds=bounds)
+                                    self.sensor_noise_cov, bounds=bounds,
+                                    compiled=self.backend == "numba")
         self.logw, w = normalise_log_weights(self.logw)
         self.last_ess = effective_sample_size(w)
         if self.last_ess < self.resample_threshold * n:
@@ -340,14 +361,37 @@ class FastSLAM(SLAMFilter):
             slot_of[j] = slot
         if keep.size:
             self.store.ensure(int(slot_of.max()))
-        lm = self.store.get_slots(slot_of)  # (K, N, ...)
-        is_new = ~lm["active"]
-        self._weigh_known(z, lm, is_new)
-        self._finish_proposal()
-        self._update_known_landmarks(z, lids, slot_of, lm, is_new)
+        if self.backend == "numba" and isinstance(self.store, DenseStore) and \
+                not self._weigh_sensor_model:
+            self._update_known_compiled(z, lids, slot_of)
+        else:
+            lm = self.store.get_slots(slot_of)  # (K, N, ...)
+            is_new = ~lm["active"]
+            self._weigh_known(z, lm, is_new)
+            self._finish_proposal()
+            self._update_known_landmarks(z, lids, slot_of, lm, is_new)
         used[:, slot_of] = True
         self.last_association = lids.astype(np.int64)
         return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
+
+    def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
+                               ) -> None:
+        """:meth:`_update_known`'s weighting (with FastSLAM 2.0's sequential proposal)
+        and landmark updates by the compiled kernels, on the dense store in place."""
+        data = self.store.data
+        is_new = ~data["active"][slot_of]  # (K, N)
+        prior = self.logw.copy()
+        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses,
+                                         self._association_pose_cov(), self.sensor_noise_cov,
+                                         self.log_p0)
+        old = np.flatnonzero(~is_new.any(axis=1))
+        self._keep_innovation_terms([_Rows(_Terms(innov), old)] if old.size else [], prior)
+        self.logw += add
+        self._finish_proposal()
+        ex = self.existence_model
+        kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
+                                 is_new, np.broadcast_to(lids[:, None], is_new.shape),
+                                 self.poses, self.sensor_noise_cov, ex.hit, ex.maximum)
 
     @property
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -408,11 +452,12 @@ class FastSLAM(SLAMFilter):
         self._finish_proposal()
         best = int(np.argmax(self.logw))
         self.last_association = np.array([p[3][best] for p in plans], dtype=np.int64)
-        for zi, slots, is_new, labels in plans:
-            self._update_landmarks(zi, slots, is_new, labels)
         if not plans:
             return np.zeros((n, 0), dtype=np.int64), 0
-        return np.stack([p[1] for p in plans], axis=1), n_new_obs
+        slots = np.stack([p[1] for p in plans])  # (K, N)
+        self._update_landmarks(z, slots, np.stack([p[2] for p in plans]),
+                               np.stack([p[3] for p in plans]))
+        return slots.T, n_new_obs
 
     def _associate_ml(self, zi: np.ndarray, used: np.ndarray):
         """Maximum-likelihood association of one observation in every particle
@@ -422,48 +467,15 @@ class FastSLAM(SLAMFilter):
         c = self.n_slots
         if c:
             lm = self.store.get_all(c)
-            if self.ml_sample:  # the sampled association keeps every slot (its Gumbel
-                cols = np.arange(c)  # draws stay as they were)
-                closed = ~lm["active"] | used[:, :c]
-                if self.max_range is not None:
-                    closed |= beyond_reach(lm["means"], self._association_pose(),
-                                           self.max_range)
+            if self.backend == "numba" and not self.ml_sample:
+                # the kernel takes FastSLAM 2.0's proposal step itself
+                slots, is_new, logw_add = self._associate_compiled(zi, c, used)
             else:
-                # only the slots some particle could associate with: out of reach, or
-                # certain to lose to a new landmark, they would not be chosen, and the
-                # map may hold thousands
-                cols, sub = self._candidate_columns(lm, c)
-                pose = self._association_pose()
-                if not np.array_equal(sub["at"], pose[:, :2]):  # FastSLAM 2.0's moved
-                    sub["at"], sub["dist"] = pose[:, :2].copy(), distances(sub["means"], pose)
-                dist = sub["dist"]
-                closed = ~sub["active"] | used[:, cols]
-                if self.max_range is not None:  # beyond_reach's test, on dist
-                    closed |= dist > reach_distance(self.max_range)
-                closed |= self._certain_losers(zi, dist, sub["covs"])
-                keep = ~closed.all(axis=0)
-                cols, closed = cols[keep], closed[:, keep]
-            cand = {k: v[:, cols] for k, v in lm.items()} if cols.size < c else lm
-            # empty slots hold zeros: their (discarded) likelihood may divide by zero
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ekf = self._association_ekf(zi, cand)
-                ll = ekf.loglik()
-                if self.new_landmark == "gate":
-                    ll[~(ekf.mahalanobis2() <= self.new_landmark_nis)] = -np.inf
-            ll[closed | ~np.isfinite(ll)] = -np.inf
-            rng = self.rng if self.ml_sample else None
-            if self.new_landmark == "gate":
-                choice, logw_add = max_likelihood(ll, -np.inf, rng)
-                none = ~np.isfinite(ll).any(axis=1)  # no candidate in the gate: new
-                choice[none], logw_add[none] = cols.size, self.log_p0
-            else:
-                choice, logw_add = max_likelihood(ll, self.log_p0, rng)
-            is_new = choice == cols.size
-            choice = np.where(is_new, c, np.append(cols, c)[choice])
-            slots = np.where(is_new, -1, choice)
-            old = ~is_new
-            if old.any():
-                self._propose(zi, lm, slots, old)
+                cols, closed = self._open_candidates(zi, lm, c, used)
+                slots, is_new, logw_add = self._associate_numpy(zi, lm, c, cols, closed)
+                old = ~is_new
+                if old.any():
+                    self._propose(zi, lm, slots, old)
         else:
             lm = None
             logw_add = np.full(n, self.log_p0)
@@ -479,6 +491,120 @@ class FastSLAM(SLAMFilter):
             old = ~is_new
             labels[old] = lm["labels"][np.arange(n)[old], slots[old]]
         return slots, is_new, labels
+
+    def _open_candidates(self, zi, lm, c, used) -> tuple[np.ndarray, np.ndarray]:
+        """The candidate columns of ``lm`` for ``zi`` and which of them are closed
+        ``(N, K)`` (inactive, used this scan, out of reach, a certain loser)."""
+        if self.ml_sample:  # the sampled association keeps every slot (its Gumbel
+            cols = np.arange(c)  # draws stay as they were)
+            closed = ~lm["active"] | used[:, :c]
+            if self.max_range is not None:
+                closed |= beyond_reach(lm["means"], self._association_pose(), self.max_range)
+            return cols, closed
+        # only the slots some particle could associate with: out of reach, or certain to
+        # lose to a new landmark, they would not be chosen, and the map may hold thousands
+        cols, sub = self._candidate_columns(lm, c)
+        pose = self._association_pose()
+        if not np.array_equal(sub["at"], pose[:, :2]):  # FastSLAM 2.0's moved
+            sub["at"], sub["dist"] = pose[:, :2].copy(), distances(sub["means"], pose)
+        dist = sub["dist"]
+        closed = ~sub["active"] | used[:, cols]
+        if self.max_range is not None:  # beyond_reach's test, on dist
+            closed |= dist > reach_distance(self.max_range)
+        closed |= self._certain_losers(zi, dist, sub["covs"])
+        keep = ~closed.all(axis=0)
+        return cols[keep], closed[:, keep]
+
+    def _associate_numpy(self, zi, lm, c, cols, closed):
+        """The ML choice over candidate columns ``cols`` of ``lm`` (``closed (N, K)``
+        ruled out): ``(slots, is_new, logw_add)``, numpy over ``(N, K)``."""
+        cand = {k: v[:, cols] for k, v in lm.items()} if cols.size < c else lm
+        # empty slots hold zeros: their (discarded) likelihood may divide by zero
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ekf = self._association_ekf(zi, cand)
+            ll = ekf.loglik()
+            if self.new_landmark == "gate":
+                ll[~(ekf.mahalanobis2() <= self.new_landmark_nis)] = -np.inf
+        ll[closed | ~np.isfinite(ll)] = -np.inf
+        rng = self.rng if self.ml_sample else None
+        if self.new_landmark == "gate":
+            choice, logw_add = max_likelihood(ll, -np.inf, rng)
+            none = ~np.isfinite(ll).any(axis=1)  # no candidate in the gate: new
+            choice[none], logw_add[none] = cols.size, self.log_p0
+        else:
+            choice, logw_add = max_likelihood(ll, self.log_p0, rng)
+        is_new = choice == cols.size
+        choice = np.where(is_new, c, np.append(cols, c)[choice])
+        return np.where(is_new, -1, choice), is_new, logw_add
+
+    def _associate_compiled(self, zi, c, used):
+        """The ML choice in one compiled pass over the particles
+        (:func:`filters.kernels.ml_choose`): the same candidates, bounds and rules as
+        :meth:`_associate_numpy` after the per-observation closing of
+        :meth:`_associate_ml`, without its ``(N, K)`` temporaries."""
+        cols, sub = self._compiled_columns(c)
+        pose = self._association_pose()
+        reach = math.inf if self.max_range is None else reach_distance(self.max_range)
+        js = self._slot_candidates(zi, cols, pose) if self.prune_association else \
+            np.arange(cols.size)
+        choice, logw_add = kernels.ml_choose(
+            zi, pose, self._association_pose_cov(), sub["means"],
+            sub["covs"], sub["active"], used.T, cols, js, self.sensor_noise_cov, reach,
+            self.log_p0, self.new_landmark_nis, self.new_landmark == "gate",
+            self._prune_limit, self.prune_association, condition=True)
+        is_new = choice < 0
+        slots = np.full(choice.shape, -1, dtype=np.int64)
+        slots[~is_new] = cols[choice[~is_new]]
+        return slots, is_new, logw_add
+
+    def _compiled_columns(self, c: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The compiled association's candidate slots and their ``means``, ``covs``,
+        ``active`` slot-major ``(K, N, ...)``: with a ``max_range``, the slots whose
+        bounds lie within reach (``1.2 max_range + 5 + SCAN_SLACK`` m) of the particles'
+        box, else every slot some particle holds. Gathered once per scan, again only if
+        a particle moves more than ``SCAN_SLACK`` (as :meth:`_candidate_columns`)."""
+        pose = self._association_pose()
+        cached = self._scan_columns
+        if cached is not None:
+            start, cols, sub = cached
+            moved = np.hypot(pose[:, 0] - start[:, 0], pose[:, 1] - start[:, 1])
+            if moved.max(initial=0.0) <= self.SCAN_SLACK:
+                return cols, sub
+        if not self.prune_association:
+            cols = np.arange(c)
+        else:
+            radius = math.inf if self.max_range is None else \
+                reach_distance(self.max_range) + self.SCAN_SLACK
+            cols = self._bounds.near(c, pose, radius)
+        sub = self.store.get_slots(cols)
+        sub = {k: sub[k] for k in ("means", "covs", "active")}
+        self._scan_columns = (pose[:, :2].copy(), cols, sub)
+        return cols, sub
+
+    def _slot_candidates(self, zi: np.ndarray, cols: np.ndarray, pose: np.ndarray
+                         ) -> np.ndarray:
+        """Indices into ``cols`` of the slots some particle might associate with ``zi``,
+        from the slots' bounds alone (``O(K + N)``, no ``(N, K)`` work;
+        :func:`filters.kernels.slot_candidates`): the bounds of :meth:`_certain_losers`
+        taken over all particles at once. For ``S`` positive definite ``nu^T S^-1 nu >=
+        nu_k^2 / S_kk`` for each component ``k``:
+
+        * range: every particle's distance to the slot lies between the distances of
+          the particles' box and the slot's box, so ``|nu_r|`` is at least the gap
+          between that interval and the observed range; ``S_rr <= tr Sigma + R_rr +
+          tr P_xy``.
+        * bearing: seen from any point of the particles' box, any point of the slot's
+          box lies within ``asin(rho / D)`` of the direction between the boxes'
+          centres (``rho``: the sum of their half-diagonals, ``D`` the centres'
+          distance), and the headings within their spread, so ``|nu_b|`` is at least
+          the distance of that interval of bearings from the observed one; ``S_bb <=
+          tr Sigma / d_min^2 + R_bb + tr P (1 + 1 / d_min^2)``.
+
+        A slot whose bound is past the pruning limit loses for every particle."""
+        b = self._bounds
+        return kernels.slot_candidates(zi, pose, self._association_pose_cov(), b.lo[cols],
+                                       b.hi[cols], b.trace[cols], self.sensor_noise_cov,
+                                       self._prune_limit)
 
     #: the ML association's exact pruning (per-scan candidate columns, the range bound
     #: of :meth:`_certain_losers`); ``False`` evaluates every active slot in reach, for
@@ -556,6 +682,13 @@ class FastSLAM(SLAMFilter):
         if lm is None or not c:
             has_free = np.zeros(n, dtype=bool)
             first_free = np.zeros(n, dtype=np.int64)
+        elif self.backend == "numba" and isinstance(self.store, DenseStore):
+            # only the particles that start the landmark need a slot
+            rows = np.flatnonzero(is_new)
+            first_free = np.zeros(n, dtype=np.int64)
+            first_free[rows] = kernels.first_free(self.store.data["active"], used.T, c, rows)
+            has_free = first_free >= 0
+            first_free = np.maximum(first_free, 0)
         else:
             free = ~lm["active"] & ~used[:, :c]
             has_free = free.any(axis=1)
@@ -565,23 +698,29 @@ class FastSLAM(SLAMFilter):
             self.store.ensure(c)
         return np.where(has_free, first_free, c)
 
-    def _update_landmarks(self, zi, slots, is_new, labels) -> None:
-        """Landmark EKF updates (associated) and initialisations (new) from the poses."""
-        n = self.n_particles
-        rows = np.arange(n)
+    def _update_landmarks(self, z: np.ndarray, slots: np.ndarray, is_new: np.ndarray,
+                          labels: np.ndarray) -> None:
+        """A scan's landmark EKF updates (associated) and initialisations (new) from the
+        poses, all at once: observation ``z[k]`` went to slot ``slots[k, i]`` of particle
+        ``i`` (``(K, N)``; distinct per particle, so the updates are independent)."""
+        if self.backend == "numba" and isinstance(self.store, DenseStore):
+            ex = self.existence_model
+            kernels.update_landmarks(self.store.data, z, slots, is_new, labels, self.poses,
+                                     self.sensor_noise_cov, ex.hit, ex.maximum)
+            return
+        rows = np.broadcast_to(np.arange(self.n_particles), slots.shape)
+        zb = np.broadcast_to(z[:, None, :], slots.shape + (2,))
         old = ~is_new
         if old.any():
-            uniform = slots.min() == slots.max()
-            lm = self.store.get(int(slots[0]) if uniform else np.where(old, slots, 0))
-            r = rows[old]
-            mu, sig = lm["means"][old], lm["covs"][old]
-            mu, sig = RangeBearingEKF(self.poses[r], mu, sig, zi,
+            r, s = rows[old], slots[old]
+            lm = self.store.get_pairs(r, s)
+            mu, sig = RangeBearingEKF(self.poses[r], lm["means"], lm["covs"], zb[old],
                                       self.sensor_noise_cov).posterior()
-            self.store.set(r, slots[old], means=mu, covs=sig,
-                           logodds=self.existence_model.hit_logodds(lm["logodds"][old]))
+            self.store.set(r, s, means=mu, covs=sig,
+                           logodds=self.existence_model.hit_logodds(lm["logodds"]))
         if is_new.any():
             r = rows[is_new]
-            mu, sig = self._new_landmarks(self.poses[r], zi, (r.size,))
+            mu, sig = self._new_landmarks(self.poses[r], zb[is_new], (r.size,))
             self.store.set(r, slots[is_new], means=mu, covs=sig, logodds=np.zeros(r.size),
                            active=np.ones(r.size, dtype=bool), labels=labels[is_new])
 
@@ -619,6 +758,11 @@ class FastSLAM(SLAMFilter):
 
     def _association_pose(self) -> np.ndarray:
         return self.poses
+
+    def _association_pose_cov(self) -> np.ndarray | None:
+        """The pose covariances ``(N, 3, 3)`` the association likelihood includes
+        (FastSLAM 1.0: none)."""
+        return None
 
     @abstractmethod
     def _association_ekf(self, zi, lm) -> RangeBearingEKF:
@@ -740,7 +884,8 @@ class FastSLAM1(FastSLAM):
     """
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
-        self.poses = motion(self.poses, self._sample_controls(u), dt, self.vehicle)
+        step = kernels.move if self.backend == "numba" else motion
+        self.poses = step(self.poses, self._sample_controls(u), dt, self.vehicle)
 
     def _association_ekf(self, zi, lm):
         return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
@@ -780,6 +925,11 @@ class FastSLAM2(FastSLAM):
         self.pose_covs = np.tile(cov0, (self.n_particles, 1, 1))
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
+        if self.backend == "numba":
+            self.pose_covs = kernels.propagate(self.poses, self.pose_covs, u, dt,
+                                               self.vehicle, self.motion_noise_cov)
+            self.poses = kernels.move(self.poses, u, dt, self.vehicle)
+            return
         fx, fu = motion_jacobians(self.poses, u, dt, self.vehicle)
         self.pose_covs = sym(fx @ self.pose_covs @ np.swapaxes(fx, -1, -2)
                              + fu @ self.motion_noise_cov @ np.swapaxes(fu, -1, -2))
@@ -820,6 +970,9 @@ class FastSLAM2(FastSLAM):
     def _pose_position_trace(self) -> np.ndarray:
         return self.pose_covs[:, 0, 0] + self.pose_covs[:, 1, 1]
 
+    def _association_pose_cov(self) -> np.ndarray:
+        return self.pose_covs
+
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         r = np.flatnonzero(rows_mask)
         ekf = RangeBearingEKF(self.poses[r], lm["means"][r, slots[r]],
@@ -830,10 +983,13 @@ class FastSLAM2(FastSLAM):
     def _finish_proposal(self) -> None:
         # sample x ~ N(x_hat, P_v) (eigen square root: P_v may be singular)
         w, v = np.linalg.eigh(self.pose_covs)
-        a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
         eps = self.rng.standard_normal((self.n_particles, 3))
-        self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
-        self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        if self.backend == "numba":
+            self.poses = kernels.sample_poses(self.poses, v, w, eps)
+        else:
+            a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+            self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
+            self.poses[:, 2] = wrap_angle(self.poses[:, 2])
         self.pose_covs = np.zeros_like(self.pose_covs)
 
     def _resample(self, idx: np.ndarray) -> None:

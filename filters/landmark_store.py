@@ -57,6 +57,10 @@ class LandmarkStore(ABC):
         arrays ``(N, ...)``."""
 
     @abstractmethod
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
+        """Slot ``slots[j]`` of particle ``rows[j]`` (any pairs): arrays ``(P, ...)``."""
+
+    @abstractmethod
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         """Write ``values`` (any of ``FIELDS``, leading dim ``len(rows)``) into slot
         ``slots[i]`` of particle ``rows[i]`` (``rows`` distinct)."""
@@ -105,6 +109,11 @@ class LandmarkStore(ABC):
         for j, s in enumerate(np.asarray(slots).tolist()):
             self.set(rows, np.full(self.n, s), **{k: v[j] for k, v in values.items()})
 
+    def slot_major(self, limit: int) -> dict[str, np.ndarray]:
+        """Slots ``0..limit-1`` of every particle, slot-major ``(limit, N, ...)``, for
+        reading (the compiled kernels' layout): a view where the store holds them so."""
+        return self.get_slots(np.arange(limit))
+
     @abstractmethod
     def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
         """Slots ``0..limit-1`` of particle ``row``: arrays ``(limit, ...)``."""
@@ -133,6 +142,9 @@ class DenseStore(LandmarkStore):
         r = np.arange(self.n)
         return {k: v[slots, r] for k, v in self.data.items()}
 
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
+        return {k: v[slots, rows] for k, v in self.data.items()}
+
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         for k, v in values.items():
             self.data[k][slots, rows] = v
@@ -146,6 +158,9 @@ class DenseStore(LandmarkStore):
 
     def get_all(self, limit: int) -> dict[str, np.ndarray]:
         return {k: np.swapaxes(v[:limit], 0, 1) for k, v in self.data.items()}
+
+    def slot_major(self, limit: int) -> dict[str, np.ndarray]:
+        return {k: v[:limit] for k, v in self.data.items()}  # views
 
     def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
         return {k: v[:limit, row] for k, v in self.data.items()}
@@ -255,6 +270,17 @@ class TreeStore(LandmarkStore):
         off = slots % self.block
         out = _empty(self.n, 1)
         out = {k: v[:, 0] for k, v in out.items()}
+        ok = leaf >= 0
+        for k, v in self._leaves.items():
+            out[k][ok] = v[leaf[ok], off[ok]]
+        return out
+
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
+        rows = np.asarray(rows, dtype=np.int64)
+        slots = np.asarray(slots, dtype=np.int64)
+        leaf = self._leaf_ids(self.roots[rows], slots)
+        off = slots % self.block
+        out = {k: v[:, 0] for k, v in _empty(rows.size, 1).items()}
         ok = leaf >= 0
         for k, v in self._leaves.items():
             out[k][ok] = v[leaf[ok], off[ok]]
@@ -461,8 +487,11 @@ class SlotBounds:
         self.hi = np.full((0, 2), -np.inf)
         self.trace = np.full(0, -np.inf)
 
-    def refresh(self, store: LandmarkStore, slots: np.ndarray) -> None:
-        """Recompute the bounds of ``slots`` (distinct) from ``store``."""
+    def refresh(self, store: LandmarkStore, slots: np.ndarray, compiled: bool = False
+                ) -> None:
+        """Recompute the bounds of ``slots`` (distinct) from ``store``; ``compiled``: by
+        :func:`filters.kernels.slot_bounds` where the store is slot-major in memory (the
+        same bounds)."""
         slots = np.asarray(slots, dtype=np.int64)
         if not slots.size:
             return
@@ -473,6 +502,13 @@ class SlotBounds:
             self.lo = np.concatenate([self.lo, np.full((grow, 2), np.inf)])
             self.hi = np.concatenate([self.hi, np.full((grow, 2), -np.inf)])
             self.trace = np.concatenate([self.trace, np.full(grow, -np.inf)])
+        if compiled and isinstance(store, DenseStore):
+            from filters import kernels
+
+            d = store.data
+            kernels.slot_bounds(d["means"], d["covs"], d["active"], slots, self.lo,
+                                self.hi, self.trace)
+            return
         got = store.get_slots(slots)  # (K, N, ...)
         act = got["active"][..., None]
         self.lo[slots] = np.where(act, got["means"], np.inf).min(axis=1)

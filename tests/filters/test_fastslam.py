@@ -1,5 +1,6 @@
 """FastSLAM 1.0/2.0: proposal, weights, resampling, association, existence, tree store."""
 
+import functools
 import math
 
 import gymnasium as gym
@@ -142,22 +143,29 @@ def test_clutter_does_not_become_landmarks_with_negative_evidence():
     assert without > 10 * max(with_ne, 1)
 
 
-def _run_store(store, seed=3, steps=600, association="known"):
+def _run_store(store, seed=3, steps=600, association="known", backend="numba"):
     env = make_slam_env("loop", filter="fastslam2", n_particles=30,
-                                expose_ids=association == "known",
-                                filter_options=dict(store=store, association=association,
-                                                    ml_sample=association == "ml"))
+                        expose_ids=association == "known",
+                        filter_options=dict(store=store, association=association,
+                                            ml_sample=association == "ml", backend=backend))
     return run_episode(env, seed=seed, max_steps=steps), env.belief
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
 @pytest.mark.parametrize("association", ["known", "ml"])
-def test_dense_and_tree_stores_give_identical_results(association):
-    rd, bd = _run_store("dense", association=association)
-    rt, bt = _run_store("tree", association=association)
-    np.testing.assert_array_equal(rd.steps["est_pose"], rt.steps["est_pose"])
-    np.testing.assert_array_equal(bd.landmark_means, bt.landmark_means)
-    np.testing.assert_array_equal(bd.landmark_covs, bt.landmark_covs)
-    np.testing.assert_array_equal(bd.particle_weights, bt.particle_weights)
+def test_dense_and_tree_stores_give_identical_results(association, backend):
+    """The stores hold the same numbers: bit for bit on the numpy backend; on the
+    compiled one the dense store's landmark updates run in a kernel (the C library's
+    atan2, numpy's is SIMD), the tree's in numpy, so to rounding."""
+    rd, bd = _run_store("dense", association=association, backend=backend)
+    rt, bt = _run_store("tree", association=association, backend=backend)
+    check = np.testing.assert_array_equal if backend == "numpy" else \
+        functools.partial(np.testing.assert_allclose, rtol=1e-9, atol=1e-11)
+    np.testing.assert_array_equal(rd.steps["n_landmarks"], rt.steps["n_landmarks"])
+    check(rd.steps["est_pose"], rt.steps["est_pose"])
+    check(bd.landmark_means, bt.landmark_means)
+    check(bd.landmark_covs, bt.landmark_covs)
+    check(bd.particle_weights, bt.particle_weights)
 
 
 def test_tree_store_memory_after_100_resamplings_with_5000_landmarks():
@@ -496,36 +504,49 @@ def test_new_landmark_rule_under_a_wide_proposal(rule, landmarks):
         FastSLAM2(new_landmark="nearest")
 
 
-def _ml_run(name, rule, monkeypatch=None, steps=400):
+def _ml_run(name, rule, monkeypatch=None, steps=400, backend="numpy"):
     env = make_slam_env("corridor", filter=name, n_particles=40, expose_ids=False,
                         scenario_kwargs={"n_landmarks": 200},
-                        filter_options=dict(association="ml", new_landmark=rule))
+                        filter_options=dict(association="ml", new_landmark=rule,
+                                            backend=backend))
     return run_episode(env, seed=5, max_steps=steps), env.belief
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
 @pytest.mark.parametrize("name", ["fastslam1", "fastslam2"])
 @pytest.mark.parametrize("rule", ["likelihood", "gate"])
-def test_association_pruning_is_exact(name, rule, monkeypatch):
+def test_association_pruning_is_exact(name, rule, backend, monkeypatch):
     """The ML association evaluates only the scan's candidate columns and drops the
-    candidates its range bound says cannot be chosen: the same run as with every active,
-    reachable slot evaluated (the association before the pruning), bit for bit — and the
-    bound does prune (a bound that dropped a candidate that can win would change the
-    run)."""
+    candidates its bounds say cannot be chosen (numpy: the range bound per particle;
+    compiled: also the slots' bounds over all particles and the bearing bound): the
+    same run as with every active, reachable slot evaluated (the association before
+    the pruning), bit for bit — and the bounds do prune (a bound that dropped a
+    candidate that can win would change the run)."""
     from filters.fastslam import FastSLAM
 
     pruned = []
-    losers = FastSLAM._certain_losers
+    if backend == "numpy":
+        losers = FastSLAM._certain_losers
 
-    def counting(self, zi, dist, covs):
-        out = losers(self, zi, dist, covs)
-        pruned.append(out.sum())
-        return out
+        def counting(self, zi, dist, covs):
+            out = losers(self, zi, dist, covs)
+            pruned.append(out.sum())
+            return out
 
-    monkeypatch.setattr(FastSLAM, "_certain_losers", counting)
-    fast, fast_belief = _ml_run(name, rule)
+        monkeypatch.setattr(FastSLAM, "_certain_losers", counting)
+    else:
+        slot_candidates = FastSLAM._slot_candidates
+
+        def counting(self, zi, cols, pose):
+            out = slot_candidates(self, zi, cols, pose)
+            pruned.append(cols.size - out.size)
+            return out
+
+        monkeypatch.setattr(FastSLAM, "_slot_candidates", counting)
+    fast, fast_belief = _ml_run(name, rule, backend=backend)
     assert sum(pruned) > 0
     monkeypatch.setattr(FastSLAM, "prune_association", False)
-    slow, slow_belief = _ml_run(name, rule)
+    slow, slow_belief = _ml_run(name, rule, backend=backend)
     np.testing.assert_array_equal(fast.steps["est_pose"], slow.steps["est_pose"])
     np.testing.assert_array_equal(fast_belief.landmark_means, slow_belief.landmark_means)
     np.testing.assert_array_equal(fast_belief.particle_weights, slow_belief.particle_weights)

@@ -32,6 +32,7 @@ from typing import Any
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from filters import kernels
 from uhs_lab.experiments.labels import label_matches
 from uhs_lab.experiments.runner import Result, RunSpec, execute
 from uhs_lab.experiments.store import ResultsStore, set_aside
@@ -39,12 +40,15 @@ from uhs_lab.experiments.store import ResultsStore, set_aside
 BACKENDS = ("local", "ray")
 #: variables that make OpenMP/BLAS libraries start with one thread in a new worker
 ONE_THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                         "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
+                                         "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+                                         "NUMBA_NUM_THREADS")}
 
 
 def execute_pinned(spec: RunSpec, data_dir: str | None = None,
                    checkpoint: str | None = None) -> Result:
-    """:func:`execute` with BLAS/OpenMP pools limited to one thread."""
+    """:func:`execute` with BLAS/OpenMP pools and the compiled kernels limited to one
+    thread."""
+    kernels.set_threads(1)
     with threadpool_limits(limits=1):
         return execute(spec, data_dir, checkpoint)
 
@@ -52,6 +56,7 @@ def execute_pinned(spec: RunSpec, data_dir: str | None = None,
 def _pin_worker() -> None:
     os.environ.update(ONE_THREAD_ENV)
     threadpool_limits(limits=1)
+    kernels.set_threads(1)
 
 
 class _Serial:

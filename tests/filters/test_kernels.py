@@ -1,0 +1,248 @@
+"""The compiled particle kernels (:mod:`filters.kernels`) against the numpy reference:
+each kernel against the numpy expressions it replaces on random inputs, the exactness of
+its pruning, independence of the particle blocking (so of the thread count), and whole
+seeded episodes of every particle-filter configuration run on both backends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from filters import FastSLAM1, FastSLAM2, kernels
+from filters.association import max_likelihood
+from filters.existence import Existence
+from filters.landmark_ekf import RangeBearingEKF
+from filters.landmark_store import DenseStore, SlotBounds, TreeStore
+from uhs_gym.models.sensor import inverse_observe
+from uhs_lab import make_slam_env, run_episode
+
+R = np.diag([0.1**2, math.radians(2.0) ** 2])
+LOG_DET_R = math.log(np.linalg.det(R))
+LOG_P0 = -0.5 * (9.21 + math.log(np.linalg.det(2 * R))) - math.log(2 * math.pi)
+
+
+def _scene(rng, n=300, k=40, pose_cov=False, z=(20.0, 0.4)):
+    """Particles around the origin and ``k`` candidate landmarks per particle, a few
+    near the point the observation ``z`` points at (so some are chosen), the rest spread
+    over 60 m; some inactive or used."""
+    poses = np.column_stack([rng.normal(0, 0.5, n), rng.normal(0, 0.5, n),
+                             rng.normal(0, 0.05, n)])
+    target = inverse_observe(np.zeros(3), np.array(z))
+    # a slot holds one landmark, spread over the particles
+    means = rng.uniform(-60, 60, (k, 1, 2)) + rng.normal(0, 0.5, (k, n, 2))
+    near = rng.choice(k, 6, replace=False)
+    means[near] = target + rng.normal(0, 1.0, (6, 1, 2)) + rng.normal(0, 1.5, (6, n, 2))
+    a = rng.normal(0, 0.3, (k, n, 2, 2))
+    covs = a @ np.swapaxes(a, -1, -2) + 0.01 * np.eye(2)
+    active = rng.random((k, n)) > 0.1
+    used = np.zeros((k + 3, n), dtype=bool)
+    used[:k] = rng.random((k, n)) < 0.05
+    pc = None
+    if pose_cov:
+        b = rng.normal(0, 0.05, (n, 3, 3))
+        pc = b @ np.swapaxes(b, -1, -2)
+    return poses, pc, means, covs, active, used, np.array(z)
+
+
+def _numpy_choice(poses, pc, means, covs, active, used, z, gate, nis=9.21):
+    """The numpy reference (:meth:`FastSLAM._associate_numpy`): EKF likelihoods
+    ``(N, K)``, closed candidates out, the rule, :func:`max_likelihood`."""
+    m, s = np.swapaxes(means, 0, 1), np.swapaxes(covs, 0, 1)  # (N, K, ...)
+    ekf = RangeBearingEKF(poses[:, None, :], m, s, z, R,
+                          pose_cov=None if pc is None else pc[:, None])
+    ll = ekf.loglik()
+    if gate:
+        ll[~(ekf.mahalanobis2() <= nis)] = -np.inf
+    k = means.shape[0]
+    ll[~active.T | used[:k].T | ~np.isfinite(ll)] = -np.inf
+    if gate:
+        choice, logw = max_likelihood(ll, -np.inf)
+        none = ~np.isfinite(ll).any(axis=1)
+        choice[none], logw[none] = k, LOG_P0
+    else:
+        choice, logw = max_likelihood(ll, LOG_P0)
+    return np.where(choice == k, -1, choice), logw
+
+
+def _kernel_choice(poses, pc, means, covs, active, used, z, gate, js=None, prune=True):
+    k = means.shape[0]
+    js = np.arange(k) if js is None else js
+    limit = kernels.prune_limit(LOG_P0, 9.21, gate, LOG_DET_R)
+    return kernels.ml_choose(z, poses, pc, means, covs, active, used, np.arange(k), js, R,
+                             math.inf, LOG_P0, 9.21, gate, limit, prune)
+
+
+@pytest.mark.parametrize("pose_cov", [False, True], ids=["fastslam1", "fastslam2"])
+@pytest.mark.parametrize("gate", [False, True], ids=["likelihood", "gate"])
+def test_ml_choose_is_the_ekf_maximum_likelihood(gate, pose_cov):
+    """The kernel's choice is numpy's argmax over the EKF log-likelihoods (with the
+    pose covariance for FastSLAM 2.0, the rule, closed candidates): the same choice for
+    every particle, the same log-likelihood to rounding (numpy's SIMD log and atan2
+    differ from the C library's in the last bit) — with and without its pruning."""
+    rng = np.random.default_rng(3)
+    scene = _scene(rng, pose_cov=pose_cov)
+    ref_choice, ref_logw = _numpy_choice(*scene, gate)
+    assert (ref_choice >= 0).sum() > 50 and (ref_choice < 0).sum() > 5  # both outcomes
+    for prune in (True, False):
+        choice, logw = _kernel_choice(*scene, gate, prune=prune)
+        np.testing.assert_array_equal(choice, ref_choice)
+        np.testing.assert_allclose(logw, ref_logw, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("pose_cov", [False, True], ids=["fastslam1", "fastslam2"])
+@pytest.mark.parametrize("gate", [False, True], ids=["likelihood", "gate"])
+def test_slot_bounds_drop_only_certain_losers(gate, pose_cov):
+    """The slots' bounds (boxes and largest traces over the particles) drop slots —
+    many of the far ones — and never one that changes any particle's choice."""
+    rng = np.random.default_rng(4)
+    scene = _scene(rng, k=120, pose_cov=pose_cov)
+    poses, pc, means, covs, active, used, z = scene
+    store = DenseStore(poses.shape[0], capacity=means.shape[0])
+    k = means.shape[0]
+    store.set_slots(np.arange(k), means=means, covs=covs, active=active)
+    bounds = SlotBounds()
+    bounds.refresh(store, np.arange(k))
+    js = kernels.slot_candidates(z, poses, pc, bounds.lo, bounds.hi, bounds.trace, R,
+                                 kernels.prune_limit(LOG_P0, 9.21, gate, LOG_DET_R))
+    assert 0 < js.size < k // 2
+    full = _kernel_choice(*scene, gate)
+    few = _kernel_choice(*scene, gate, js=js)
+    np.testing.assert_array_equal(few[0], full[0])
+    np.testing.assert_array_equal(few[1], full[1])
+
+
+def test_the_kernels_proposal_step_is_condition_pose():
+    """With ``condition``, a particle that associates has its pose Gaussian conditioned
+    on the observation as :meth:`RangeBearingEKF.condition_pose` does (FastSLAM 2.0's
+    proposal); the others keep theirs."""
+    rng = np.random.default_rng(8)
+    poses, pc, means, covs, active, used, z = _scene(rng, pose_cov=True)
+    x, p = poses.copy(), pc.copy()
+    limit = kernels.prune_limit(LOG_P0, 9.21, False, LOG_DET_R)
+    choice, _ = kernels.ml_choose(z, x, p, means, covs, active, used, np.arange(len(means)),
+                                  np.arange(len(means)), R, math.inf, LOG_P0, 9.21, False,
+                                  limit, condition=True)
+    hit = np.flatnonzero(choice >= 0)
+    assert 0 < hit.size < len(choice)
+    ekf = RangeBearingEKF(poses[hit], means[choice[hit], hit], covs[choice[hit], hit], z, R,
+                          pose_cov=pc[hit])
+    want_x, want_p = ekf.condition_pose(poses[hit])
+    np.testing.assert_allclose(x[hit], want_x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(p[hit], want_p, rtol=1e-10, atol=1e-15)
+    miss = choice < 0
+    np.testing.assert_array_equal(x[miss], poses[miss])
+    np.testing.assert_array_equal(p[miss], pc[miss])
+
+
+def test_ml_choose_does_not_depend_on_the_particle_blocks():
+    """The parallel build splits particles into blocks, one per thread: any blocking
+    gives the same result bit for bit, so the thread count does not matter."""
+    rng = np.random.default_rng(5)
+    poses, pc, means, covs, active, used, z = _scene(rng, n=1000, pose_cov=True)
+    limit = kernels.prune_limit(LOG_P0, 9.21, False, LOG_DET_R)
+    out = []
+    for fn, block in ((kernels.ml_choose_serial, 1000), (kernels.ml_choose_parallel, 256),
+                      (kernels.ml_choose_parallel, 77)):
+        choice, logw = np.empty(1000, dtype=np.int64), np.empty(1000)
+        x, p = poses.copy(), pc.copy()  # conditioned in place (FastSLAM 2.0's proposal)
+        fn(z[0], z[1], x, p, True, means, covs, active, used,
+           np.arange(means.shape[0]), np.arange(means.shape[0]), R[0, 0], R[0, 1],
+           R[1, 1], math.inf, LOG_P0, 9.21, False, limit, True, True, block, choice, logw)
+        out.append((choice, logw, x, p))
+    assert (out[0][0] >= 0).any()
+    for got in out[1:]:
+        for a, b in zip(got, out[0]):
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("store_cls", [DenseStore, TreeStore])
+def test_merge_is_the_numpy_merge(store_cls):
+    """The compiled duplicate merge removes the same landmarks as the numpy one on a
+    map with duplicates planted (a second copy of a landmark near the first, younger)."""
+    rng = np.random.default_rng(6)
+    n, c, k = 200, 60, 12
+    poses = np.column_stack([rng.normal(0, 0.3, (n, 2)), rng.normal(0, 0.05, n)])
+    means = rng.uniform(-40, 40, (c, n, 2))
+    twins = rng.choice(c, 15, replace=False)
+    means[twins[5:]] = means[twins[:10]] + rng.normal(0, 0.3, (10, n, 2))
+    a = rng.normal(0, 0.2, (c, n, 2, 2))
+    covs = a @ np.swapaxes(a, -1, -2) + 0.01 * np.eye(2)
+    active = rng.random((c, n)) > 0.1
+    labels = np.broadcast_to(np.arange(c)[:, None], (c, n)).copy()
+    touched = np.column_stack([rng.permutation(np.r_[twins, np.arange(c)])[:k]
+                               for _ in range(n)]).T  # (N, k), distinct per particle
+    touched[:, :5] = twins[:5]
+    removed = []
+    for compiled in (False, True):
+        store = store_cls(n)
+        store.ensure(c - 1)
+        store.set_slots(np.arange(c), means=means, covs=covs, active=active, labels=labels)
+        bounds = SlotBounds()
+        bounds.refresh(store, np.arange(c))
+        Existence(merge_nis=4.0).merge_duplicates(store, c, poses, touched, R,
+                                                  bounds=bounds, compiled=compiled)
+        removed.append(active & ~store.get_slots(np.arange(c))["active"])
+    assert removed[0].sum() > 100  # the planted duplicates go
+    np.testing.assert_array_equal(removed[1], removed[0])
+
+
+def test_backend_is_checked():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        FastSLAM1(backend="cuda")
+    assert FastSLAM2(backend="numpy").backend == "numpy"
+
+
+def _episode(name, backend, steps=160, **options):
+    """A seeded corridor episode (200 landmarks, 30 particles) on one backend: its
+    estimates, final belief and counters."""
+    known = options.pop("known", False)
+    fo = dict(options)
+    if name in ("hybrid", "uhs"):
+        fo["local_options"] = {"backend": backend}
+    else:
+        fo["backend"] = backend
+    env = make_slam_env("corridor", filter=name, n_particles=30, expose_ids=known,
+                        scenario_kwargs={"n_landmarks": 200}, filter_options=fo)
+    res = run_episode(env, seed=11, max_steps=steps)
+    filt = env.filter
+    env.close()
+    return res, env.belief, dict(getattr(filt, "counters", {}))
+
+
+CONFIGS = [
+    *[(name, dict(association="ml", store=store, new_landmark=rule))
+      for name in ("fastslam1", "fastslam2") for store in ("dense", "tree")
+      for rule in ("likelihood", "gate")],
+    *[(name, dict(known=True, store=store))
+      for name in ("fastslam1", "fastslam2") for store in ("dense", "tree")],
+    ("hybrid", dict(association="nn")),
+    ("uhs", dict(association="nn")),
+]
+
+
+@pytest.mark.parametrize("name,options", CONFIGS,
+                         ids=[f"{n}-" + "-".join(f"{v}" for v in o.values())
+                              for n, o in CONFIGS])
+def test_backends_give_the_same_episode(name, options):
+    """Every particle-filter configuration (FastSLAM 1.0/2.0 x known/ML x dense/tree x
+    both new-landmark rules, HybridSLAM, Unscented HybridSLAM) runs the same seeded
+    episode on both backends: the same associations and map sizes, estimates and
+    weights equal to 1e-9 (the kernels' log and atan2 are the C library's, numpy's are
+    SIMD: the last bit differs)."""
+    ref, ref_belief, ref_counts = _episode(name, "numpy", **dict(options))
+    got, got_belief, got_counts = _episode(name, "numba", **dict(options))
+    assert got_counts.keys() == ref_counts.keys()
+    for key, value in ref_counts.items():  # counts equal, sums (fusion NIS) to rounding
+        assert got_counts[key] == pytest.approx(value, rel=1e-9, abs=0), key
+        if isinstance(value, (int, np.integer)):
+            assert got_counts[key] == value, key
+    np.testing.assert_array_equal(got.steps["n_landmarks"], ref.steps["n_landmarks"])
+    np.testing.assert_allclose(got.steps["est_pose"], ref.steps["est_pose"], atol=1e-9,
+                               rtol=0)
+    np.testing.assert_allclose(got_belief.landmark_means, ref_belief.landmark_means,
+                               atol=1e-9, rtol=0)
+    if ref_belief.particle_weights is not None:
+        np.testing.assert_allclose(got_belief.particle_weights, ref_belief.particle_weights,
+                                   atol=1e-9, rtol=1e-9)

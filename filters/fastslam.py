@@ -379,19 +379,25 @@ class FastSLAM(SLAMFilter):
         """:meth:`_update_known`'s weighting (with FastSLAM 2.0's sequential proposal)
         and landmark updates by the compiled kernels, on the dense store in place."""
         data = self.store.data
+        ex = self.existence_model
         is_new = ~data["active"][slot_of]  # (K, N)
         prior = self.logw.copy()
-        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses,
-                                         self._association_pose_cov(), self.sensor_noise_cov,
-                                         self.log_p0)
+        pose_cov = self._association_pose_cov()
+        # FastSLAM 1.0 weighs and updates from the same poses: one pass does both
+        fused = pose_cov is None
+        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses, pose_cov,
+                                         self.sensor_noise_cov, self.log_p0, fused,
+                                         ex.hit, ex.maximum)
         old = np.flatnonzero(~is_new.any(axis=1))
         self._keep_innovation_terms([_Rows(_Terms(innov), old)] if old.size else [], prior)
         self.logw += add
         self._finish_proposal()
-        ex = self.existence_model
+        if fused and not is_new.any():
+            return
         kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
                                  is_new, np.broadcast_to(lids[:, None], is_new.shape),
-                                 self.poses, self.sensor_noise_cov, ex.hit, ex.maximum)
+                                 self.poses, self.sensor_noise_cov, ex.hit, ex.maximum,
+                                 new_only=fused)
 
     @property
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:

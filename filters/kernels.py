@@ -371,14 +371,15 @@ def _merge_pairs(means, covs, active, labels, touched, poses, r00, r01, r11, ks,
 
 
 def _update_landmarks(means, covs, logodds, active, labels, z, slots, is_new, new_labels,
-                      poses, r00, r01, r11, hit, maximum):
+                      poses, r00, r01, r11, hit, maximum, new_only):
     """A scan's landmark updates in a slot-major store (``means (C, N, 2)``, ``covs (C,
     N, 2, 2)``, ``logodds``, ``active``, ``labels (C, N)``), written in place:
     observation ``z[k]`` went to slot ``slots[k, i]`` of particle ``i`` — an EKF update
     (:meth:`filters.landmark_ekf.RangeBearingEKF.posterior`, log-odds up by ``hit``,
     clamped at ``maximum``), or where ``is_new[k, i]`` a new landmark ``h^-1(x, z)`` with
     covariance ``G_z R G_z^T``, log-odds 0, label ``new_labels[k, i]``. A particle's
-    slots are distinct, so the updates are independent."""
+    slots are distinct, so the updates are independent. ``new_only``: the new landmarks
+    only."""
     kk, n = slots.shape
     for i in numba.prange(n):
         px, py, ph = poses[i, 0], poses[i, 1], poses[i, 2]
@@ -403,6 +404,8 @@ def _update_landmarks(means, covs, logodds, active, labels, z, slots, is_new, ne
                 logodds[s, i] = 0.0
                 active[s, i] = True
                 labels[s, i] = new_labels[k, i]
+                continue
+            if new_only:  # the associated ones are done (weigh_known's fused pass)
                 continue
             dx = means[s, i, 0] - px
             dy = means[s, i, 1] - py
@@ -473,15 +476,18 @@ def _first_free(active, used, limit, rows, first):
             break
 
 
-def _weigh_known(z, slots, is_new, means, covs, poses, pose_covs, has_pose_cov, r00, r01,
-                 r11, log_p0, add, innov):
+def _weigh_known(z, slots, is_new, means, covs, logodds, poses, pose_covs, has_pose_cov,
+                 r00, r01, r11, log_p0, fused, hit, maximum, add, innov):
     """Known association's weights, one particle at a time: observation ``z[k]`` of
     slot ``slots[k]`` (store slot-major) adds ``log N(nu; 0, S)`` to ``add[i]`` — or
     ``log_p0`` where ``is_new[k, i]`` — and its terms ``(nu_0, nu_1, S_00, S_01, S_11)``
     go to ``innov[k, i]``. FastSLAM 1.0 (no ``pose_covs``): :class:`RangeBearingEKF`
     over ``(K, N)`` at once; FastSLAM 2.0: ``S`` holds the pose covariance and each
     observation conditions the pose Gaussian the next one sees (in place), as
-    :meth:`filters.fastslam.FastSLAM2._weigh_known`."""
+    :meth:`filters.fastslam.FastSLAM2._weigh_known`. ``fused`` (FastSLAM 1.0, whose
+    landmarks are updated from the same poses): each associated landmark's EKF update
+    from the same terms, in place (:func:`_update_landmarks`' formulas; new landmarks are
+    left to it)."""
     kk = slots.shape[0]
     n = poses.shape[0]
     n_blocks = (n + BLOCK - 1) // BLOCK
@@ -494,52 +500,60 @@ def _weigh_known(z, slots, is_new, means, covs, poses, pose_covs, has_pose_cov, 
             add[i] = 0.0
         for k in range(kk):
             for i in range(start, stop):
-                add[i] += _known_term(z, slots, is_new, means, covs, poses, pose_covs,
-                                      has_pose_cov, r00, r01, r11, log_p0, innov, k, i)
-
-
-def _known_term(z, slots, is_new, means, covs, poses, pose_covs, has_pose_cov, r00, r01,
-                r11, log_p0, innov, k, i):
-    """:func:`_weigh_known` for observation ``k`` and particle ``i``: its log-likelihood
-    term (the proposal step taken in place)."""
-    if is_new[k, i]:
-        return log_p0
-    s = slots[k]
-    mx, my = means[s, i, 0], means[s, i, 1]
-    a, b, cc = covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 1]
-    px, py, ph = poses[i, 0], poses[i, 1], poses[i, 2]
-    dx = mx - px
-    dy = my - py
-    q = dx * dx + dy * dy
-    r = math.sqrt(q)
-    nu0 = z[k, 0] - r
-    nu1 = _wrap(z[k, 1] - math.atan2(dy, dx) + ph)
-    h00, h01 = dx / r, dy / r
-    h10, h11 = -dy / q, dx / q
-    q00 = a * h00 + b * h01
-    q01 = a * h10 + b * h11
-    q10 = b * h00 + cc * h01
-    q11 = b * h10 + cc * h11
-    s00 = h00 * q00 + h01 * q10 + r00
-    s01 = h00 * q01 + h01 * q11 + r01
-    s11 = h10 * q01 + h11 * q11 + r11
-    if has_pose_cov:
-        t00 = -(pose_covs[i, 0, 0] * h00 + pose_covs[i, 0, 1] * h01)
-        t01 = -(pose_covs[i, 1, 0] * h00 + pose_covs[i, 1, 1] * h01)
-        t10 = -(pose_covs[i, 0, 0] * h10 + pose_covs[i, 0, 1] * h11 + pose_covs[i, 0, 2])
-        t11 = -(pose_covs[i, 1, 0] * h10 + pose_covs[i, 1, 1] * h11 + pose_covs[i, 1, 2])
-        t12 = -(pose_covs[i, 2, 0] * h10 + pose_covs[i, 2, 1] * h11 + pose_covs[i, 2, 2])
-        s00 = s00 - (h00 * t00 + h01 * t01)
-        s01 = s01 - (h00 * t10 + h01 * t11)
-        s11 = s11 - (h10 * t10 + h11 * t11 + t12)
-    det = s00 * s11 - s01 * s01
-    m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
-    innov[k, i, 0], innov[k, i, 1] = nu0, nu1
-    innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
-    if has_pose_cov:
-        _condition_pose(z[k, 0], z[k, 1], poses, pose_covs, i, mx, my, a, b, cc,
-                        r00, r01, r11)
-    return -0.5 * (m2 + math.log(det)) - LOG_2PI
+                if is_new[k, i]:
+                    add[i] += log_p0
+                    continue
+                s = slots[k]
+                mx, my = means[s, i, 0], means[s, i, 1]
+                a, b, cc = covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 1]
+                px, py, ph = poses[i, 0], poses[i, 1], poses[i, 2]
+                dx = mx - px
+                dy = my - py
+                q = dx * dx + dy * dy
+                r = math.sqrt(q)
+                nu0 = z[k, 0] - r
+                nu1 = _wrap(z[k, 1] - math.atan2(dy, dx) + ph)
+                h00, h01 = dx / r, dy / r
+                h10, h11 = -dy / q, dx / q
+                q00 = a * h00 + b * h01
+                q01 = a * h10 + b * h11
+                q10 = b * h00 + cc * h01
+                q11 = b * h10 + cc * h11
+                s00 = h00 * q00 + h01 * q10 + r00
+                s01 = h00 * q01 + h01 * q11 + r01
+                s11 = h10 * q01 + h11 * q11 + r11
+                if has_pose_cov:
+                    t00 = -(pose_covs[i, 0, 0] * h00 + pose_covs[i, 0, 1] * h01)
+                    t01 = -(pose_covs[i, 1, 0] * h00 + pose_covs[i, 1, 1] * h01)
+                    pc = pose_covs[i]
+                    t10 = -(pc[0, 0] * h10 + pc[0, 1] * h11 + pc[0, 2])
+                    t11 = -(pc[1, 0] * h10 + pc[1, 1] * h11 + pc[1, 2])
+                    t12 = -(pc[2, 0] * h10 + pc[2, 1] * h11 + pc[2, 2])
+                    s00 = s00 - (h00 * t00 + h01 * t01)
+                    s01 = s01 - (h00 * t10 + h01 * t11)
+                    s11 = s11 - (h10 * t10 + h11 * t11 + t12)
+                det = s00 * s11 - s01 * s01
+                m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
+                innov[k, i, 0], innov[k, i, 1] = nu0, nu1
+                innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
+                if has_pose_cov:
+                    _condition_pose(z[k, 0], z[k, 1], poses, pose_covs, i, mx, my, a, b, cc,
+                                    r00, r01, r11)
+                add[i] += -0.5 * (m2 + math.log(det)) - LOG_2PI
+                if fused:  # FastSLAM 1.0: the landmark update from the same terms
+                    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                    k00 = q00 * i00 + q01 * i01
+                    k01 = q00 * i01 + q01 * i11
+                    k10 = q10 * i00 + q11 * i01
+                    k11 = q10 * i01 + q11 * i11
+                    means[s, i, 0] = mx + k00 * nu0 + k01 * nu1
+                    means[s, i, 1] = my + k10 * nu0 + k11 * nu1
+                    c01 = b - (k00 * q10 + k01 * q11)
+                    covs[s, i, 0, 0] = a - (k00 * q00 + k01 * q01)
+                    covs[s, i, 0, 1] = c01
+                    covs[s, i, 1, 0] = c01
+                    covs[s, i, 1, 1] = cc - (k10 * q10 + k11 * q11)
+                    logodds[s, i] = min(logodds[s, i] + hit, maximum)
 
 
 def _move(poses, controls, per_particle, dt, wheelbase, laser_a, laser_b, h_over_l,
@@ -638,7 +652,6 @@ if AVAILABLE:
     slot_candidates_kernel = _jit(_slot_candidates, parallel=False)
     slot_bounds = _jit(_slot_bounds, parallel=False)
     first_free_kernel = _jit(_first_free, parallel=False)
-    _known_term = numba.njit(cache=True, inline="always")(_known_term)  # noqa: F811
     weigh_known_serial = _jit(_weigh_known, parallel=False)
     move_kernel = _jit(_move, parallel=False)
     propagate_kernel = _jit(_propagate, parallel=False)
@@ -742,7 +755,7 @@ def merge_pairs(means, covs, active, labels, touched, poses, sensor_cov, ks, oth
 
 
 def update_landmarks(data: dict, z, slots, is_new, new_labels, poses, sensor_cov, hit,
-                     maximum) -> None:
+                     maximum, new_only: bool = False) -> None:
     """:func:`_update_landmarks` on a slot-major store's arrays ``data`` (in place)."""
     n = poses.shape[0]
     fn = update_landmarks_parallel if use_parallel(n) else update_landmarks_serial
@@ -750,7 +763,7 @@ def update_landmarks(data: dict, z, slots, is_new, new_labels, poses, sensor_cov
        np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
        np.ascontiguousarray(is_new), np.ascontiguousarray(new_labels, dtype=np.int64), poses,
        float(sensor_cov[0, 0]), float(sensor_cov[0, 1]), float(sensor_cov[1, 1]),
-       float(hit), float(maximum))
+       float(hit), float(maximum), bool(new_only))
 
 
 def first_free(active, used, limit: int, rows: np.ndarray) -> np.ndarray:
@@ -760,7 +773,8 @@ def first_free(active, used, limit: int, rows: np.ndarray) -> np.ndarray:
     return first
 
 
-def weigh_known(z, slots, is_new, data: dict, poses, pose_covs, sensor_cov, log_p0
+def weigh_known(z, slots, is_new, data: dict, poses, pose_covs, sensor_cov, log_p0,
+                fused: bool = False, hit: float = 0.0, maximum: float = 0.0
                 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_weigh_known` on a slot-major store's arrays ``data``: ``(add (N,), innov
     (K, N, 5))`` (``innov`` undefined where ``is_new``)."""
@@ -771,9 +785,10 @@ def weigh_known(z, slots, is_new, data: dict, poses, pose_covs, sensor_cov, log_
     has_cov = pose_covs is not None
     fn = weigh_known_parallel if use_parallel(n) else weigh_known_serial
     fn(np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
-       np.ascontiguousarray(is_new), data["means"], data["covs"], poses,
+       np.ascontiguousarray(is_new), data["means"], data["covs"], data["logodds"], poses,
        pose_covs if has_cov else np.zeros((1, 3, 3)), has_cov, float(sensor_cov[0, 0]),
-       float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(log_p0), add, innov)
+       float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(log_p0),
+       bool(fused and not has_cov), float(hit), float(maximum), add, innov)
     return add, innov
 
 

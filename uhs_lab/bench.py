@@ -1,4 +1,5 @@
-"""Benchmarks that print figures: ``python -m uhs_lab bench {env,filters,rl,association}``.
+"""Benchmarks that print figures: ``python -m uhs_lab bench WHAT`` (env, filters, particles,
+rl, soak, association).
 
 Timings, not assertions: run on an idle machine. The benchmark measures one core: it
 re-executes itself with ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL) unless
@@ -139,15 +140,15 @@ def bench_new_landmarks(k: int = 2000, repeats: int = 3) -> dict[str, float]:
     return out
 
 
-#: particle-core targets of issue #15, on an idle 2-core machine (M = 200, K = 5)
-PARTICLE_TARGETS = {  # (class, N): (us per particle-observation, ms per step)
-    ("FastSLAM1", 1000): (0.5, None), ("FastSLAM2", 1000): (0.8, None),
-    ("FastSLAM1", 100): (None, 0.6), ("FastSLAM2", 100): (None, 0.9),
-}
-TREE_VS_DENSE_TARGET = 1.5
+#: particle-core targets of issue #44 on this 2-core machine (M = 200, K = 5 known ids,
+#: N = 1000): us per particle-observation, compiled backend
+PARTICLE_TARGETS = {"FastSLAM1": 0.05, "FastSLAM2": 0.15}
+TREE_VS_DENSE_TARGET = 1.3
+TREE_MEMORY_TARGET = 0.5
 UHS_STEP_TARGET_MS = 1.2
 UHS_LAP_TARGET_S = 4.0
-FS2_5000_TARGET_MS = 20.0
+FS2_5000_TARGET_MS = 4.0
+BACKENDS = ("numba", "numpy")
 
 
 def _target_text(value: float, target: float | None, unit: str) -> str:
@@ -156,27 +157,71 @@ def _target_text(value: float, target: float | None, unit: str) -> str:
     return f"  [target <= {target:g} {unit}: {'met' if value <= target else 'NOT met'}]"
 
 
+def kernel_compile_seconds() -> tuple[float, float]:
+    """Seconds a new process takes to run a few ML and known-id steps of FastSLAM 1.0
+    and 2.0 on the compiled backend, with an empty numba cache (every kernel compiled)
+    and then with the cache it left (``cache=True``: loaded, not compiled)."""
+    import subprocess
+    import tempfile
+
+    code = ("import time; t = time.perf_counter(); from uhs_lab.bench import warm_kernels; "
+            "warm_kernels(); print(time.perf_counter() - t)")
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for _ in range(2):
+            res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 env=env, check=True)
+            out.append(float(res.stdout.strip().splitlines()[-1]))
+    return out[0], out[1]
+
+
+def warm_kernels() -> None:
+    """Run every compiled kernel once (a few steps of FastSLAM 1.0 / 2.0, known ids and
+    ML association with existence, on the dense store)."""
+    rng = np.random.default_rng(0)
+    lms = rng.uniform(-20, 20, (30, 2))
+    for cls in (FastSLAM1, FastSLAM2):
+        for association in ("known", "ml"):
+            f = cls(n_particles=20, association=association, max_range=40.0)
+            f.reset(np.zeros(3), seed=0)
+            for _ in range(3):
+                f.predict(np.array([1.0, 0.1]), 0.1)
+                z = observe(f.belief().pose_mean, lms)
+                f.update(z, np.arange(len(lms)) if association == "known" else None)
+
+
 def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                     repeats: int) -> None:
-    """FastSLAM rows: time per step with 5 known observations, and the per-particle
-    cost per observation, next to their targets; dense vs tree store, the tree's payoff
-    at M = 5000, and FastSLAM 2.0 with 5000 particles on ``dense_road``."""
+    """FastSLAM rows, both backends side by side: time per step with 5 known
+    observations and the per-particle cost per observation, next to the targets; the
+    tree store against the dense one (time at M = 200, memory at M = 5000); FastSLAM 2.0
+    with 5000 particles on ``dense_road``; the kernels' first-call compile time."""
     for cls in (FastSLAM1, FastSLAM2):
         for n in particles:
-            dense = None
-            for store in ("dense", "tree"):
-                t = time_filter_step(cls, n_landmarks, steps=steps, repeats=repeats,
-                                     n_particles=n, store=store)
-                us, ms = 1e6 * t / (5 * n), 1e3 * t
-                us_t, ms_t = PARTICLE_TARGETS.get((cls.__name__, n), (None, None))
-                if store == "dense":
-                    dense = t
-                    note = _target_text(us, us_t, "us") + _target_text(ms, ms_t, "ms")
-                else:
-                    note = _target_text(t / dense, TREE_VS_DENSE_TARGET, "x dense")
-                    note = f"  {t / dense:.2f}x dense" + note
-                print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<5d} {store:<5} "
-                      f"{ms:8.3f} ms/step  {us:6.2f} us/particle/obs{note}", flush=True)
+            times = {}
+            for backend in BACKENDS:
+                for store in ("dense", "tree"):
+                    times[backend, store] = time_filter_step(
+                        cls, n_landmarks, steps=steps, repeats=repeats, n_particles=n,
+                        store=store, backend=backend)
+            for backend in BACKENDS:
+                t = times[backend, "dense"]
+                us = 1e6 * t / (5 * n)
+                note = _target_text(us, PARTICLE_TARGETS[cls.__name__], "us") \
+                    if backend == "numba" and n == 1000 else ""
+                ratio = t / times["numba", "dense"]
+                print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<4d} {backend:<5} "
+                      f"dense {1e3 * t:7.3f} ms/step {us:6.3f} us/particle/obs "
+                      f"({ratio:.2f}x numba){note}", flush=True)
+            for backend in BACKENDS:
+                ratio = times[backend, "tree"] / times[backend, "dense"]
+                note = _target_text(ratio, TREE_VS_DENSE_TARGET, "x dense") \
+                    if backend == "numba" else ""
+                print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<4d} {backend:<5} "
+                      f"tree  {1e3 * times[backend, 'tree']:7.3f} ms/step "
+                      f"{ratio:.2f}x dense{note}", flush=True)
+    memory = {}
     for store in ("dense", "tree"):
         rng = np.random.default_rng(0)
         f, lms = _mapped_filter(FastSLAM1, 5000, rng, n_particles=100, store=store,
@@ -189,17 +234,29 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
         t = (time.perf_counter() - t0) / 100
         if store == "tree":
             f.store.collect()
-        print(f"filters  FastSLAM1  N=100   M=5000  {store:<5} {1e3 * t:8.3f} ms/step with "
-              f"resampling, landmark memory {f.store.nbytes() / 2**20:7.2f} MiB after "
-              f"{f.resample_count} resamplings", flush=True)
-    env = make_slam_env("dense_road", filter="fastslam2", n_particles=5000)
+        memory[store] = f.store.nbytes()
+        note = ""
+        if store == "tree":
+            ratio = memory["tree"] / memory["dense"]
+            note = f", {ratio:.2f}x dense" + _target_text(ratio, TREE_MEMORY_TARGET, "x dense")
+        print(f"filters  FastSLAM1  N=100   M=5000 {store:<5} {1e3 * t:8.3f} ms/step with "
+              f"resampling, landmark memory {memory[store] / 2**20:7.2f} MiB after "
+              f"{f.resample_count} resamplings{note}", flush=True)
     steps_road = 200
-    t0 = time.perf_counter()
-    run_episode(env, seed=0, max_steps=steps_road)
-    ms = 1e3 * (time.perf_counter() - t0) / steps_road
-    env.close()
-    print(f"filters  FastSLAM2  N=5000 dense_road {ms:8.2f} ms/step (env + filter + belief, "
-          f"{steps_road} steps){_target_text(ms, FS2_5000_TARGET_MS, 'ms')}", flush=True)
+    for backend in BACKENDS:
+        env = make_slam_env("dense_road", filter="fastslam2", n_particles=5000,
+                            filter_options={"backend": backend})
+        run_episode(env, seed=0, max_steps=10)  # compiled and warm
+        t0 = time.perf_counter()
+        run_episode(env, seed=0, max_steps=steps_road)
+        ms = 1e3 * (time.perf_counter() - t0) / steps_road
+        env.close()
+        note = _target_text(ms, FS2_5000_TARGET_MS, "ms") if backend == "numba" else ""
+        print(f"filters  FastSLAM2  N=5000 dense_road {backend:<5} {ms:8.2f} ms/step (env + "
+              f"filter + belief, {steps_road} steps){note}", flush=True)
+    cold, warm = kernel_compile_seconds()
+    print(f"filters  compiled kernels: first call in a new process {cold:.1f} s with an empty "
+          f"numba cache, {warm:.1f} s with the cache it left", flush=True)
 
 
 def bench_association(particles: list[int], steps: int) -> list[tuple[str, int, float, float]]:
@@ -511,6 +568,12 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
                    help="particle counts N")
     p.add_argument("--steps", type=int, default=200, help="steps per repeat")
     p.add_argument("--repeats", type=int, default=3, help="repeats (the best is reported)")
+    p = sub.add_parser("particles", help="the particle filters, both backends side by side",
+                       formatter_class=helper)
+    p.add_argument("--particles", nargs="+", type=int, default=[100, 1000],
+                   help="particle counts N")
+    p.add_argument("--steps", type=int, default=200, help="steps per repeat")
+    p.add_argument("--repeats", type=int, default=3, help="repeats (the best is reported)")
     p = sub.add_parser("soak", help="bounded maps and healthy covariances under clutter",
                        formatter_class=helper)
     p.add_argument("--filters", nargs="+", default=list(SOAK_FILTERS), help="filters")
@@ -543,6 +606,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
         bench_late_map(args.particles, args.late_map)
     elif args.what == "association":
         bench_association(args.particles, args.steps)
+    elif args.what == "particles":
+        bench_particles(args.particles, 200, args.steps, args.repeats)
     elif args.what == "filters":
         bench_filters(args.sizes, args.steps, args.repeats)
         bench_new_landmarks(2000, args.repeats)

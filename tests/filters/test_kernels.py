@@ -153,7 +153,7 @@ def test_ml_choose_does_not_depend_on_the_particle_blocks():
         out.append((choice, logw, x, p))
     assert (out[0][0] >= 0).any()
     for got in out[1:]:
-        for a, b in zip(got, out[0]):
+        for a, b in zip(got, out[0], strict=True):
             np.testing.assert_array_equal(a, b)
 
 

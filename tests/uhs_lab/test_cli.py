@@ -45,6 +45,20 @@ def test_bench_env_prints_steps_per_second():
 
 
 @pytest.mark.integration
+def test_bench_particles_prints_both_backends_and_the_targets():
+    out = run("uhs_lab", "bench", "particles", "--particles", "50", "--steps", "10",
+              "--repeats", "1", timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    for backend in ("numba", "numpy"):
+        assert any(f" {backend} dense " in line and "us/particle/obs" in line
+                   for line in lines), out.stdout
+        assert any("dense_road" in line and f" {backend} " in line for line in lines)
+    assert sum("[target" in line for line in lines) >= 4  # tree time, memory, road
+    assert "compiled kernels: first call in a new process" in lines[-1]
+
+
+@pytest.mark.integration
 def test_every_command_has_help_with_defaults():
     top = run("uhs_lab", "--help")
     assert top.returncode == 0 and top.stdout.startswith("usage: python -m uhs_lab")

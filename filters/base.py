@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from filters.footprint import SensorFootprint
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.noise import NoiseModel, check_noise
 from uhs_gym.models.vehicle import VehicleParams
@@ -129,6 +130,24 @@ class SLAMFilter(ABC):
 
     #: association rules this filter implements
     supported_associations: tuple[str, ...] = ("known",)
+    #: what the laser sees (filters with a footprint set their own from their
+    #: ``max_range``, ``fov_deg`` and ``max_detections`` options)
+    footprint: SensorFootprint = SensorFootprint()
+
+    @property
+    def max_range(self) -> float | None:
+        """The footprint's range [m] (``None``: unlimited)."""
+        return self.footprint.max_range
+
+    @property
+    def half_fov(self) -> float:
+        """Half the footprint's field of view [rad]."""
+        return self.footprint.half_fov
+
+    @property
+    def max_detections(self) -> int | None:
+        """The laser's detections per scan (``None``: no limit)."""
+        return self.footprint.max_detections
     #: whether :meth:`predict`/:meth:`update` remove the noise models' means (a filter
     #: that hands its inputs to parts of its own lets the parts do it)
     removes_noise_mean: bool = True

@@ -21,7 +21,8 @@ import numpy as np
 
 from filters import kernels
 from filters.association import distances
-from filters.landmark_store import LandmarkStore, SlotBounds
+from filters.landmark_store import LandmarkBlock, LandmarkStore, SlotBounds
+from filters.logodds import LogOdds
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import inverse_observe_jacobians, observe
 
@@ -51,33 +52,31 @@ def _bounding_circles(points: np.ndarray, active: np.ndarray) -> tuple[np.ndarra
 
 @dataclass(frozen=True)
 class Existence:
-    """Log-odds existence settings (dimensionless log-odds; ``merge_nis`` a squared
-    Mahalanobis distance, 0 turns merging off)."""
+    """Per-particle existence settings: the evidence ``logodds`` (:class:`LogOdds`),
+    ``confirm`` (a landmark at or above it is reported; between ``logodds.minimum`` and
+    ``logodds.maximum``) and ``merge_nis`` (a squared Mahalanobis distance; 0 turns
+    merging off)."""
 
-    hit: float = 1.0
-    miss: float = 0.6
-    minimum: float = -1.5
-    maximum: float = 4.0
+    logodds: LogOdds = LogOdds()
     confirm: float = 0.5
     merge_nis: float = 4.0
 
     def __post_init__(self) -> None:
-        if not (self.hit >= 0 and self.miss >= 0 and self.minimum < 0 < self.maximum
-                and self.minimum < self.confirm < self.maximum):
-            raise ValueError(
-                "need logodds_hit, logodds_miss >= 0 and logodds_min < 0 < logodds_max with "
-                f"logodds_confirm between; got hit={self.hit!r}, miss={self.miss!r}, "
-                f"min={self.minimum!r}, max={self.maximum!r}, confirm={self.confirm!r}")
+        lo = self.logodds
+        if not (isinstance(self.confirm, (int, float, np.floating, np.integer))
+                and lo.minimum < self.confirm < lo.maximum):
+            raise ValueError(f"logodds_confirm must be between logodds_min={lo.minimum!r} "
+                             f"and logodds_max={lo.maximum!r}, got {self.confirm!r}")
         if not (math.isfinite(self.merge_nis) and self.merge_nis >= 0):
             raise ValueError(f"merge_nis must be >= 0, got {self.merge_nis!r}")
 
-    def reported(self, lm: dict[str, np.ndarray]) -> np.ndarray:
+    def reported(self, lm: LandmarkBlock) -> np.ndarray:
         """Slots that are part of the estimate: active and confirmed."""
-        return lm["active"] & (lm["logodds"] >= self.confirm)
+        return lm.active & (lm.logodds >= self.confirm)
 
     def hit_logodds(self, logodds: np.ndarray) -> np.ndarray:
         """Log-odds after an association (clamped at ``maximum``)."""
-        return np.minimum(logodds + self.hit, self.maximum)
+        return self.logodds.after_hit(logodds)
 
     def negative_evidence(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
                           used: np.ndarray, max_range: float | None,
@@ -97,13 +96,13 @@ class Existence:
         cols = None
         if bounds is not None and max_range is not None:
             cols = bounds.near(n_slots, poses, max_range)
-            lm = {k: v[:, cols] for k, v in lm.items()}
+            lm = lm.map(lambda v: v[:, cols])
             used = used[:, cols]
         else:
             used = used[:, :n_slots]
-        dx = lm["means"][..., 0] - poses[:, None, 0]
-        dy = lm["means"][..., 1] - poses[:, None, 1]
-        inside = lm["active"] & ~used
+        dx = lm.means[..., 0] - poses[:, None, 0]
+        dy = lm.means[..., 1] - poses[:, None, 1]
+        inside = lm.active & ~used
         d2 = dx * dx + dy * dy
         if max_range is not None:
             inside &= d2 <= max_range**2
@@ -119,9 +118,9 @@ class Existence:
         r, s = np.nonzero(inside)
         if r.size == 0:
             return
-        lo = lm["logodds"][r, s] - self.miss
+        lo = lm.logodds[r, s] - self.logodds.miss
         store.set_many(r, s if cols is None else cols[s], logodds=lo,
-                       active=lo >= self.minimum)
+                       active=lo >= self.logodds.minimum)
 
     def merge_duplicates(self, store: LandmarkStore, n_slots: int, poses: np.ndarray,
                          touched: np.ndarray, sensor_noise_cov: np.ndarray,
@@ -140,7 +139,7 @@ class Existence:
         lm = store.get_all(n_slots)
         n, k = touched.shape
         r = np.arange(n)[:, None]
-        mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]  # (N, k, ...)
+        mu_t, sig_t = lm.means[r, touched], lm.covs[r, touched]  # (N, k, ...)
         # the laser's own resolution at the touched landmark, in Cartesian: G_z R G_z^T
         z = observe(poses[:, None, :], mu_t)
         _, gz = inverse_observe_jacobians(poses[:, None, :], z)
@@ -154,47 +153,47 @@ class Existence:
             radius = reach.max() + np.sqrt(self.merge_nis * np.maximum(
                 tr_t.max() + bounds.traces(n_slots), 0.0))
             cols = np.union1d(bounds.near(n_slots, poses, radius), touched.ravel())
-            lm = {key: v[:, cols] for key, v in lm.items()}
+            lm = lm.map(lambda v: v[:, cols])
             touched_in = np.searchsorted(cols, touched)  # touched slots as columns of lm
         else:
             touched_in = touched
-        tr_c = lm["covs"][..., 0, 0] + lm["covs"][..., 1, 1]  # (N, C); np.trace is slower
+        tr_c = lm.covs[..., 0, 0] + lm.covs[..., 1, 1]  # (N, C); np.trace is slower
         # Exact bounds, cheapest first (the pair test is needed for a handful of pairs
         # on maps of thousands): d^T S^-1 d >= |d|^2 / trace(S) for S positive definite,
         # and |d| >= |m - x| - max_k |mu_k - x| from the particle's position x.
-        dist = distances(lm["means"], poses)  # (N, C)
+        dist = distances(lm.means, poses)  # (N, C)
         gap = np.maximum(dist - reach[:, None], 0.0)
-        near = lm["active"] & (gap * gap < self.merge_nis * (tr_t.max(axis=1)[:, None] + tr_c))
+        near = lm.active & (gap * gap < self.merge_nis * (tr_t.max(axis=1)[:, None] + tr_c))
         cols_near = np.flatnonzero(near.any(axis=0))
-        act_t = lm["active"][r, touched_in]  # (N, k)
+        act_t = lm.active[r, touched_in]  # (N, k)
         # A touched landmark k and a column c pair up in no particle when their bounding
         # circles over the particles (centre, radius of the active entries) lie farther
         # apart than any pair's threshold allows: a (k, C') test instead of (N, k, C').
         ctr_t, rad_t = _bounding_circles(mu_t, act_t)
-        ctr_c, rad_c = _bounding_circles(lm["means"][:, cols_near], lm["active"][:, cols_near])
+        ctr_c, rad_c = _bounding_circles(lm.means[:, cols_near], lm.active[:, cols_near])
         sep = np.hypot(*np.moveaxis(ctr_t[:, None] - ctr_c[None], -1, 0))
         sep = np.maximum(sep - rad_t[:, None] - rad_c[None] - 1e-9, 0.0)  # rounding
         tr_t_max = np.where(act_t, tr_t, 0.0).max(axis=0)
-        tr_c_max = np.where(lm["active"][:, cols_near], tr_c[:, cols_near], 0.0).max(axis=0)
+        tr_c_max = np.where(lm.active[:, cols_near], tr_c[:, cols_near], 0.0).max(axis=0)
         ks, cs = np.nonzero(sep * sep < self.merge_nis * (tr_t_max[:, None] + tr_c_max[None]))
         other_q = cols_near[cs]  # (Q,) candidate pairs (touched index, column)
-        d = mu_t[:, ks] - lm["means"][:, other_q]  # (N, Q, 2)
+        d = mu_t[:, ks] - lm.means[:, other_q]  # (N, Q, 2)
         cand = (np.einsum("nqi,nqi->nq", d, d)
                 < self.merge_nis * (tr_t[:, ks] + tr_c[:, other_q]))
-        cand &= lm["active"][:, other_q] & act_t[:, ks]
+        cand &= lm.active[:, other_q] & act_t[:, ks]
         cand &= other_q[None, :] != touched_in[:, ks]  # not itself
         rows, q = np.nonzero(cand)
         if rows.size == 0:
             return
         obs, other, dd = ks[q], other_q[q], d[rows, q]
-        s_inv, _ = inv2(s_t[rows, obs] + lm["covs"][rows, other])
+        s_inv, _ = inv2(s_t[rows, obs] + lm.covs[rows, other])
         same = np.einsum("pi,pij,pj->p", dd, s_inv, dd) < self.merge_nis
         if not same.any():
             return
         rows, obs, other = rows[same], obs[same], other[same]
         mine = touched_in[rows, obs]
         # the younger (larger label) of the pair goes
-        lab = lm["labels"]
+        lab = lm.labels
         victim = np.where(lab[rows, other] > lab[rows, mine], other, mine)
         if cols is not None:
             victim = cols[victim]
@@ -218,7 +217,7 @@ class Existence:
         k = touched.shape[1]
         lo_t, hi_t = np.empty((k, 2)), np.empty((k, 2))
         tr_max = np.empty(k)
-        kernels.touched_boxes(lm["means"], lm["covs"], lm["active"], touched, poses,
+        kernels.touched_boxes(lm.means, lm.covs, lm.active, touched, poses,
                               float(sensor_noise_cov[0, 0]), float(sensor_noise_cov[0, 1]),
                               float(sensor_noise_cov[1, 1]), lo_t, hi_t, tr_max)
         live = np.flatnonzero(np.isfinite(tr_max))
@@ -236,7 +235,7 @@ class Existence:
         t_idx, c_idx = np.nonzero(d2 * (1.0 - 1e-9) - 1e-9 < limit)
         if not t_idx.size:
             return
-        victims = kernels.merge_pairs(lm["means"], lm["covs"], lm["active"], lm["labels"],
+        victims = kernels.merge_pairs(lm.means, lm.covs, lm.active, lm.labels,
                                       touched, poses, sensor_noise_cov, live[t_idx],
                                       cols[c_idx], nis, n_slots)
         rows, slots = np.nonzero(victims)

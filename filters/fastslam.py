@@ -3,8 +3,11 @@
 Thesis §2.3.2, §3.1, §3.5–3.7, Appendices B–C; DESIGN §7 and §10. Every particle holds a
 pose and its own map of independent 2-D landmark EKFs in a
 :mod:`~filters.landmark_store` (dense arrays, or a shared persistent tree). Predict,
-weighting, landmark updates, association and resampling are numpy operations over the
-particle axis; the only Python loops are over the few observations of a scan.
+weighting, landmark updates, association and resampling run over the particle axis —
+compiled kernels (:mod:`filters.kernels`, ``backend="numba"``, the default) or numpy
+(``backend="numpy"``, the reference: the same results, tested); the only Python loops
+are over the few observations of a scan. The update's parts live in their own modules:
+:mod:`filters.known_update` (known ids) and :mod:`filters.ml_association`.
 
 Association (``association=``):
 
@@ -30,17 +33,20 @@ from abc import abstractmethod
 import numpy as np
 
 from filters import kernels, moments
-from filters.association import (
-    beyond_reach,
-    distances,
-    footprint_range,
-    max_likelihood,
-    reach_distance,
-)
 from filters.base import Belief, SLAMFilter
 from filters.existence import Existence, inv2
+from filters.footprint import SensorFootprint
+from filters.known_update import InnovationRows, KnownAssociation
 from filters.landmark_ekf import RangeBearingEKF
-from filters.landmark_store import DenseStore, LandmarkStore, SlotBounds, TreeStore
+from filters.landmark_store import (
+    DenseStore,
+    LandmarkBlock,
+    LandmarkStore,
+    SlotBounds,
+    TreeStore,
+)
+from filters.logodds import LogOdds
+from filters.ml_association import MLAssociation
 from filters.moments import sym
 from filters.resampling import (
     RESAMPLERS,
@@ -72,52 +78,7 @@ def gauss_loglik(nu: np.ndarray, s: np.ndarray) -> np.ndarray:
     return -0.5 * (d2 + np.log(det)) - LOG_2PI
 
 
-class _Rows:
-    """Observations' EKF terms over the ``N`` particles: a single observation's ``ekf``
-    (``rows`` None) or rows ``rows`` of a ``(K, N)`` batch."""
-
-    __slots__ = ("ekf", "rows")
-
-    def __init__(self, ekf: RangeBearingEKF, rows: np.ndarray | None) -> None:
-        self.ekf, self.rows = ekf, rows
-
-    def components(self) -> list[np.ndarray]:
-        """``nu_0, nu_1, S_00, S_01, S_11``, each ``(k, N)``."""
-        e = self.ekf
-        parts = [e.nu0, e.nu1, e.s00, e.s01, e.s11]
-        if self.rows is None:
-            return [np.reshape(a, (1, -1)) for a in parts]
-        return [a[self.rows] for a in parts]
-
-
-class _Terms:
-    """EKF terms ``(K, N, 5)`` from :func:`filters.kernels.weigh_known` in
-    :class:`~filters.landmark_ekf.RangeBearingEKF`'s attribute names."""
-
-    __slots__ = ("nu0", "nu1", "s00", "s01", "s11")
-
-    def __init__(self, innov: np.ndarray) -> None:
-        self.nu0, self.nu1, self.s00, self.s01, self.s11 = np.moveaxis(innov, -1, 0)
-
-
-def _mixture_innovation(terms: list[_Rows], logw: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked mixture innovation ``(2K,)`` and block-diagonal ``S (2K, 2K)``."""
-    w = normalise_log_weights(logw)[1]
-    nu0, nu1, s00, s01, s11 = (np.concatenate(c) for c in
-                               zip(*(t.components() for t in terms), strict=True))
-    m0, m1 = nu0 @ w, nu1 @ w
-    d0, d1 = nu0 - m0[:, None], nu1 - m1[:, None]
-    b00, b01, b11 = (s00 + d0 * d0) @ w, (s01 + d0 * d1) @ w, (s11 + d1 * d1) @ w
-    k = len(m0)
-    s_full = np.zeros((2 * k, 2 * k))
-    j = np.arange(k)
-    s_full[2 * j, 2 * j], s_full[2 * j + 1, 2 * j + 1] = b00, b11
-    s_full[2 * j, 2 * j + 1] = s_full[2 * j + 1, 2 * j] = b01
-    return np.column_stack([m0, m1]).ravel(), s_full
-
-
-class FastSLAM(SLAMFilter):
+class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
     """Base of :class:`FastSLAM1` and :class:`FastSLAM2` (same options).
 
     Options (ranges are checked; a value outside raises a ``ValueError``):
@@ -212,14 +173,10 @@ class FastSLAM(SLAMFilter):
         self.new_landmark = new_landmark
         self.new_landmark_nis = float(new_landmark_nis)
         self._innov = self._innov_terms = None  # last_innovation, made on first access
-        self.existence_model = Existence(logodds_hit, logodds_miss, logodds_min, logodds_max,
-                                         logodds_confirm, merge_nis)
-        if max_range is not None:
-            check_positive("max_range", max_range, maximum=1e4)
-        check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
-        if max_detections is not None:
-            check_int("max_detections", max_detections, minimum=1, maximum=10_000)
-        self.max_detections = max_detections
+        self.existence_model = Existence(
+            LogOdds(logodds_hit, logodds_miss, logodds_min, logodds_max), logodds_confirm,
+            merge_nis)
+        self.footprint = SensorFootprint(max_range, fov_deg, max_detections)
         self.occlusion_radius = check_range("occlusion_radius", occlusion_radius, 0.0, 100.0)
         if belief_map not in ("best", "mean"):
             raise ValueError(f"belief_map must be one of ['best', 'mean'], got {belief_map!r}")
@@ -229,8 +186,6 @@ class FastSLAM(SLAMFilter):
         self.store_kind = store
         self.ml_sample = bool(ml_sample)
         self.existence = (association == "ml") if existence is None else bool(existence)
-        self.max_range = max_range
-        self.half_fov = math.radians(fov_deg) / 2.0
         self.belief_map = belief_map
         if not isinstance(spread_correction, (bool, np.bool_)):
             raise ValueError(f"spread_correction must be True or False, "
@@ -288,12 +243,12 @@ class FastSLAM(SLAMFilter):
             return u - (n - self.motion_noise_mean)
         return u + self.rng.standard_normal((self.n_particles, 2)) @ self._chol_q.T
 
-    def _true_density_loglik(self, z: np.ndarray, lm: dict[str, np.ndarray]) -> np.ndarray:
+    def _true_density_loglik(self, z: np.ndarray, lm: LandmarkBlock) -> np.ndarray:
         """``log p(z | x_n)`` under the sensor noise model, ``(K, N)``: an unbiased
         one-sample estimate of ``int p_noise(z - h(x_n, m)) N(m; mu, Sigma) dm`` (one
         landmark draw per particle and observation), so the weights are those of a
         random-weight particle filter with the exact likelihood."""
-        mu, sig = lm["means"], lm["covs"]
+        mu, sig = lm.means, lm.covs
         a = np.maximum(sig[..., 0, 0], 0.0)
         l00 = np.sqrt(a)
         l10 = np.divide(sig[..., 0, 1], l00, out=np.zeros_like(l00), where=l00 > 0)
@@ -326,7 +281,7 @@ class FastSLAM(SLAMFilter):
         if self.existence and self.n_slots:
             ex = self.existence_model
             bounds = self._bounds if self.prune_association else None
-            reach = footprint_range(self.max_range, z, self.max_detections)
+            reach = self.footprint.evidence_range(z)
             ex.negative_evidence(self.store, self.n_slots, self.poses, used, reach,
                                  self.half_fov, z, self.occlusion_radius, bounds=bounds)
             if ex.merge_nis > 0 and n_obs:
@@ -342,367 +297,10 @@ class FastSLAM(SLAMFilter):
         self.counters["new_landmarks"] += n_new_obs
         self.counters["associated"] += n_obs - n_new_obs
 
-    def _update_known(self, z: np.ndarray, ids: np.ndarray, used: np.ndarray
-                      ) -> tuple[np.ndarray, int]:
-        """Known association: the scan's landmarks are distinct, so weighting and
-        landmark updates run over all observations at once (``(K, N)`` arrays); only
-        FastSLAM 2.0's proposal conditions observation by observation."""
-        keep = np.flatnonzero(ids >= 0)
-        self.counters["rejected"] += len(ids) - keep.size
-        z, lids = z[keep], ids[keep]
-        slot_of = np.empty(keep.size, dtype=np.int64)
-        n_new_obs = 0
-        for j, lid in enumerate(lids.tolist()):  # the K ids: a dict lookup each
-            slot = self._slot_of_id.get(lid)
-            if slot is None:
-                slot = self._slot_of_id[lid] = self.n_slots
-                self.n_slots += 1
-                n_new_obs += 1
-            slot_of[j] = slot
-        if keep.size:
-            self.store.ensure(int(slot_of.max()))
-        if self.backend == "numba" and isinstance(self.store, DenseStore) and \
-                not self._weigh_sensor_model:
-            self._update_known_compiled(z, lids, slot_of)
-        else:
-            lm = self.store.get_slots(slot_of)  # (K, N, ...)
-            is_new = ~lm["active"]
-            self._weigh_known(z, lm, is_new)
-            self._finish_proposal()
-            self._update_known_landmarks(z, lids, slot_of, lm, is_new)
-        used[:, slot_of] = True
-        self.last_association = lids.astype(np.int64)
-        return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
-
-    def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
-                               ) -> None:
-        """:meth:`_update_known`'s weighting (with FastSLAM 2.0's sequential proposal)
-        and landmark updates by the compiled kernels, on the dense store in place."""
-        data = self.store.data
-        ex = self.existence_model
-        is_new = ~data["active"][slot_of]  # (K, N)
-        prior = self.logw.copy()
-        pose_cov = self._association_pose_cov()
-        # FastSLAM 1.0 weighs and updates from the same poses: one pass does both
-        fused = pose_cov is None
-        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses, pose_cov,
-                                         self.sensor_noise_cov, self.log_p0, fused,
-                                         ex.hit, ex.maximum)
-        old = np.flatnonzero(~is_new.any(axis=1))
-        self._keep_innovation_terms([_Rows(_Terms(innov), old)] if old.size else [], prior)
-        self.logw += add
-        self._finish_proposal()
-        if fused and not is_new.any():
-            return
-        kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
-                                 is_new, np.broadcast_to(lids[:, None], is_new.shape),
-                                 self.poses, self.sensor_noise_cov, ex.hit, ex.maximum,
-                                 new_only=fused)
-
-    @property
-    def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The last scan's innovation under the particle mixture (known association),
-        for NIS: per observation of a landmark every particle has, ``nu = sum_i w_i
-        nu_i`` and ``S = sum_i w_i (S_i + (nu_i - nu)(nu_i - nu)^T)`` with the weights
-        before the scan, stacked block-diagonally; ``None`` when there is none (ML
-        association, or only new landmarks). FastSLAM 1.0: every observation at the
-        particles' poses; FastSLAM 2.0: each at its proposal, conditioned on the scan's
-        earlier observations (the innovations form of the scan's joint likelihood).
-        Made on first access from the terms the weighting computed, so filtering does
-        not pay for it."""
-        if self._innov_terms is not None and self._innov is None:
-            self._innov = _mixture_innovation(*self._innov_terms)
-        return self._innov
-
-    @last_innovation.setter
-    def last_innovation(self, value) -> None:
-        self._innov, self._innov_terms = value, None
-
-    def _keep_innovation_terms(self, ekfs: list, logw: np.ndarray) -> None:
-        """The weighting's EKF terms of the observations every particle has mapped
-        (``RangeBearingEKF`` over the ``N`` particles each) and the prior log-weights."""
-        self._innov, self._innov_terms = None, (ekfs, logw) if ekfs else None
-
-    def _update_known_landmarks(self, z, lids, slot_of, lm, is_new) -> None:
-        """Landmark EKF updates (associated) and initialisations (new), ``(K, N)``."""
-        if not slot_of.size:
-            return
-        poses = self.poses[None]
-        zb = z[:, None, :]
-        with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
-            mu, sig = RangeBearingEKF(poses, lm["means"], lm["covs"], zb,
-                                      self.sensor_noise_cov).posterior()
-        logodds = self.existence_model.hit_logodds(lm["logodds"])
-        if is_new.any():
-            init_mu, init_cov = self._new_landmarks(poses, zb, is_new.shape)
-            mu = np.where(is_new[..., None], init_mu, mu)
-            sig = np.where(is_new[..., None, None], init_cov, sig)
-            logodds = np.where(is_new, 0.0, logodds)
-        self.store.set_slots(slot_of, means=mu, covs=sig, logodds=logodds,
-                             active=np.ones(is_new.shape, dtype=bool),
-                             labels=np.broadcast_to(lids[:, None], is_new.shape))
-
-    def _update_ml(self, z: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, int]:
-        """Maximum-likelihood association, one observation after the other (an
-        observation's landmark is not a candidate for the next ones)."""
-        n = self.n_particles
-        rows = np.arange(n)
-        plans = []  # per observation: (z, slots (N,), is_new (N,), labels (N,))
-        n_new_obs = 0
-        self._scan_columns = None  # the scan's candidate columns (see _candidate_columns)
-        for zi in z:
-            slots, is_new, labels = self._associate_ml(zi, used)
-            n_new_obs += bool(is_new.any())
-            used[rows, slots] = True
-            plans.append((zi, slots, is_new, labels))
-        self._finish_proposal()
-        best = int(np.argmax(self.logw))
-        self.last_association = np.array([p[3][best] for p in plans], dtype=np.int64)
-        if not plans:
-            return np.zeros((n, 0), dtype=np.int64), 0
-        slots = np.stack([p[1] for p in plans])  # (K, N)
-        self._update_landmarks(z, slots, np.stack([p[2] for p in plans]),
-                               np.stack([p[3] for p in plans]))
-        return slots.T, n_new_obs
-
-    def _associate_ml(self, zi: np.ndarray, used: np.ndarray):
-        """Maximum-likelihood association of one observation in every particle
-        (:func:`filters.association.max_likelihood` over the particle's active landmarks
-        in reach, not yet used this scan); returns ``(slots, is_new, labels)``."""
-        n = self.n_particles
-        c = self.n_slots
-        if c:
-            lm = self.store.get_all(c)
-            if self.backend == "numba" and not self.ml_sample:
-                # the kernel takes FastSLAM 2.0's proposal step itself
-                slots, is_new, logw_add = self._associate_compiled(zi, c, used)
-            else:
-                cols, closed = self._open_candidates(zi, lm, c, used)
-                slots, is_new, logw_add = self._associate_numpy(zi, lm, c, cols, closed)
-                old = ~is_new
-                if old.any():
-                    self._propose(zi, lm, slots, old)
-        else:
-            lm = None
-            logw_add = np.full(n, self.log_p0)
-            is_new = np.ones(n, dtype=bool)
-            slots = np.full(n, -1, dtype=np.int64)
-        self.logw += logw_add
-        labels = np.full(n, -1, dtype=np.int64)
-        if is_new.any():
-            labels[is_new] = self._next_label
-            self._next_label += 1
-            slots = np.where(is_new, self._new_slots(lm, used, is_new), slots)
-        if lm is not None:
-            old = ~is_new
-            labels[old] = lm["labels"][np.arange(n)[old], slots[old]]
-        return slots, is_new, labels
-
-    def _open_candidates(self, zi, lm, c, used) -> tuple[np.ndarray, np.ndarray]:
-        """The candidate columns of ``lm`` for ``zi`` and which of them are closed
-        ``(N, K)`` (inactive, used this scan, out of reach, a certain loser)."""
-        if self.ml_sample:  # the sampled association keeps every slot (its Gumbel
-            cols = np.arange(c)  # draws stay as they were)
-            closed = ~lm["active"] | used[:, :c]
-            if self.max_range is not None:
-                closed |= beyond_reach(lm["means"], self._association_pose(), self.max_range)
-            return cols, closed
-        # only the slots some particle could associate with: out of reach, or certain to
-        # lose to a new landmark, they would not be chosen, and the map may hold thousands
-        cols, sub = self._candidate_columns(lm, c)
-        pose = self._association_pose()
-        if not np.array_equal(sub["at"], pose[:, :2]):  # FastSLAM 2.0's moved
-            sub["at"], sub["dist"] = pose[:, :2].copy(), distances(sub["means"], pose)
-        dist = sub["dist"]
-        closed = ~sub["active"] | used[:, cols]
-        if self.max_range is not None:  # beyond_reach's test, on dist
-            closed |= dist > reach_distance(self.max_range)
-        closed |= self._certain_losers(zi, dist, sub["covs"])
-        keep = ~closed.all(axis=0)
-        return cols[keep], closed[:, keep]
-
-    def _associate_numpy(self, zi, lm, c, cols, closed):
-        """The ML choice over candidate columns ``cols`` of ``lm`` (``closed (N, K)``
-        ruled out): ``(slots, is_new, logw_add)``, numpy over ``(N, K)``."""
-        cand = {k: v[:, cols] for k, v in lm.items()} if cols.size < c else lm
-        # empty slots hold zeros: their (discarded) likelihood may divide by zero
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ekf = self._association_ekf(zi, cand)
-            ll = ekf.loglik()
-            if self.new_landmark == "gate":
-                ll[~(ekf.mahalanobis2() <= self.new_landmark_nis)] = -np.inf
-        ll[closed | ~np.isfinite(ll)] = -np.inf
-        rng = self.rng if self.ml_sample else None
-        if self.new_landmark == "gate":
-            choice, logw_add = max_likelihood(ll, -np.inf, rng)
-            none = ~np.isfinite(ll).any(axis=1)  # no candidate in the gate: new
-            choice[none], logw_add[none] = cols.size, self.log_p0
-        else:
-            choice, logw_add = max_likelihood(ll, self.log_p0, rng)
-        is_new = choice == cols.size
-        choice = np.where(is_new, c, np.append(cols, c)[choice])
-        return np.where(is_new, -1, choice), is_new, logw_add
-
-    def _associate_compiled(self, zi, c, used):
-        """The ML choice in one compiled pass over the particles
-        (:func:`filters.kernels.ml_choose`): the same candidates, bounds and rules as
-        :meth:`_associate_numpy` after the per-observation closing of
-        :meth:`_associate_ml`, without its ``(N, K)`` temporaries."""
-        cols, sub = self._compiled_columns(c)
-        pose = self._association_pose()
-        reach = math.inf if self.max_range is None else reach_distance(self.max_range)
-        js = self._slot_candidates(zi, cols, pose) if self.prune_association else \
-            np.arange(cols.size)
-        choice, logw_add = kernels.ml_choose(
-            zi, pose, self._association_pose_cov(), sub["means"],
-            sub["covs"], sub["active"], used.T, cols, js, self.sensor_noise_cov, reach,
-            self.log_p0, self.new_landmark_nis, self.new_landmark == "gate",
-            self._prune_limit, self.prune_association, condition=True)
-        is_new = choice < 0
-        slots = np.full(choice.shape, -1, dtype=np.int64)
-        slots[~is_new] = cols[choice[~is_new]]
-        return slots, is_new, logw_add
-
-    def _compiled_columns(self, c: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """The compiled association's candidate slots and their ``means``, ``covs``,
-        ``active`` slot-major ``(K, N, ...)``: with a ``max_range``, the slots whose
-        bounds lie within reach (``1.2 max_range + 5 + SCAN_SLACK`` m) of the particles'
-        box, else every slot some particle holds. Gathered once per scan, again only if
-        a particle moves more than ``SCAN_SLACK`` (as :meth:`_candidate_columns`)."""
-        pose = self._association_pose()
-        cached = self._scan_columns
-        if cached is not None:
-            start, cols, sub = cached
-            moved = np.hypot(pose[:, 0] - start[:, 0], pose[:, 1] - start[:, 1])
-            if moved.max(initial=0.0) <= self.SCAN_SLACK:
-                return cols, sub
-        if not self.prune_association:
-            cols = np.arange(c)
-        else:
-            radius = math.inf if self.max_range is None else \
-                reach_distance(self.max_range) + self.SCAN_SLACK
-            cols = self._bounds.near(c, pose, radius)
-        sub = self.store.get_slots(cols)
-        sub = {k: sub[k] for k in ("means", "covs", "active")}
-        self._scan_columns = (pose[:, :2].copy(), cols, sub)
-        return cols, sub
-
-    def _slot_candidates(self, zi: np.ndarray, cols: np.ndarray, pose: np.ndarray
-                         ) -> np.ndarray:
-        """Indices into ``cols`` of the slots some particle might associate with ``zi``,
-        from the slots' bounds alone (``O(K + N)``, no ``(N, K)`` work;
-        :func:`filters.kernels.slot_candidates`): the bounds of :meth:`_certain_losers`
-        taken over all particles at once. For ``S`` positive definite ``nu^T S^-1 nu >=
-        nu_k^2 / S_kk`` for each component ``k``:
-
-        * range: every particle's distance to the slot lies between the distances of
-          the particles' box and the slot's box, so ``|nu_r|`` is at least the gap
-          between that interval and the observed range; ``S_rr <= tr Sigma + R_rr +
-          tr P_xy``.
-        * bearing: seen from any point of the particles' box, any point of the slot's
-          box lies within ``asin(rho / D)`` of the direction between the boxes'
-          centres (``rho``: the sum of their half-diagonals, ``D`` the centres'
-          distance), and the headings within their spread, so ``|nu_b|`` is at least
-          the distance of that interval of bearings from the observed one; ``S_bb <=
-          tr Sigma / d_min^2 + R_bb + tr P (1 + 1 / d_min^2)``.
-
-        A slot whose bound is past the pruning limit loses for every particle."""
-        b = self._bounds
-        return kernels.slot_candidates(zi, pose, self._association_pose_cov(), b.lo[cols],
-                                       b.hi[cols], b.trace[cols], self.sensor_noise_cov,
-                                       self._prune_limit)
-
-    #: the ML association's exact pruning (per-scan candidate columns, the range bound
-    #: of :meth:`_certain_losers`); ``False`` evaluates every active slot in reach, for
-    #: benchmarks and for the test that the pruning changes nothing
-    prune_association = True
-    #: how far [m] a particle may move during one scan's associations (FastSLAM 2.0's
-    #: proposal moves it) before the scan's candidate columns are recomputed
-    SCAN_SLACK = 1.0
-
-    def _candidate_columns(self, lm: dict[str, np.ndarray], c: int
-                           ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Columns (slots) active in some particle and, with a ``max_range``, within
-        reach of some particle (``1.2 max_range + 5 + SCAN_SLACK`` m), with their
-        ``means``, ``covs`` and ``active`` ``(N, K, ...)``: computed once per scan from
-        the poses at its start — the landmarks do not change before the scan's updates
-        — and again only if a particle has moved more than ``SCAN_SLACK`` since.
-        Columns outside it are beyond reach of every particle at every observation of
-        the scan, so the per-observation test on the rest is exact. Slots added during
-        the scan are closed to it (``used``). Also ``dist``, the columns' distances from
-        the poses ``at``."""
-        pose = self._association_pose()
-        cached = self._scan_columns
-        if cached is not None and self.prune_association:
-            start, cols, sub = cached
-            moved = np.hypot(pose[:, 0] - start[:, 0], pose[:, 1] - start[:, 1])
-            if moved.max(initial=0.0) <= self.SCAN_SLACK:
-                return cols, sub
-        if self.max_range is not None and self.prune_association:
-            reach = reach_distance(self.max_range) + self.SCAN_SLACK
-            # the slots some particle may hold in reach, from the slots' bounds: the
-            # (N, C) distances then cover those only, not the whole map
-            pre = self._bounds.near(c, pose, reach)
-            open_ = lm["active"][:, pre] & (distances(lm["means"][:, pre], pose) <= reach)
-            cols = pre[open_.any(axis=0)]
-        else:
-            cols = np.flatnonzero(lm["active"].any(axis=0))
-        sub = {k: lm[k][:, cols] for k in ("means", "covs", "active")}
-        # the candidates' distances from the poses ``at`` (reused while they stay)
-        sub["at"], sub["dist"] = pose[:, :2].copy(), distances(sub["means"], pose)
-        self._scan_columns = (pose[:, :2].copy(), cols, sub)
-        return cols, sub
-
-    def _certain_losers(self, zi: np.ndarray, dist: np.ndarray,
-                        covs: np.ndarray) -> np.ndarray:
-        """``(N, K)``: candidates at distances ``dist (N, K)`` [m] from the particles,
-        with covariances ``covs (N, K, 2, 2)``, that cannot be chosen for ``zi`` — their
-        log-likelihood is below the new-landmark one ``log_p0`` (likelihood rule), or
-        their NIS above ``new_landmark_nis`` (gate rule) — by a bound from the range
-        innovation alone: ``nu^T S^-1 nu >= nu_r^2 / S_rr`` with ``S_rr <= tr(Sigma) +
-        R_rr (+ tr P_xy)`` (the range row of ``H`` is a unit vector) and ``det S >=
-        det R``. Exact (a small relative margin absorbs rounding), and cheaper than the
-        candidates' EKF terms."""
-        if not self.prune_association:
-            return np.zeros(dist.shape, dtype=bool)
-        u = covs[..., 0, 0] + covs[..., 1, 1] + self.sensor_noise_cov[0, 0]
-        u = u + self._pose_position_trace()[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d2 = (zi[0] - dist) ** 2 / u
-        if self.new_landmark == "gate":
-            return d2 > self.new_landmark_nis * (1.0 + 1e-9) + 1e-9
-        bound = -0.5 * (d2 + self._log_det_r) - LOG_2PI
-        return bound < self.log_p0 - 1e-9 * (1.0 + abs(self.log_p0))
-
     def _pose_position_trace(self) -> np.ndarray:
         """``(N,)``: trace of the position block of the pose covariance the association
         likelihood includes (FastSLAM 1.0: none)."""
         return np.zeros(self.n_particles)
-
-    def _new_slots(self, lm: dict[str, np.ndarray] | None, used: np.ndarray,
-                   is_new: np.ndarray) -> np.ndarray:
-        """Slot for a new landmark in every particle: its first free (inactive, unused
-        this scan) slot, else a new slot at the end, grown once for all particles when a
-        particle that starts the landmark (``is_new``) has no free one."""
-        n, c = self.n_particles, self.n_slots
-        if lm is None or not c:
-            has_free = np.zeros(n, dtype=bool)
-            first_free = np.zeros(n, dtype=np.int64)
-        elif self.backend == "numba" and isinstance(self.store, DenseStore):
-            # only the particles that start the landmark need a slot
-            rows = np.flatnonzero(is_new)
-            first_free = np.zeros(n, dtype=np.int64)
-            first_free[rows] = kernels.first_free(self.store.data["active"], used.T, c, rows)
-            has_free = first_free >= 0
-            first_free = np.maximum(first_free, 0)
-        else:
-            free = ~lm["active"] & ~used[:, :c]
-            has_free = free.any(axis=1)
-            first_free = np.argmax(free, axis=1)
-        if np.any(is_new & ~has_free):
-            self.n_slots = c + 1
-            self.store.ensure(c)
-        return np.where(has_free, first_free, c)
 
     def _update_landmarks(self, z: np.ndarray, slots: np.ndarray, is_new: np.ndarray,
                           labels: np.ndarray) -> None:
@@ -712,7 +310,7 @@ class FastSLAM(SLAMFilter):
         if self.backend == "numba" and isinstance(self.store, DenseStore):
             ex = self.existence_model
             kernels.update_landmarks(self.store.data, z, slots, is_new, labels, self.poses,
-                                     self.sensor_noise_cov, ex.hit, ex.maximum)
+                                     self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum)
             return
         rows = np.broadcast_to(np.arange(self.n_particles), slots.shape)
         zb = np.broadcast_to(z[:, None, :], slots.shape + (2,))
@@ -720,10 +318,10 @@ class FastSLAM(SLAMFilter):
         if old.any():
             r, s = rows[old], slots[old]
             lm = self.store.get_pairs(r, s)
-            mu, sig = RangeBearingEKF(self.poses[r], lm["means"], lm["covs"], zb[old],
+            mu, sig = RangeBearingEKF(self.poses[r], lm.means, lm.covs, zb[old],
                                       self.sensor_noise_cov).posterior()
             self.store.set(r, s, means=mu, covs=sig,
-                           logodds=self.existence_model.hit_logodds(lm["logodds"]))
+                           logodds=self.existence_model.hit_logodds(lm.logodds))
         if is_new.any():
             r = rows[is_new]
             mu, sig = self._new_landmarks(self.poses[r], zb[is_new], (r.size,))
@@ -791,11 +389,11 @@ class FastSLAM(SLAMFilter):
 
     # ------------------------------------------------------------------ belief / export
 
-    def _reported(self, lm: dict[str, np.ndarray]) -> np.ndarray:
+    def _reported(self, lm: LandmarkBlock) -> np.ndarray:
         """Landmarks that are part of the estimate: active and, with existence on,
         confirmed (tentative ones may be clutter)."""
         if not self.existence:
-            return lm["active"]
+            return lm.active
         return self.existence_model.reported(lm)
 
     def spread_factor(self, w: np.ndarray | None = None) -> float:
@@ -828,7 +426,7 @@ class FastSLAM(SLAMFilter):
             best = int(np.argmax(w))
             lm = self.store.get_particle(best, self.n_slots)
             act = self._reported(lm)
-            ids, means, covs = lm["labels"][act], lm["means"][act], lm["covs"][act]
+            ids, means, covs = lm.labels[act], lm.means[act], lm.covs[act]
         else:
             ids, means, covs, _ = self._label_moments(w)
         return ids.astype(np.int64), means.copy(), covs.copy()
@@ -846,7 +444,7 @@ class FastSLAM(SLAMFilter):
 
     def _label_moments(self, w: np.ndarray):
         lm = self.store.get_all(self.n_slots)
-        return moments.label_moments(lm["means"], lm["covs"], lm["labels"], self._reported(lm),
+        return moments.label_moments(lm.means, lm.covs, lm.labels, self._reported(lm),
                                      w)
 
     def posterior_gaussian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -894,16 +492,17 @@ class FastSLAM1(FastSLAM):
         self.poses = step(self.poses, self._sample_controls(u), dt, self.vehicle)
 
     def _association_ekf(self, zi, lm):
-        return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
+        return RangeBearingEKF(self.poses[:, None, :], lm.means, lm.covs, zi,
                                self.sensor_noise_cov)
 
     def _weigh_known(self, z, lm, is_new) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):  # new slots hold zeros
-            ekf = RangeBearingEKF(self.poses[None], lm["means"], lm["covs"],
+            ekf = RangeBearingEKF(self.poses[None], lm.means, lm.covs,
                                   z[:, None, :], self.sensor_noise_cov)
             ll = self._true_density_loglik(z, lm) if self._weigh_sensor_model else ekf.loglik()
         old = np.flatnonzero(~is_new.any(axis=1))
-        self._keep_innovation_terms([_Rows(ekf, old)] if old.size else [], self.logw.copy())
+        rows = [InnovationRows(ekf, old)] if old.size else []
+        self._keep_innovation_terms(rows, self.logw.copy())
         self.logw += np.where(is_new, self.log_p0, ll).sum(axis=0)
 
 
@@ -950,7 +549,7 @@ class FastSLAM2(FastSLAM):
         return ekf.nu, ekf.s(), ekf.hx()
 
     def _association_ekf(self, zi, lm):
-        return RangeBearingEKF(self.poses[:, None, :], lm["means"], lm["covs"], zi,
+        return RangeBearingEKF(self.poses[:, None, :], lm.means, lm.covs, zi,
                                self.sensor_noise_cov, pose_cov=self.pose_covs[:, None, :, :])
 
     def _weigh_known(self, z, lm, is_new) -> None:
@@ -964,11 +563,11 @@ class FastSLAM2(FastSLAM):
                 continue
             every = bool(old.all())
             r = slice(None) if every else np.flatnonzero(old)
-            ekf = RangeBearingEKF(self.poses[r], lm["means"][k, r], lm["covs"][k, r], z[k],
+            ekf = RangeBearingEKF(self.poses[r], lm.means[k, r], lm.covs[k, r], z[k],
                                   self.sensor_noise_cov, pose_cov=self.pose_covs[r])
             add[r] += ekf.loglik()
             if every:
-                terms.append(_Rows(ekf, None))
+                terms.append(InnovationRows(ekf, None))
             self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
         self._keep_innovation_terms(terms, self.logw.copy())
         self.logw += add
@@ -981,8 +580,8 @@ class FastSLAM2(FastSLAM):
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         r = np.flatnonzero(rows_mask)
-        ekf = RangeBearingEKF(self.poses[r], lm["means"][r, slots[r]],
-                              lm["covs"][r, slots[r]], zi, self.sensor_noise_cov,
+        ekf = RangeBearingEKF(self.poses[r], lm.means[r, slots[r]],
+                              lm.covs[r, slots[r]], zi, self.sensor_noise_cov,
                               pose_cov=self.pose_covs[r])
         self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
 

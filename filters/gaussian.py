@@ -19,12 +19,13 @@ from scipy.linalg.lapack import dpotrf, dtrtrs
 from filters.association import (
     NEW,
     REJECT,
-    footprint_range,
     jcbb,
     nearest_neighbour,
     nis_matrix,
 )
 from filters.base import Belief, SLAMFilter
+from filters.footprint import SensorFootprint
+from filters.logodds import LogOdds
 from filters.tracks import Tracks, TrackSettings
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import observe_with_jacobians
@@ -93,25 +94,19 @@ class GaussianSLAM(SLAMFilter):
         check_range("gate_new", gate_new, gate_accept, 1e6)
         check_range("jcbb_confidence", jcbb_confidence, 0.0, 1.0, low_open=True, high_open=True)
         check_int("jcbb_max_nodes", jcbb_max_nodes, minimum=1, maximum=10**7)
-        if max_range is not None:
-            check_positive("max_range", max_range, maximum=1e4)
+        self.footprint = SensorFootprint(max_range, fov_deg, max_detections)
         self.gate_accept = float(gate_accept)
         self.gate_new = float(gate_new)
         self.jcbb_confidence = float(jcbb_confidence)
         self.jcbb_max_nodes = int(jcbb_max_nodes)
-        self.max_range = max_range
-        check_range("fov_deg", fov_deg, 0.0, 360.0, low_open=True)
-        self.half_fov = math.radians(fov_deg) / 2.0
-        if max_detections is not None:
-            check_int("max_detections", max_detections, minimum=1, maximum=10_000)
-        self.max_detections = max_detections
         if track_management is not None and not isinstance(track_management, (bool, np.bool_)):
             raise ValueError(f"track_management must be True, False or None, "
                              f"got {track_management!r}")
         self.track_management = (association != "known") if track_management is None \
             else bool(track_management)
-        self.track_settings = TrackSettings(confirm_hits, confirm_window, logodds_hit,
-                                            logodds_miss, logodds_min, logodds_max)
+        self.track_settings = TrackSettings(
+            confirm_hits, confirm_window,
+            LogOdds(logodds_hit, logodds_miss, logodds_min, logodds_max))
 
     # ------------------------------------------------------------------ state
 
@@ -374,7 +369,7 @@ class GaussianSLAM(SLAMFilter):
         m = self.n_landmarks
         associated = np.zeros(m, dtype=bool)
         associated[matched_slots] = True
-        missed = self._in_footprint(footprint_range(self.max_range, z, self.max_detections))
+        missed = self._in_footprint(self.footprint.evidence_range(z))
         missed[m_before:] = False  # created by this scan
         missed[associated] = False
         missed[self._near] = False  # an ambiguous observation may have been it

@@ -32,6 +32,7 @@ import numpy as np
 from filters.base import Belief, SLAMFilter
 from filters.ekf import EKFSLAM
 from filters.fastslam import FastSLAM, FastSLAM1, FastSLAM2
+from filters.footprint import SensorFootprint
 from filters.fusion import FusionForm, FusionResult, LinearFusion, UnscentedFusion, fuse_submap
 from filters.gaussian import GaussianSLAM
 from filters.ukf import UKFSLAM
@@ -122,16 +123,16 @@ class HybridSLAM(SLAMFilter):
             else {"motion_noise_cov": self.motion_noise_cov}) | (
             {"sensor_noise": self.sensor_noise} if self.sensor_noise is not None
             else {"sensor_noise_cov": self.sensor_noise_cov})
-        lopts = dict(n_particles=n_particles, max_range=max_range, fov_deg=fov_deg,
-                     max_detections=max_detections,
+        self.footprint = SensorFootprint(max_range, fov_deg, max_detections)
+        lopts = dict(n_particles=n_particles, **self.footprint.options(),
                      association="known" if association == "known" else "ml",
                      spread_correction=spread_correction)
         lopts.update(local_options or {})
         self.local: FastSLAM = LOCAL_FILTERS[local](**common, **lopts)
         # the global filter is fed only fused submaps, whose landmarks the particles
         # already confirmed: no track management of its own
-        gopts = dict(association=association,
-                     max_range=max_range, track_management=False)
+        gopts = dict(association=association, **self.footprint.options(),
+                     track_management=False)
         gopts.update(global_options or {})
         self.global_: GaussianSLAM = self.global_cls(**common, **gopts)
         self.n_particles = self.local.n_particles

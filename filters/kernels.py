@@ -759,7 +759,7 @@ def update_landmarks(data: dict, z, slots, is_new, new_labels, poses, sensor_cov
     """:func:`_update_landmarks` on a slot-major store's arrays ``data`` (in place)."""
     n = poses.shape[0]
     fn = update_landmarks_parallel if use_parallel(n) else update_landmarks_serial
-    fn(data["means"], data["covs"], data["logodds"], data["active"], data["labels"],
+    fn(data.means, data.covs, data.logodds, data.active, data.labels,
        np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
        np.ascontiguousarray(is_new), np.ascontiguousarray(new_labels, dtype=np.int64), poses,
        float(sensor_cov[0, 0]), float(sensor_cov[0, 1]), float(sensor_cov[1, 1]),
@@ -785,7 +785,7 @@ def weigh_known(z, slots, is_new, data: dict, poses, pose_covs, sensor_cov, log_
     has_cov = pose_covs is not None
     fn = weigh_known_parallel if use_parallel(n) else weigh_known_serial
     fn(np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
-       np.ascontiguousarray(is_new), data["means"], data["covs"], data["logodds"], poses,
+       np.ascontiguousarray(is_new), data.means, data.covs, data.logodds, poses,
        pose_covs if has_cov else np.zeros((1, 3, 3)), has_cov, float(sensor_cov[0, 0]),
        float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(log_p0),
        bool(fused and not has_cov), float(hit), float(maximum), add, innov)

@@ -24,25 +24,49 @@ mark-and-compact pass.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
 FIELDS = ("means", "covs", "logodds", "active", "labels")
 
 
-def _empty(n: int, c: int) -> dict[str, np.ndarray]:
-    return {
-        "means": np.zeros((n, c, 2)),
-        "covs": np.zeros((n, c, 2, 2)),
-        "logodds": np.zeros((n, c)),
-        "active": np.zeros((n, c), dtype=bool),
-        "labels": np.full((n, c), -1, dtype=np.int64),
-    }
+@dataclass
+class LandmarkBlock:
+    """Landmarks of a store over some leading shape (``(N,)`` particles, ``(N, C)``
+    particles x slots, ``(K, N)`` slots x particles, ...): ``means (..., 2)`` [m],
+    ``covs (..., 2, 2)`` [m^2], existence ``logodds (...)``, ``active (...)`` and
+    ``labels (...)`` (which landmark it is, shared across particles; -1 for none)."""
+
+    means: np.ndarray
+    covs: np.ndarray
+    logodds: np.ndarray
+    active: np.ndarray
+    labels: np.ndarray
+
+    @classmethod
+    def empty(cls, *shape: int) -> LandmarkBlock:
+        """Inactive zeros (labels -1) of leading shape ``shape``."""
+        return cls(np.zeros(shape + (2,)), np.zeros(shape + (2, 2)), np.zeros(shape),
+                   np.zeros(shape, dtype=bool), np.full(shape, -1, dtype=np.int64))
+
+    def items(self) -> Iterator[tuple[str, np.ndarray]]:
+        """``(field, array)`` in :data:`FIELDS` order."""
+        return ((name, getattr(self, name)) for name in FIELDS)
+
+    def map(self, fn: Callable[[np.ndarray], np.ndarray]) -> LandmarkBlock:
+        """A block of ``fn`` of each field."""
+        return LandmarkBlock(*(fn(getattr(self, name)) for name in FIELDS))
 
 
-def _empty_major(c: int, n: int) -> dict[str, np.ndarray]:
+def _empty(n: int, c: int) -> LandmarkBlock:
+    return LandmarkBlock.empty(n, c)
+
+
+def _empty_major(c: int, n: int) -> LandmarkBlock:
     """:func:`_empty` with the slot axis first: arrays ``(c, n, ...)``."""
-    return {k: np.ascontiguousarray(np.swapaxes(v, 0, 1)) for k, v in _empty(n, c).items()}
+    return LandmarkBlock.empty(c, n)
 
 
 class LandmarkStore(ABC):
@@ -52,12 +76,12 @@ class LandmarkStore(ABC):
     capacity: int
 
     @abstractmethod
-    def get(self, slots) -> dict[str, np.ndarray]:
+    def get(self, slots) -> LandmarkBlock:
         """Slot ``slots[i]`` of particle ``i`` for every particle (or one slot for all):
         arrays ``(N, ...)``."""
 
     @abstractmethod
-    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> LandmarkBlock:
         """Slot ``slots[j]`` of particle ``rows[j]`` (any pairs): arrays ``(P, ...)``."""
 
     @abstractmethod
@@ -66,7 +90,7 @@ class LandmarkStore(ABC):
         ``slots[i]`` of particle ``rows[i]`` (``rows`` distinct)."""
 
     @abstractmethod
-    def get_all(self, limit: int) -> dict[str, np.ndarray]:
+    def get_all(self, limit: int) -> LandmarkBlock:
         """Slots ``0..limit-1`` of every particle: arrays ``(N, limit, ...)``."""
 
     @abstractmethod
@@ -95,12 +119,12 @@ class LandmarkStore(ABC):
             sel = rank == r
             self.set(rows[sel], slots[sel], **{k: v[sel] for k, v in values.items()})
 
-    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
+    def get_slots(self, slots: np.ndarray) -> LandmarkBlock:
         """Slots ``slots (K,)`` of every particle: arrays ``(K, N, ...)``."""
         got = [self.get(int(s)) for s in slots]
         if not got:
-            return {k: v[:0] for k, v in _empty_major(0, self.n).items()}
-        return {k: np.stack([g[k] for g in got]) for k in FIELDS}
+            return _empty_major(0, self.n)
+        return LandmarkBlock(*(np.stack([getattr(g, k) for g in got]) for k in FIELDS))
 
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         """Write ``values`` (arrays ``(K, N, ...)``) into slots ``slots (K,)`` (distinct)
@@ -109,13 +133,13 @@ class LandmarkStore(ABC):
         for j, s in enumerate(np.asarray(slots).tolist()):
             self.set(rows, np.full(self.n, s), **{k: v[j] for k, v in values.items()})
 
-    def slot_major(self, limit: int) -> dict[str, np.ndarray]:
+    def slot_major(self, limit: int) -> LandmarkBlock:
         """Slots ``0..limit-1`` of every particle, slot-major ``(limit, N, ...)``, for
         reading (the compiled kernels' layout): a view where the store holds them so."""
         return self.get_slots(np.arange(limit))
 
     @abstractmethod
-    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
+    def get_particle(self, row: int, limit: int) -> LandmarkBlock:
         """Slots ``0..limit-1`` of particle ``row``: arrays ``(limit, ...)``."""
 
     def ensure(self, slot: int) -> None:
@@ -135,54 +159,54 @@ class DenseStore(LandmarkStore):
         self.capacity = capacity
         self.data = _empty_major(capacity, n)
 
-    def get(self, slots) -> dict[str, np.ndarray]:
+    def get(self, slots) -> LandmarkBlock:
         if np.ndim(slots) == 0:  # one slot for every particle: a contiguous copy
             s = int(slots)
-            return {k: v[s].copy() for k, v in self.data.items()}
+            return self.data.map(lambda v: v[s].copy())
         r = np.arange(self.n)
-        return {k: v[slots, r] for k, v in self.data.items()}
+        return self.data.map(lambda v: v[slots, r])
 
-    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
-        return {k: v[slots, rows] for k, v in self.data.items()}
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> LandmarkBlock:
+        return self.data.map(lambda v: v[slots, rows])
 
     def set(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         for k, v in values.items():
-            self.data[k][slots, rows] = v
+            getattr(self.data, k)[slots, rows] = v
 
-    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
-        return {k: v[slots] for k, v in self.data.items()}  # fancy index: a copy
+    def get_slots(self, slots: np.ndarray) -> LandmarkBlock:
+        return self.data.map(lambda v: v[slots])  # fancy index: a copy
 
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         for k, v in values.items():
-            self.data[k][slots] = v
+            getattr(self.data, k)[slots] = v
 
-    def get_all(self, limit: int) -> dict[str, np.ndarray]:
-        return {k: np.swapaxes(v[:limit], 0, 1) for k, v in self.data.items()}
+    def get_all(self, limit: int) -> LandmarkBlock:
+        return self.data.map(lambda v: np.swapaxes(v[:limit], 0, 1))
 
-    def slot_major(self, limit: int) -> dict[str, np.ndarray]:
-        return {k: v[:limit] for k, v in self.data.items()}  # views
+    def slot_major(self, limit: int) -> LandmarkBlock:
+        return self.data.map(lambda v: v[:limit])  # views
 
-    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
-        return {k: v[:limit, row] for k, v in self.data.items()}
+    def get_particle(self, row: int, limit: int) -> LandmarkBlock:
+        return self.data.map(lambda v: v[:limit, row])
 
     def set_many(self, rows: np.ndarray, slots: np.ndarray, **values: np.ndarray) -> None:
         self.set(rows, slots, **values)  # fancy assignment takes repeated rows as they are
 
     def resample(self, idx: np.ndarray) -> None:
         # a gather copies: afterwards no two particles share landmark storage
-        self.data = {k: np.take(v, idx, axis=1) for k, v in self.data.items()}
+        self.data = self.data.map(lambda v: np.take(v, idx, axis=1))
 
     def grow(self, capacity: int) -> None:
         if capacity <= self.capacity:
             return
         new = _empty_major(capacity, self.n)
         for k, v in self.data.items():
-            new[k][: self.capacity] = v
+            getattr(new, k)[: self.capacity] = v
         self.data = new
         self.capacity = capacity
 
     def nbytes(self) -> int:
-        return int(sum(v.nbytes for v in self.data.values()))
+        return int(sum(v.nbytes for _, v in self.data.items()))
 
 
 class TreeStore(LandmarkStore):
@@ -223,12 +247,12 @@ class TreeStore(LandmarkStore):
 
     def _alloc_leaves(self, k: int) -> np.ndarray:
         need = self._n_leaves + k
-        cap = self._leaves["means"].shape[0]
+        cap = self._leaves.means.shape[0]
         if need > cap:
             new_cap = max(need, 2 * cap, 16)
             grown = _empty(new_cap, self.block)
             for key, v in self._leaves.items():
-                grown[key][: self._n_leaves] = v[: self._n_leaves]
+                getattr(grown, key)[: self._n_leaves] = v[: self._n_leaves]
             self._leaves = grown
         ids = np.arange(self._n_leaves, need)
         self._n_leaves = need
@@ -264,45 +288,40 @@ class TreeStore(LandmarkStore):
             node = nxt
         return node
 
-    def get(self, slots) -> dict[str, np.ndarray]:
+    def get(self, slots) -> LandmarkBlock:
         slots = np.broadcast_to(np.asarray(slots, dtype=np.int64), (self.n,))
         leaf = self._leaf_ids(self.roots, slots)
         off = slots % self.block
-        out = _empty(self.n, 1)
-        out = {k: v[:, 0] for k, v in out.items()}
+        out = LandmarkBlock.empty(self.n)
         ok = leaf >= 0
         for k, v in self._leaves.items():
-            out[k][ok] = v[leaf[ok], off[ok]]
+            getattr(out, k)[ok] = v[leaf[ok], off[ok]]
         return out
 
-    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> dict[str, np.ndarray]:
+    def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> LandmarkBlock:
         rows = np.asarray(rows, dtype=np.int64)
         slots = np.asarray(slots, dtype=np.int64)
         leaf = self._leaf_ids(self.roots[rows], slots)
         off = slots % self.block
-        out = {k: v[:, 0] for k, v in _empty(rows.size, 1).items()}
+        out = LandmarkBlock.empty(rows.size)
         ok = leaf >= 0
         for k, v in self._leaves.items():
-            out[k][ok] = v[leaf[ok], off[ok]]
+            getattr(out, k)[ok] = v[leaf[ok], off[ok]]
         return out
 
-    def get_slots(self, slots: np.ndarray) -> dict[str, np.ndarray]:
+    def get_slots(self, slots: np.ndarray) -> LandmarkBlock:
         slots = np.asarray(slots, dtype=np.int64)
         k = slots.size
         flat = np.repeat(slots, self.n)  # (K * N,): slot-major like the result
         leaf = self._leaf_ids(np.tile(self.roots, k), flat)
         off = flat % self.block
         ok = leaf >= 0
-        out = {}
+        out = LandmarkBlock.empty(k * self.n)
         for key, v in self._leaves.items():
-            got = np.zeros((k * self.n,) + v.shape[2:], v.dtype)
-            if key == "labels":
-                got[:] = -1
-            got[ok] = v[leaf[ok], off[ok]]
-            out[key] = got.reshape((k, self.n) + v.shape[2:])
-        return out
+            getattr(out, key)[ok] = v[leaf[ok], off[ok]]
+        return out.map(lambda v: v.reshape((k, self.n) + v.shape[1:]))
 
-    def get_all(self, limit: int) -> dict[str, np.ndarray]:
+    def get_all(self, limit: int) -> LandmarkBlock:
         n_blocks = -(-limit // self.block)
         out = _empty(self.n, n_blocks * self.block)
         blocks = np.arange(n_blocks)
@@ -310,20 +329,19 @@ class TreeStore(LandmarkStore):
                               np.tile(blocks * self.block, self.n)).reshape(self.n, n_blocks)
         ok = leaf >= 0
         for k, v in self._leaves.items():
-            dst = out[k].reshape((self.n, n_blocks, self.block) + v.shape[2:])
+            dst = getattr(out, k).reshape((self.n, n_blocks, self.block) + v.shape[2:])
             dst[ok] = v[leaf[ok]]
-        return {k: v[:, :limit] for k, v in out.items()}
+        return out.map(lambda v: v[:, :limit])
 
-    def get_particle(self, row: int, limit: int) -> dict[str, np.ndarray]:
+    def get_particle(self, row: int, limit: int) -> LandmarkBlock:
         n_blocks = -(-limit // self.block)
         blocks = np.arange(n_blocks)
         leaf = self._leaf_ids(np.full(n_blocks, self.roots[row]), blocks * self.block)
         out = _empty(n_blocks, self.block)
         ok = leaf >= 0
         for k, v in self._leaves.items():
-            out[k][ok] = v[leaf[ok]]
-        return {k: v.reshape((n_blocks * self.block,) + v.shape[2:])[:limit]
-                for k, v in out.items()}
+            getattr(out, k)[ok] = v[leaf[ok]]
+        return out.map(lambda v: v.reshape((n_blocks * self.block,) + v.shape[2:])[:limit])
 
     # ------------------------------------------------------------------ writes
 
@@ -391,10 +409,10 @@ class TreeStore(LandmarkStore):
             if had.any():
                 v[new_leaf[had]] = v[old_leaf[had]]
             if fresh is not None:
-                v[new_leaf[~had]] = fresh[k][0]
+                v[new_leaf[~had]] = getattr(fresh, k)[0]
         off = slots % self.block
         for k, val in values.items():
-            self._leaves[k][new_leaf[group], off] = val
+            getattr(self._leaves, k)[new_leaf[group], off] = val
         # one new node per (particle, node) on the paths, bottom-up
         child = new_leaf[group]  # per pair: the new id of its child on the path
         for level in range(self.depth - 1, -1, -1):
@@ -437,7 +455,7 @@ class TreeStore(LandmarkStore):
         node_map = np.full(self._nodes.shape[0], -1, dtype=np.int64)
         all_live = np.concatenate(live_nodes) if live_nodes else np.empty(0, np.int64)
         node_map[all_live] = np.arange(all_live.size)
-        leaf_map = np.full(self._leaves["means"].shape[0], -1, dtype=np.int64)
+        leaf_map = np.full(self._leaves.means.shape[0], -1, dtype=np.int64)
         leaf_map[live_leaves] = np.arange(live_leaves.size)
         # rewrite pointers: internal levels point at nodes, the last level at leaves
         new_nodes = np.full((2 * all_live.size + (4 * self.n + headroom) * self.depth + 16,
@@ -456,7 +474,7 @@ class TreeStore(LandmarkStore):
         cap = 2 * live_leaves.size + 4 * self.n + headroom + 16
         leaves = _empty(cap, self.block)
         for k, v in self._leaves.items():
-            leaves[k][: live_leaves.size] = v[live_leaves]
+            getattr(leaves, k)[: live_leaves.size] = v[live_leaves]
         self._leaves = leaves
         self._n_leaves = live_leaves.size
         live_root = self.roots >= 0
@@ -465,7 +483,7 @@ class TreeStore(LandmarkStore):
         self._live_after_gc = live_leaves.size
 
     def nbytes(self) -> int:
-        leaves = sum(v[: self._n_leaves].nbytes for v in self._leaves.values())
+        leaves = sum(v[: self._n_leaves].nbytes for _, v in self._leaves.items())
         return int(leaves + self._nodes[: self._n_nodes].nbytes + self.roots.nbytes)
 
 
@@ -506,15 +524,15 @@ class SlotBounds:
             from filters import kernels
 
             d = store.data
-            kernels.slot_bounds(d["means"], d["covs"], d["active"], slots, self.lo,
-                                self.hi, self.trace)
+            kernels.slot_bounds(d.means, d.covs, d.active, slots, self.lo, self.hi,
+                                self.trace)
             return
         got = store.get_slots(slots)  # (K, N, ...)
-        act = got["active"][..., None]
-        self.lo[slots] = np.where(act, got["means"], np.inf).min(axis=1)
-        self.hi[slots] = np.where(act, got["means"], -np.inf).max(axis=1)
-        tr = got["covs"][..., 0, 0] + got["covs"][..., 1, 1]
-        self.trace[slots] = np.where(got["active"], tr, -np.inf).max(axis=1)
+        act = got.active[..., None]
+        self.lo[slots] = np.where(act, got.means, np.inf).min(axis=1)
+        self.hi[slots] = np.where(act, got.means, -np.inf).max(axis=1)
+        tr = got.covs[..., 0, 0] + got.covs[..., 1, 1]
+        self.trace[slots] = np.where(got.active, tr, -np.inf).max(axis=1)
 
     def near(self, limit: int, points: np.ndarray, radius) -> np.ndarray:
         """Sorted slots among ``0..limit-1`` whose box lies within ``radius`` [m] (a

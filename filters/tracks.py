@@ -13,36 +13,26 @@ estimate a filter reports.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from filters.logodds import LogOdds
 from uhs_gym.validation import check_int
 
 
 @dataclass(frozen=True)
 class TrackSettings:
     """Confirmation (``confirm_hits`` associations within ``confirm_window`` scans) and
-    existence log-odds (``hit``, ``miss`` >= 0; ``minimum`` < 0 < ``maximum``)."""
+    the existence evidence ``logodds`` (:class:`~filters.logodds.LogOdds`)."""
 
     confirm_hits: int = 2
     confirm_window: int = 10
-    hit: float = 1.0
-    miss: float = 0.6
-    minimum: float = -1.5
-    maximum: float = 4.0
+    logodds: LogOdds = LogOdds()
 
     def __post_init__(self) -> None:
         check_int("confirm_hits", self.confirm_hits, minimum=1)
         check_int("confirm_window", self.confirm_window, minimum=1)
-        values = (self.hit, self.miss, self.minimum, self.maximum)
-        if not (all(math.isfinite(v) for v in values) and self.hit >= 0 and self.miss >= 0
-                and self.minimum < 0 < self.maximum):
-            raise ValueError(
-                "need logodds_hit, logodds_miss >= 0 and logodds_min < 0 < logodds_max; got "
-                f"hit={self.hit!r}, miss={self.miss!r}, min={self.minimum!r}, "
-                f"max={self.maximum!r}")
 
 
 class Tracks:
@@ -72,14 +62,15 @@ class Tracks:
         created by this scan are neither). Returns the ``(M,)`` mask of landmarks to
         delete; the caller removes them with :meth:`keep`."""
         st = self.settings
+        ev = st.logodds
         self.hits = self.hits + associated
-        lo = self.logodds + st.hit * associated - st.miss * missed
-        self.logodds = np.minimum(lo, st.maximum)
+        lo = self.logodds + ev.hit * associated - ev.miss * missed
+        self.logodds = np.minimum(lo, ev.maximum)
         age = self.scan - self.born
         self.confirmed |= (self.hits >= st.confirm_hits) & (age <= st.confirm_window)
         self.scan += 1
         expired = ~self.confirmed & (age >= st.confirm_window)
-        return expired | (self.logodds < st.minimum)
+        return expired | (self.logodds < ev.minimum)
 
     def keep(self, mask: np.ndarray) -> None:
         """Keep the landmarks where ``mask`` is true (in order)."""

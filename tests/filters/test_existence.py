@@ -12,17 +12,17 @@ def _brute_force_victims(lm, poses, touched, sensor_cov, merge_nis):
     """Every (particle, touched, slot) pair tested with the full 2x2 inverse."""
     n, k = touched.shape
     r = np.arange(n)[:, None]
-    mu_t, sig_t = lm["means"][r, touched], lm["covs"][r, touched]
+    mu_t, sig_t = lm.means[r, touched], lm.covs[r, touched]
     _, gz = inverse_observe_jacobians(poses[:, None, :], observe(poses[:, None, :], mu_t))
-    s = (sig_t + gz @ sensor_cov @ np.swapaxes(gz, -1, -2))[:, :, None] + lm["covs"][:, None]
-    d = mu_t[:, :, None, :] - lm["means"][:, None, :, :]
+    s = (sig_t + gz @ sensor_cov @ np.swapaxes(gz, -1, -2))[:, :, None] + lm.covs[:, None]
+    d = mu_t[:, :, None, :] - lm.means[:, None, :, :]
     d2 = np.einsum("nkci,nkcij,nkcj->nkc", d, inv2(s)[0], d)
     victims = set()
     for i, j, c in zip(*np.nonzero(d2 < merge_nis), strict=True):
         t = touched[i, j]
-        if c == t or not (lm["active"][i, c] and lm["active"][i, t]):
+        if c == t or not (lm.active[i, c] and lm.active[i, t]):
             continue
-        victims.add((i, c if lm["labels"][i, c] > lm["labels"][i, t] else t))
+        victims.add((i, c if lm.labels[i, c] > lm.labels[i, t] else t))
     return victims
 
 
@@ -59,11 +59,11 @@ def test_merge_duplicates_removes_exactly_the_brute_force_pairs(with_bounds, mix
     ex = Existence(merge_nis=4.0)
     expected = _brute_force_victims(store.get_all(c), poses, touched, sensor_cov, 4.0)
     assert len(expected) > 5  # the field does hold duplicates
-    before = store.get_all(c)["active"].copy()
+    before = store.get_all(c).active.copy()
     bounds = None
     if with_bounds:
         bounds = SlotBounds()
         bounds.refresh(store, np.arange(c))
     ex.merge_duplicates(store, c, poses, touched, sensor_cov, bounds=bounds)
-    removed = set(zip(*np.nonzero(before & ~store.get_all(c)["active"]), strict=True))
+    removed = set(zip(*np.nonzero(before & ~store.get_all(c).active), strict=True))
     assert removed == expected

@@ -54,8 +54,8 @@ def test_fastslam2_weight_is_the_predictive_density_of_z():
     f = FastSLAM2(n_particles=1, sensor_noise_cov=R)
     f.reset(np.zeros(3), np.diag([0.2**2, 0.2**2, math.radians(2) ** 2]))
     f.update(np.array([[20.0, 0.3]]), ids=[0])  # maps the landmark (pose gets sampled)
-    mu = f.store.get(0)["means"][0]
-    sig = f.store.get(0)["covs"][0]
+    mu = f.store.get(0).means[0]
+    sig = f.store.get(0).covs[0]
     f.pose_covs[:] = np.diag([0.1**2, 0.1**2, math.radians(1.5) ** 2])
     x_hat = f.poses[0].copy()
     rng = np.random.default_rng(0)
@@ -197,10 +197,10 @@ def test_resampled_particles_do_not_alias(store):
           active=np.ones(4, bool))
     s.resample(np.array([0, 0, 0, 1]))
     s.set(np.array([1]), np.array([7]), means=np.array([[99.0, 99.0]]))
-    got = s.get(np.full(4, 7))["means"]
+    got = s.get(np.full(4, 7)).means
     np.testing.assert_array_equal(got, [[0, 1], [99, 99], [0, 1], [2, 3]])
     if store is DenseStore:
-        d = s.data["means"]
+        d = s.data.means
         assert not np.shares_memory(d[0], d[1])
 
 
@@ -227,12 +227,12 @@ def test_store_random_operations_agree():
             for s in (d, t):
                 s.ensure(199)
             a, b = d.get(slots), t.get(slots)
-            for k in a:
-                np.testing.assert_array_equal(a[k], b[k])
+            for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
+                np.testing.assert_array_equal(x, y, err_msg=k)
     a, b = d.get_all(200), t.get_all(200)
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k])
-    np.testing.assert_array_equal(d.get_particle(3, 150)["means"], t.get_particle(3, 150)["means"])
+    for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    np.testing.assert_array_equal(d.get_particle(3, 150).means, t.get_particle(3, 150).means)
 
 
 @pytest.mark.parametrize("store_cls", [DenseStore, TreeStore])
@@ -263,22 +263,22 @@ def test_slot_bounds_keep_every_slot_a_particle_holds_in_range(store_cls):
         pts = rng.uniform(-100, 100, (4, 3))
         radius = rng.uniform(1, 40)
         lm = store.get_all(c)
-        d = np.hypot(lm["means"][..., None, 0] - pts[:, 0], lm["means"][..., None, 1] - pts[:, 1])
+        d = np.hypot(lm.means[..., None, 0] - pts[:, 0], lm.means[..., None, 1] - pts[:, 1])
         box_lo, box_hi = pts[:, :2].min(0), pts[:, :2].max(0)
-        inside_box = np.all((lm["means"] >= box_lo) & (lm["means"] <= box_hi), axis=-1)
-        truth = np.flatnonzero((lm["active"] & ((d <= radius).any(-1) | inside_box)).any(0))
+        inside_box = np.all((lm.means >= box_lo) & (lm.means <= box_hi), axis=-1)
+        truth = np.flatnonzero((lm.active & ((d <= radius).any(-1) | inside_box)).any(0))
         got = bounds.near(c, pts, radius)
         assert set(truth) <= set(got), step
         dropped += c - len(got)
-        tr = lm["covs"][..., 0, 0] + lm["covs"][..., 1, 1]
-        assert np.all(np.where(lm["active"], tr, -np.inf) <= bounds.traces(c)[None] + 1e-12)
+        tr = lm.covs[..., 0, 0] + lm.covs[..., 1, 1]
+        assert np.all(np.where(lm.active, tr, -np.inf) <= bounds.traces(c)[None] + 1e-12)
     assert dropped > 0  # the bound does drop slots: a test that could not fail otherwise
     fresh = SlotBounds()
     fresh.refresh(store, np.arange(c))
     lm = store.get_all(c)
     box = fresh.near(c, np.array([[0.0, 0.0, 0.0]]), 0.0)  # the slots whose box holds 0
     for s in range(c):
-        m = lm["means"][lm["active"][:, s], s]
+        m = lm.means[lm.active[:, s], s]
         holds = m.size and np.all(m.min(0) <= 0) and np.all(m.max(0) >= 0)
         assert (s in box) == bool(holds)
 
@@ -321,15 +321,15 @@ def test_posterior_gaussian_is_the_moment_match_of_the_particles():
     assert labels.tolist() == [0, 1] and mean.shape == (7,) and cov.shape == (7, 7)
     w = np.exp(f.logw)
     lm = f.store.get_all(2)
-    s = np.concatenate([f.poses, lm["means"].reshape(20, 4)], axis=1)
+    s = np.concatenate([f.poses, lm.means.reshape(20, 4)], axis=1)
     ref_mean = w @ s
     ref_mean[2] = np.angle(np.sum(w * np.exp(1j * f.poses[:, 2])))
     d = s - ref_mean
     d[:, 2] = uhs_gym.wrap_angle(d[:, 2])
     blocks = np.zeros((20, 7, 7))
     blocks[:, :3, :3] = f.pose_covs
-    blocks[:, 3:5, 3:5] = lm["covs"][:, 0]
-    blocks[:, 5:7, 5:7] = lm["covs"][:, 1]
+    blocks[:, 3:5, 3:5] = lm.covs[:, 0]
+    blocks[:, 5:7, 5:7] = lm.covs[:, 1]
     ref_cov = np.einsum("n,nij->ij", w, blocks) + (d * w[:, None]).T @ d
     np.testing.assert_allclose(mean, ref_mean, atol=1e-6)
     np.testing.assert_allclose(cov, ref_cov, atol=1e-9)

@@ -183,7 +183,7 @@ def test_merge_is_the_numpy_merge(store_cls):
         bounds.refresh(store, np.arange(c))
         Existence(merge_nis=4.0).merge_duplicates(store, c, poses, touched, R,
                                                   bounds=bounds, compiled=compiled)
-        removed.append(active & ~store.get_slots(np.arange(c))["active"])
+        removed.append(active & ~store.get_slots(np.arange(c)).active)
     assert removed[0].sum() > 100  # the planted duplicates go
     np.testing.assert_array_equal(removed[1], removed[0])
 

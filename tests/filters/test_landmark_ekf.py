@@ -109,11 +109,11 @@ def test_batched_slot_access_agrees_with_per_slot_access(store_cls):
     store.set_slots(slots, **vals)
     got = store.get_slots(slots)
     for k, v in vals.items():
-        np.testing.assert_array_equal(got[k], v)
+        np.testing.assert_array_equal(getattr(got, k), v)
         for j, s in enumerate(slots):
-            np.testing.assert_array_equal(store.get(int(s))[k], v[j])
+            np.testing.assert_array_equal(getattr(store.get(int(s)), k), v[j])
     idx = rng.integers(0, n, n)
     store.resample(idx)
     for k, v in vals.items():
-        np.testing.assert_array_equal(store.get_slots(slots)[k], v[:, idx])
-    assert not store.get_slots(np.array([3]))["active"].any()  # untouched slot
+        np.testing.assert_array_equal(getattr(store.get_slots(slots), k), v[:, idx])
+    assert not store.get_slots(np.array([3])).active.any()  # untouched slot

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import filters
+from filters.landmark_store import LandmarkBlock
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.metrics import monte_carlo_summary
 from uhs_gym.models.noise import Gaussian, Mixture, StudentT
@@ -69,7 +70,8 @@ def test_fastslam1_weight_is_an_unbiased_estimate_of_the_true_likelihood():
     mu, sig = np.array([8.0, 1.0]), np.array([[0.04, 0.01], [0.01, 0.02]])
     z = observe(np.zeros(3), mu) + np.array([0.2, 0.02])
     k = 200000
-    lm = {"means": np.tile(mu, (1, k, 1)), "covs": np.tile(sig, (1, k, 1, 1))}
+    lm = LandmarkBlock.empty(1, k)
+    lm.means[:], lm.covs[:] = mu, sig
     f.poses = np.zeros((k, 3))
     est = np.exp(f._true_density_loglik(z[None] - SENSOR.mean, lm))
     m = np.random.default_rng(4).multivariate_normal(mu, sig, 400000)

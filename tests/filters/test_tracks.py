@@ -8,6 +8,7 @@ import pytest
 
 from agents import WaypointController
 from filters import EKFSLAM, UKFSLAM
+from filters.logodds import LogOdds
 from filters.tracks import Tracks, TrackSettings
 from uhs_gym.models import observe
 from uhs_lab import make_slam_env
@@ -16,7 +17,8 @@ R = np.diag([0.1**2, math.radians(1.0) ** 2])
 
 
 def test_tracks_confirm_expire_and_delete_on_negative_evidence():
-    t = Tracks(TrackSettings(confirm_hits=2, confirm_window=3, miss=0.6, minimum=-1.5))
+    t = Tracks(TrackSettings(confirm_hits=2, confirm_window=3,
+                                logodds=LogOdds(miss=0.6, minimum=-1.5)))
     t.add(3)
     none = np.zeros(3, bool)
     # landmark 0 seen on the next two scans: confirmed; 1 never again: expires after 3
@@ -31,7 +33,7 @@ def test_tracks_confirm_expire_and_delete_on_negative_evidence():
     with pytest.raises(ValueError, match="confirm_hits"):
         TrackSettings(confirm_hits=0)
     with pytest.raises(ValueError, match="logodds_min"):
-        TrackSettings(minimum=0.5)
+        LogOdds(minimum=0.5)
 
 
 def test_deleting_a_landmark_removes_exactly_its_rows_and_columns():

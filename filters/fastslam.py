@@ -141,6 +141,13 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
     """
 
     supported_associations = ("known", "ml")
+    #: whether the compiled backend may compute what feeds the particles' state (their
+    #: poses, landmark means and covariances) — its C library's atan2, log, sin and cos
+    #: differ from numpy's SIMD ones in the last bit — or only decisions and bounds
+    #: (association choices, duplicate pairs, slot bounds, free slots), which do not
+    #: carry those bits on. FastSLAM 1.0: yes, its runs stay the numpy runs (a whole
+    #: 59,505-step study run gave the same figures to the last digit); FastSLAM 2.0: no
+    kernels_update_state = True
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
                  motion_noise=None, sensor_noise=None,
@@ -307,7 +314,8 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
         """A scan's landmark EKF updates (associated) and initialisations (new) from the
         poses, all at once: observation ``z[k]`` went to slot ``slots[k, i]`` of particle
         ``i`` (``(K, N)``; distinct per particle, so the updates are independent)."""
-        if self.backend == "numba" and isinstance(self.store, DenseStore):
+        if self.backend == "numba" and self.kernels_update_state and \
+                isinstance(self.store, DenseStore):
             ex = self.existence_model
             kernels.update_landmarks(self.store.data, z, slots, is_new, labels, self.poses,
                                      self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum)
@@ -524,17 +532,17 @@ class FastSLAM2(FastSLAM):
     for a 2-D control noise driving a 3-D pose over several steps has no closed form.
     """
 
+    #: its proposal draws through the eigenvectors of ``P_v`` (``eigh``), which a
+    #: last-bit change of ``P_v`` can turn when two eigenvalues are close: the draw
+    #: changes, and the run goes its own (equally valid) way within a few hundred steps
+    kernels_update_state = False
+
     def _reset(self, pose0, cov0) -> None:
         super()._reset(pose0, cov0)
         self.poses = np.tile(pose0, (self.n_particles, 1))  # x_hat: means, not samples
         self.pose_covs = np.tile(cov0, (self.n_particles, 1, 1))
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
-        if self.backend == "numba":
-            self.pose_covs = kernels.propagate(self.poses, self.pose_covs, u, dt,
-                                               self.vehicle, self.motion_noise_cov)
-            self.poses = kernels.move(self.poses, u, dt, self.vehicle)
-            return
         fx, fu = motion_jacobians(self.poses, u, dt, self.vehicle)
         self.pose_covs = sym(fx @ self.pose_covs @ np.swapaxes(fx, -1, -2)
                              + fu @ self.motion_noise_cov @ np.swapaxes(fu, -1, -2))
@@ -588,13 +596,10 @@ class FastSLAM2(FastSLAM):
     def _finish_proposal(self) -> None:
         # sample x ~ N(x_hat, P_v) (eigen square root: P_v may be singular)
         w, v = np.linalg.eigh(self.pose_covs)
+        a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
         eps = self.rng.standard_normal((self.n_particles, 3))
-        if self.backend == "numba":
-            self.poses = kernels.sample_poses(self.poses, v, w, eps)
-        else:
-            a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
-            self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
-            self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
+        self.poses[:, 2] = wrap_angle(self.poses[:, 2])
         self.pose_covs = np.zeros_like(self.pose_covs)
 
     def _resample(self, idx: np.ndarray) -> None:

@@ -105,8 +105,8 @@ def _slot_candidates(z0, z1, poses, pose_covs, has_pose_cov, lo, hi, trace, r00,
 
 
 def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used, cols, js,  # noqa: C901
-               r00, r01, r11, reach, log_p0, gate_nis, gate, d2_limit, prune, condition,
-               block, choice, logw_add):
+               r00, r01, r11, reach, log_p0, gate_nis, gate, d2_limit, prune, block,
+               choice, logw_add):
     """Maximum-likelihood association of one observation ``(z0, z1)`` in every particle,
     over candidate slots ``cols (K,)`` held slot-major — ``means (K, N, 2)``, ``covs
     (K, N, 2, 2)``, ``active (K, N)`` — of which only ``js`` (indices into ``cols``) are
@@ -120,9 +120,7 @@ def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used
     by the exact range bound of :meth:`~filters.fastslam.FastSLAM._certain_losers`, the
     candidates that cannot be chosen: those whose normalised innovation is certainly
     above ``d2_limit`` (a bound on ``nu^T S^-1 nu`` from its range or bearing part
-    alone). ``condition``: a particle that associates conditions its pose Gaussian
-    (``poses``, ``pose_covs``, in place) on the observation — FastSLAM 2.0's proposal
-    step. Candidates in the outer loop, particles in blocks
+    alone). Candidates in the outer loop, particles in blocks
     of ``block`` inside: each candidate's particles are contiguous in memory."""
     n = poses.shape[0]
     k = js.shape[0]
@@ -216,73 +214,9 @@ def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used
             if bj >= 0 and (gate or bl >= log_p0):
                 choice[i] = bj
                 logw_add[i] = bl
-                if condition:
-                    _condition_pose(z0, z1, poses, pose_covs, i, means[bj, i, 0],
-                                    means[bj, i, 1], covs[bj, i, 0, 0], covs[bj, i, 0, 1],
-                                    covs[bj, i, 1, 1], r00, r01, r11)
             else:
                 choice[i] = -1
                 logw_add[i] = log_p0
-
-
-def _condition_pose(z0, z1, poses, pose_covs, i, mx, my, a, b, cc, r00, r01, r11):
-    """FastSLAM 2.0's proposal step for particle ``i`` in place:
-    :meth:`filters.landmark_ekf.RangeBearingEKF.condition_pose` on the landmark ``N((mx,
-    my), [[a, b], [b, cc]])`` — ``x + G nu`` (heading wrapped), ``P_v - G T^T``
-    symmetrised, with ``T = P_v H_x^T``, ``G = T S^-1``."""
-    px, py, ph = poses[i, 0], poses[i, 1], poses[i, 2]
-    dx = mx - px
-    dy = my - py
-    q = dx * dx + dy * dy
-    r = math.sqrt(q)
-    nu0 = z0 - r
-    nu1 = _wrap(z1 - math.atan2(dy, dx) + ph)
-    h00, h01 = dx / r, dy / r
-    h10, h11 = -dy / q, dx / q
-    q00 = a * h00 + b * h01
-    q01 = a * h10 + b * h11
-    q10 = b * h00 + cc * h01
-    q11 = b * h10 + cc * h11
-    s00 = h00 * q00 + h01 * q10 + r00
-    s01 = h00 * q01 + h01 * q11 + r01
-    s11 = h10 * q01 + h11 * q11 + r11
-    pc = pose_covs
-    p00, p01, p02 = pc[i, 0, 0], pc[i, 0, 1], pc[i, 0, 2]
-    p10, p11, p12 = pc[i, 1, 0], pc[i, 1, 1], pc[i, 1, 2]
-    p20, p21, p22 = pc[i, 2, 0], pc[i, 2, 1], pc[i, 2, 2]
-    # T = P_v H_x^T, columns t0, t1 (scalars: no allocation in the hot loop)
-    t00 = -(p00 * h00 + p01 * h01)
-    t01 = -(p10 * h00 + p11 * h01)
-    t02 = -(p20 * h00 + p21 * h01)
-    t10 = -(p00 * h10 + p01 * h11 + p02)
-    t11 = -(p10 * h10 + p11 * h11 + p12)
-    t12 = -(p20 * h10 + p21 * h11 + p22)
-    s00 = s00 - (h00 * t00 + h01 * t01)
-    s01 = s01 - (h00 * t10 + h01 * t11)
-    s11 = s11 - (h10 * t10 + h11 * t11 + t12)
-    det = s00 * s11 - s01 * s01
-    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    g00, g01, g02 = t00 * i00 + t10 * i01, t01 * i00 + t11 * i01, t02 * i00 + t12 * i01
-    g10, g11, g12 = t00 * i01 + t10 * i11, t01 * i01 + t11 * i11, t02 * i01 + t12 * i11
-    poses[i, 0] = px + g00 * nu0 + g10 * nu1
-    poses[i, 1] = py + g01 * nu0 + g11 * nu1
-    poses[i, 2] = _wrap(ph + g02 * nu0 + g12 * nu1)
-    # P_v - (g0 t0^T + g1 t1^T), symmetrised
-    n00 = p00 - (g00 * t00 + g10 * t10)
-    n01 = p01 - (g00 * t01 + g10 * t11)
-    n02 = p02 - (g00 * t02 + g10 * t12)
-    n10 = p10 - (g01 * t00 + g11 * t10)
-    n11 = p11 - (g01 * t01 + g11 * t11)
-    n12 = p12 - (g01 * t02 + g11 * t12)
-    n20 = p20 - (g02 * t00 + g12 * t10)
-    n21 = p21 - (g02 * t01 + g12 * t11)
-    n22 = p22 - (g02 * t02 + g12 * t12)
-    pc[i, 0, 0] = 0.5 * (n00 + n00)
-    pc[i, 1, 1] = 0.5 * (n11 + n11)
-    pc[i, 2, 2] = 0.5 * (n22 + n22)
-    pc[i, 0, 1] = pc[i, 1, 0] = 0.5 * (n01 + n10)
-    pc[i, 0, 2] = pc[i, 2, 0] = 0.5 * (n02 + n20)
-    pc[i, 1, 2] = pc[i, 2, 1] = 0.5 * (n12 + n21)
 
 
 def _laser_cov(mx, my, px, py, r00, r01, r11):
@@ -476,43 +410,38 @@ def _first_free(active, used, limit, rows, first):
             break
 
 
-def _weigh_known(z, slots, is_new, means, covs, logodds, poses, pose_covs, has_pose_cov,
-                 r00, r01, r11, log_p0, fused, hit, maximum, add, innov):
-    """Known association's weights, one particle at a time: observation ``z[k]`` of
-    slot ``slots[k]`` (store slot-major) adds ``log N(nu; 0, S)`` to ``add[i]`` — or
-    ``log_p0`` where ``is_new[k, i]`` — and its terms ``(nu_0, nu_1, S_00, S_01, S_11)``
-    go to ``innov[k, i]``. FastSLAM 1.0 (no ``pose_covs``): :class:`RangeBearingEKF`
-    over ``(K, N)`` at once; FastSLAM 2.0: ``S`` holds the pose covariance and each
-    observation conditions the pose Gaussian the next one sees (in place), as
-    :meth:`filters.fastslam.FastSLAM2._weigh_known`. ``fused`` (FastSLAM 1.0, whose
-    landmarks are updated from the same poses): each associated landmark's EKF update
-    from the same terms, in place (:func:`_update_landmarks`' formulas; new landmarks are
-    left to it)."""
+def _weigh_known(z, slots, is_new, means, covs, logodds, poses, r00, r01, r11, log_p0,
+                 hit, maximum, add, innov):
+    """FastSLAM 1.0's known-id scan in one pass (store slot-major, written in place):
+    observation ``z[k]`` of slot ``slots[k]`` adds ``log N(nu; 0, S)`` to ``add[i]`` — or
+    ``log_p0`` where ``is_new[k, i]`` — its terms ``(nu_0, nu_1, S_00, S_01, S_11)`` go to
+    ``innov[k, i]``, and the landmark takes its EKF update from the same terms (the
+    formulas of :class:`~filters.landmark_ekf.RangeBearingEKF`; log-odds up by ``hit``,
+    clamped at ``maximum``). New landmarks are left to :func:`_update_landmarks`."""
     kk = slots.shape[0]
     n = poses.shape[0]
     n_blocks = (n + BLOCK - 1) // BLOCK
     for blk in numba.prange(n_blocks):
         # a block of particles per observation: each slot's block is contiguous, and a
-        # particle still takes its observations in order
+        # particle still sums its observations in order
         start = blk * BLOCK
         stop = min(start + BLOCK, n)
         for i in range(start, stop):
             add[i] = 0.0
         for k in range(kk):
+            s = slots[k]
             for i in range(start, stop):
                 if is_new[k, i]:
                     add[i] += log_p0
                     continue
-                s = slots[k]
                 mx, my = means[s, i, 0], means[s, i, 1]
                 a, b, cc = covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 1]
-                px, py, ph = poses[i, 0], poses[i, 1], poses[i, 2]
-                dx = mx - px
-                dy = my - py
+                dx = mx - poses[i, 0]
+                dy = my - poses[i, 1]
                 q = dx * dx + dy * dy
                 r = math.sqrt(q)
                 nu0 = z[k, 0] - r
-                nu1 = _wrap(z[k, 1] - math.atan2(dy, dx) + ph)
+                nu1 = _wrap(z[k, 1] - math.atan2(dy, dx) + poses[i, 2])
                 h00, h01 = dx / r, dy / r
                 h10, h11 = -dy / q, dx / q
                 q00 = a * h00 + b * h01
@@ -522,38 +451,24 @@ def _weigh_known(z, slots, is_new, means, covs, logodds, poses, pose_covs, has_p
                 s00 = h00 * q00 + h01 * q10 + r00
                 s01 = h00 * q01 + h01 * q11 + r01
                 s11 = h10 * q01 + h11 * q11 + r11
-                if has_pose_cov:
-                    t00 = -(pose_covs[i, 0, 0] * h00 + pose_covs[i, 0, 1] * h01)
-                    t01 = -(pose_covs[i, 1, 0] * h00 + pose_covs[i, 1, 1] * h01)
-                    pc = pose_covs[i]
-                    t10 = -(pc[0, 0] * h10 + pc[0, 1] * h11 + pc[0, 2])
-                    t11 = -(pc[1, 0] * h10 + pc[1, 1] * h11 + pc[1, 2])
-                    t12 = -(pc[2, 0] * h10 + pc[2, 1] * h11 + pc[2, 2])
-                    s00 = s00 - (h00 * t00 + h01 * t01)
-                    s01 = s01 - (h00 * t10 + h01 * t11)
-                    s11 = s11 - (h10 * t10 + h11 * t11 + t12)
                 det = s00 * s11 - s01 * s01
                 m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
                 innov[k, i, 0], innov[k, i, 1] = nu0, nu1
                 innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
-                if has_pose_cov:
-                    _condition_pose(z[k, 0], z[k, 1], poses, pose_covs, i, mx, my, a, b, cc,
-                                    r00, r01, r11)
                 add[i] += -0.5 * (m2 + math.log(det)) - LOG_2PI
-                if fused:  # FastSLAM 1.0: the landmark update from the same terms
-                    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-                    k00 = q00 * i00 + q01 * i01
-                    k01 = q00 * i01 + q01 * i11
-                    k10 = q10 * i00 + q11 * i01
-                    k11 = q10 * i01 + q11 * i11
-                    means[s, i, 0] = mx + k00 * nu0 + k01 * nu1
-                    means[s, i, 1] = my + k10 * nu0 + k11 * nu1
-                    c01 = b - (k00 * q10 + k01 * q11)
-                    covs[s, i, 0, 0] = a - (k00 * q00 + k01 * q01)
-                    covs[s, i, 0, 1] = c01
-                    covs[s, i, 1, 0] = c01
-                    covs[s, i, 1, 1] = cc - (k10 * q10 + k11 * q11)
-                    logodds[s, i] = min(logodds[s, i] + hit, maximum)
+                i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+                k00 = q00 * i00 + q01 * i01
+                k01 = q00 * i01 + q01 * i11
+                k10 = q10 * i00 + q11 * i01
+                k11 = q10 * i01 + q11 * i11
+                means[s, i, 0] = mx + k00 * nu0 + k01 * nu1
+                means[s, i, 1] = my + k10 * nu0 + k11 * nu1
+                c01 = b - (k00 * q10 + k01 * q11)
+                covs[s, i, 0, 0] = a - (k00 * q00 + k01 * q01)
+                covs[s, i, 0, 1] = c01
+                covs[s, i, 1, 0] = c01
+                covs[s, i, 1, 1] = cc - (k10 * q10 + k11 * q11)
+                logodds[s, i] = min(logodds[s, i] + hit, maximum)
 
 
 def _move(poses, controls, per_particle, dt, wheelbase, laser_a, laser_b, h_over_l,
@@ -576,86 +491,13 @@ def _move(poses, controls, per_particle, dt, wheelbase, laser_a, laser_b, h_over
         out[i, 2] = _wrap(phi + dt * w)
 
 
-def _propagate(poses, pose_covs, dt, v, w, fwd, lat, dv0, dv1, dw0, dw1, q00, q01, q11,
-               out_covs):
-    """FastSLAM 2.0's prediction of the pose covariances: ``F_x P F_x^T + F_u Q F_u^T``
-    (symmetrised) with the Jacobians of :func:`uhs_gym.models.vehicle.motion_jacobians`
-    at ``poses`` for one control — its speed ``v``, turn rate ``w`` and their
-    derivatives ``dv = (dv/dv_e, dv/dalpha)``, ``dw`` — and the laser offset
-    ``(fwd, lat)``; ``Q = [[q00, q01], [q01, q11]]``."""
-    for i in numba.prange(poses.shape[0]):
-        phi = poses[i, 2]
-        c, s = math.cos(phi), math.sin(phi)
-        f02 = dt * (-v * s - w * (fwd * c - lat * s))
-        f12 = dt * (v * c - w * (fwd * s + lat * c))
-        u00 = dt * (dv0 * c - dw0 * (fwd * s + lat * c))
-        u10 = dt * (dv0 * s + dw0 * (fwd * c - lat * s))
-        u20 = dt * dw0
-        u01 = dt * (dv1 * c - dw1 * (fwd * s + lat * c))
-        u11 = dt * (dv1 * s + dw1 * (fwd * c - lat * s))
-        u21 = dt * dw1
-        p = pose_covs[i]
-        # A = F_x P, F_x = I + f02 e_0 e_2^T + f12 e_1 e_2^T
-        a00 = p[0, 0] + f02 * p[2, 0]
-        a01 = p[0, 1] + f02 * p[2, 1]
-        a02 = p[0, 2] + f02 * p[2, 2]
-        a10 = p[1, 0] + f12 * p[2, 0]
-        a11 = p[1, 1] + f12 * p[2, 1]
-        a12 = p[1, 2] + f12 * p[2, 2]
-        a20, a21, a22 = p[2, 0], p[2, 1], p[2, 2]
-        # A F_x^T
-        b00 = a00 + a02 * f02
-        b01 = a01 + a02 * f12
-        b10 = a10 + a12 * f02
-        b11 = a11 + a12 * f12
-        b20 = a20 + a22 * f02
-        b21 = a21 + a22 * f12
-        b02, b12, b22 = a02, a12, a22
-        # + F_u Q F_u^T
-        m00 = u00 * q00 + u01 * q01
-        m01 = u00 * q01 + u01 * q11
-        m10 = u10 * q00 + u11 * q01
-        m11 = u10 * q01 + u11 * q11
-        m20 = u20 * q00 + u21 * q01
-        m21 = u20 * q01 + u21 * q11
-        c00 = b00 + (m00 * u00 + m01 * u01)
-        c01 = b01 + (m00 * u10 + m01 * u11)
-        c02 = b02 + (m00 * u20 + m01 * u21)
-        c10 = b10 + (m10 * u00 + m11 * u01)
-        c11 = b11 + (m10 * u10 + m11 * u11)
-        c12 = b12 + (m10 * u20 + m11 * u21)
-        c20 = b20 + (m20 * u00 + m21 * u01)
-        c21 = b21 + (m20 * u10 + m21 * u11)
-        c22 = b22 + (m20 * u20 + m21 * u21)
-        o = out_covs[i]
-        o[0, 0], o[1, 1], o[2, 2] = c00, c11, c22
-        o[0, 1] = o[1, 0] = 0.5 * (c01 + c10)
-        o[0, 2] = o[2, 0] = 0.5 * (c02 + c20)
-        o[1, 2] = o[2, 1] = 0.5 * (c12 + c21)
-
-
-def _sample_poses(poses, vecs, roots, eps, out):
-    """``x + V sqrt(max(w, 0)) eps`` per particle (FastSLAM 2.0's pose draw from the
-    eigen decomposition ``P = V diag(w) V^T``), heading wrapped."""
-    for i in numba.prange(poses.shape[0]):
-        for r in range(3):
-            acc = 0.0
-            for c in range(3):
-                acc += vecs[i, r, c] * math.sqrt(max(roots[i, c], 0.0)) * eps[i, c]
-            out[i, r] = poses[i, r] + acc
-        out[i, 2] = _wrap(out[i, 2])
-
-
 if AVAILABLE:
     _wrap = numba.njit(cache=True, inline="always")(_wrap)  # noqa: F811 (the kernels' own)
-    _condition_pose = numba.njit(cache=True, inline="always")(_condition_pose)  # noqa: F811
     slot_candidates_kernel = _jit(_slot_candidates, parallel=False)
     slot_bounds = _jit(_slot_bounds, parallel=False)
     first_free_kernel = _jit(_first_free, parallel=False)
     weigh_known_serial = _jit(_weigh_known, parallel=False)
     move_kernel = _jit(_move, parallel=False)
-    propagate_kernel = _jit(_propagate, parallel=False)
-    sample_poses_kernel = _jit(_sample_poses, parallel=False)
     weigh_known_parallel = _jit(_weigh_known, parallel=True)
     update_landmarks_serial = _jit(_update_landmarks, parallel=False)
     update_landmarks_parallel = _jit(_update_landmarks, parallel=True)
@@ -721,11 +563,9 @@ def slot_candidates(zi, poses, pose_covs, lo, hi, trace, sensor_cov, d2_limit) -
 
 
 def ml_choose(zi, poses, pose_covs, means, covs, active, used, cols, js, sensor_cov, reach,
-              log_p0, gate_nis, gate, d2_limit, prune=True, condition=False
-              ) -> tuple[np.ndarray, np.ndarray]:
+              log_p0, gate_nis, gate, d2_limit, prune=True) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_ml_choose` over all particles (arrays slot-major, ``used (C, N)``;
-    ``d2_limit`` from :func:`prune_limit`): ``(choice (N,), logw_add (N,))``;
-    ``condition`` (with ``pose_covs``): the proposal step in place."""
+    ``d2_limit`` from :func:`prune_limit`): ``(choice (N,), logw_add (N,))``."""
     n = poses.shape[0]
     choice = np.empty(n, dtype=np.int64)
     logw_add = np.empty(n)
@@ -737,8 +577,8 @@ def ml_choose(zi, poses, pose_covs, means, covs, active, used, cols, js, sensor_
     fn(float(zi[0]), float(zi[1]), poses, pc, has_cov, means, covs, active, used,
        cols.astype(np.int64), js.astype(np.int64), float(sensor_cov[0, 0]),
        float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(reach), float(log_p0),
-       float(gate_nis), bool(gate), float(d2_limit), bool(prune),
-       bool(condition and has_cov), max(block, 1), choice, logw_add)
+       float(gate_nis), bool(gate), float(d2_limit), bool(prune), max(block, 1), choice,
+       logw_add)
     return choice, logw_add
 
 
@@ -754,9 +594,9 @@ def merge_pairs(means, covs, active, labels, touched, poses, sensor_cov, ks, oth
     return victims
 
 
-def update_landmarks(data: dict, z, slots, is_new, new_labels, poses, sensor_cov, hit,
+def update_landmarks(data, z, slots, is_new, new_labels, poses, sensor_cov, hit,
                      maximum, new_only: bool = False) -> None:
-    """:func:`_update_landmarks` on a slot-major store's arrays ``data`` (in place)."""
+    """:func:`_update_landmarks` on a slot-major store's block ``data`` (in place)."""
     n = poses.shape[0]
     fn = update_landmarks_parallel if use_parallel(n) else update_landmarks_serial
     fn(data.means, data.covs, data.logodds, data.active, data.labels,
@@ -773,22 +613,18 @@ def first_free(active, used, limit: int, rows: np.ndarray) -> np.ndarray:
     return first
 
 
-def weigh_known(z, slots, is_new, data: dict, poses, pose_covs, sensor_cov, log_p0,
-                fused: bool = False, hit: float = 0.0, maximum: float = 0.0
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_weigh_known` on a slot-major store's arrays ``data``: ``(add (N,), innov
-    (K, N, 5))`` (``innov`` undefined where ``is_new``)."""
+def weigh_known(z, slots, is_new, data, poses, sensor_cov, log_p0, hit: float,
+                maximum: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_weigh_known` on a slot-major store's block ``data`` (updated in place):
+    ``(add (N,), innov (K, N, 5))`` (``innov`` undefined where ``is_new``)."""
     n = poses.shape[0]
-    kk = len(slots)
     add = np.empty(n)
-    innov = np.empty((kk, n, 5))
-    has_cov = pose_covs is not None
+    innov = np.empty((len(slots), n, 5))
     fn = weigh_known_parallel if use_parallel(n) else weigh_known_serial
     fn(np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
        np.ascontiguousarray(is_new), data.means, data.covs, data.logodds, poses,
-       pose_covs if has_cov else np.zeros((1, 3, 3)), has_cov, float(sensor_cov[0, 0]),
-       float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(log_p0),
-       bool(fused and not has_cov), float(hit), float(maximum), add, innov)
+       float(sensor_cov[0, 0]), float(sensor_cov[0, 1]), float(sensor_cov[1, 1]),
+       float(log_p0), float(hit), float(maximum), add, innov)
     return add, innov
 
 
@@ -806,34 +642,3 @@ def move(poses: np.ndarray, controls: np.ndarray, dt: float, vehicle) -> np.ndar
                 out)
     return out
 
-
-def propagate(poses: np.ndarray, pose_covs: np.ndarray, u: np.ndarray, dt: float, vehicle,
-              q: np.ndarray) -> np.ndarray:
-    """:func:`_propagate` for one control ``u = (v_e, alpha)``: the control's terms of
-    :func:`uhs_gym.models.vehicle.motion_jacobians`, then the kernel."""
-    v_e, alpha = float(u[0]), float(u[1])
-    if vehicle.model == "unicycle":
-        v, w, fwd, lat, dv, dw = v_e, alpha, 0.0, 0.0, (1.0, 0.0), (0.0, 1.0)
-    else:
-        big_l, fwd, lat, h_over_l, lim, _ = _vehicle_args(vehicle)
-        inside = abs(alpha) <= lim
-        tan_a = math.tan(min(max(alpha, -lim), lim))
-        sec2 = 1.0 + tan_a * tan_a
-        d = 1.0 - tan_a * h_over_l
-        v = v_e / d
-        w = v * tan_a / big_l
-        dv = (1.0 / d, v_e * sec2 * h_over_l / (d * d) if inside else 0.0)
-        dw = (tan_a / (big_l * d), v_e * sec2 / (big_l * d * d) if inside else 0.0)
-    out = np.empty_like(pose_covs)
-    propagate_kernel(poses, pose_covs, float(dt), v, w, fwd, lat, dv[0], dv[1], dw[0], dw[1],
-                     float(q[0, 0]), float(q[0, 1]), float(q[1, 1]), out)
-    return out
-
-
-def sample_poses(poses: np.ndarray, vecs: np.ndarray, roots: np.ndarray, eps: np.ndarray
-                 ) -> np.ndarray:
-    """:func:`_sample_poses`."""
-    out = np.empty_like(poses)
-    sample_poses_kernel(poses, np.ascontiguousarray(vecs), np.ascontiguousarray(roots), eps,
-                        out)
-    return out

@@ -5,9 +5,9 @@ The scan's landmarks are distinct, so weighting and landmark updates run over al
 observations at once (``(K, N)`` arrays); only FastSLAM 2.0's proposal conditions
 observation by observation. The weighting's EKF terms are kept, so the mixture
 innovation of the scan (:attr:`KnownAssociation.last_innovation`, for NIS) is made
-only when asked for. On the compiled backend with the dense store, the weighting (with
-FastSLAM 2.0's sequential proposal) and the landmark updates are the kernels of
-:mod:`filters.kernels`.
+only when asked for. On the compiled backend with the dense store, FastSLAM 1.0's
+weighting and landmark updates are one kernel of :mod:`filters.kernels` (FastSLAM 2.0
+keeps numpy: :attr:`filters.fastslam.FastSLAM.kernels_update_state`).
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ class KnownAssociation:
             slot_of[j] = slot
         if keep.size:
             self.store.ensure(int(slot_of.max()))
-        if self.backend == "numba" and isinstance(self.store, DenseStore) and \
+        if self.backend == "numba" and self.kernels_update_state and \
+                isinstance(self.store, DenseStore) and \
                 not self._weigh_sensor_model:
             self._update_known_compiled(z, lids, slot_of)
         else:
@@ -103,29 +104,25 @@ class KnownAssociation:
 
     def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
                                ) -> None:
-        """:meth:`_update_known`'s weighting (with FastSLAM 2.0's sequential proposal)
-        and landmark updates by the compiled kernels, on the dense store in place."""
+        """:meth:`_update_known` by the compiled kernels on the dense store, in place
+        (FastSLAM 1.0, which weighs and updates its landmarks from the same poses: one
+        pass, :func:`filters.kernels.weigh_known`, does both; new landmarks after)."""
         data = self.store.data
         ex = self.existence_model
         is_new = ~data.active[slot_of]  # (K, N)
         prior = self.logw.copy()
-        pose_cov = self._association_pose_cov()
-        # FastSLAM 1.0 weighs and updates from the same poses: one pass does both
-        fused = pose_cov is None
-        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses, pose_cov,
-                                         self.sensor_noise_cov, self.log_p0, fused,
+        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses,
+                                         self.sensor_noise_cov, self.log_p0,
                                          ex.logodds.hit, ex.logodds.maximum)
         old = np.flatnonzero(~is_new.any(axis=1))
         rows = [InnovationRows(KernelTerms(innov), old)] if old.size else []
         self._keep_innovation_terms(rows, prior)
         self.logw += add
-        self._finish_proposal()
-        if fused and not is_new.any():
-            return
-        kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
-                                 is_new, np.broadcast_to(lids[:, None], is_new.shape),
-                                 self.poses, self.sensor_noise_cov, ex.logodds.hit,
-                                 ex.logodds.maximum, new_only=fused)
+        if is_new.any():
+            kernels.update_landmarks(
+                data, z, np.broadcast_to(slot_of[:, None], is_new.shape), is_new,
+                np.broadcast_to(lids[:, None], is_new.shape), self.poses,
+                self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum, new_only=True)
 
     @property
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -13,7 +13,7 @@ tests compare every run with the association that evaluates every slot in reach.
 
 The numpy implementation (``backend="numpy"``, and ``ml_sample``'s Gumbel draws) is the
 reference; the compiled one (:func:`filters.kernels.ml_choose`) chooses in one pass
-over the particles and takes FastSLAM 2.0's proposal step itself.
+over the particles.
 """
 
 from __future__ import annotations
@@ -76,14 +76,13 @@ class MLAssociation:
         if c:
             lm = self.store.get_all(c)
             if self.backend == "numba" and not self.ml_sample:
-                # the kernel takes FastSLAM 2.0's proposal step itself
                 slots, is_new, logw_add = self._associate_compiled(zi, c, used)
             else:
                 cols, closed = self._open_candidates(zi, lm, c, used)
                 slots, is_new, logw_add = self._associate_numpy(zi, lm, c, cols, closed)
-                old = ~is_new
-                if old.any():
-                    self._propose(zi, lm, slots, old)
+            old = ~is_new
+            if old.any():
+                self._propose(zi, lm, slots, old)
         else:
             lm = None
             logw_add = np.full(n, self.log_p0)
@@ -159,7 +158,7 @@ class MLAssociation:
             zi, pose, self._association_pose_cov(), sub.means,
             sub.covs, sub.active, used.T, cols, js, self.sensor_noise_cov, reach,
             self.log_p0, self.new_landmark_nis, self.new_landmark == "gate",
-            self._prune_limit, self.prune_association, condition=True)
+            self._prune_limit, self.prune_association)
         is_new = choice < 0
         slots = np.full(choice.shape, -1, dtype=np.int64)
         slots[~is_new] = cols[choice[~is_new]]

@@ -113,29 +113,6 @@ def test_slot_bounds_drop_only_certain_losers(gate, pose_cov):
     np.testing.assert_array_equal(few[1], full[1])
 
 
-def test_the_kernels_proposal_step_is_condition_pose():
-    """With ``condition``, a particle that associates has its pose Gaussian conditioned
-    on the observation as :meth:`RangeBearingEKF.condition_pose` does (FastSLAM 2.0's
-    proposal); the others keep theirs."""
-    rng = np.random.default_rng(8)
-    poses, pc, means, covs, active, used, z = _scene(rng, pose_cov=True)
-    x, p = poses.copy(), pc.copy()
-    limit = kernels.prune_limit(LOG_P0, 9.21, False, LOG_DET_R)
-    choice, _ = kernels.ml_choose(z, x, p, means, covs, active, used, np.arange(len(means)),
-                                  np.arange(len(means)), R, math.inf, LOG_P0, 9.21, False,
-                                  limit, condition=True)
-    hit = np.flatnonzero(choice >= 0)
-    assert 0 < hit.size < len(choice)
-    ekf = RangeBearingEKF(poses[hit], means[choice[hit], hit], covs[choice[hit], hit], z, R,
-                          pose_cov=pc[hit])
-    want_x, want_p = ekf.condition_pose(poses[hit])
-    np.testing.assert_allclose(x[hit], want_x, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(p[hit], want_p, rtol=1e-10, atol=1e-15)
-    miss = choice < 0
-    np.testing.assert_array_equal(x[miss], poses[miss])
-    np.testing.assert_array_equal(p[miss], pc[miss])
-
-
 def test_ml_choose_does_not_depend_on_the_particle_blocks():
     """The parallel build splits particles into blocks, one per thread: any blocking
     gives the same result bit for bit, so the thread count does not matter."""
@@ -146,11 +123,10 @@ def test_ml_choose_does_not_depend_on_the_particle_blocks():
     for fn, block in ((kernels.ml_choose_serial, 1000), (kernels.ml_choose_parallel, 256),
                       (kernels.ml_choose_parallel, 77)):
         choice, logw = np.empty(1000, dtype=np.int64), np.empty(1000)
-        x, p = poses.copy(), pc.copy()  # conditioned in place (FastSLAM 2.0's proposal)
-        fn(z[0], z[1], x, p, True, means, covs, active, used,
+        fn(z[0], z[1], poses, pc, True, means, covs, active, used,
            np.arange(means.shape[0]), np.arange(means.shape[0]), R[0, 0], R[0, 1],
-           R[1, 1], math.inf, LOG_P0, 9.21, False, limit, True, True, block, choice, logw)
-        out.append((choice, logw, x, p))
+           R[1, 1], math.inf, LOG_P0, 9.21, False, limit, True, block, choice, logw)
+        out.append((choice, logw))
     assert (out[0][0] >= 0).any()
     for got in out[1:]:
         for a, b in zip(got, out[0], strict=True):

@@ -23,6 +23,7 @@ ROOT = OUT.parents[1]
 BENCHMARKS = {
     "env": ["env"],
     "filters": ["filters"],
+    "particles": ["particles"],
     "rl": ["rl"],
     "association": ["association"],
 }

@@ -45,6 +45,10 @@ PUBLISHED: dict[str, str] = {
     "e8aefcb67e8a": "fd7b8321d01c",
     # hardening (#46): checks of input and files only; all 147 golden runs unchanged
     "18bb4a4bd240": "fd7b8321d01c",
+    # the compiled particle kernels (#44): all 147 golden runs within 1e-9; whole
+    # corridor runs (59,505 steps, seed 0) of FastSLAM 1.0 (1000) and 2.0 (100) with
+    # unknown association give the stored runs' figures to 12 digits or more
+    "121c8137ad3b": "fd7b8321d01c",
 }
 
 

@@ -22,8 +22,9 @@ ASSOCIATIONS = ("unknown", "known")
 #: the thesis' particle counts per filter (EKF-SLAM: none)
 RUNS = (("fastslam1", 100), ("fastslam1", 1000), ("fastslam2", 100), ("fastslam2", 1000),
         ("hybrid", 100), ("uhs", 100), ("ekf", None))
-#: not run, for compute: deviation (6) of the notes
-NOT_RUN = {("unknown", "fastslam2", 1000)}
+#: not run: none (deviation (6) of the notes was FastSLAM 2.0 (1000) with unknown
+#: association, run since the compiled particle kernels, #44)
+NOT_RUN: set[tuple[str, str, int | None]] = set()
 CONFIGS = {(a, f, n): Config(f, n, group=a) for a in ASSOCIATIONS for f, n in RUNS}
 
 
@@ -58,8 +59,7 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 def claim(text: str, assoc: str) -> Claim:
     """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
-    tests), against the thesis' FastSLAM (1.0) and, with known ids, FastSLAM 2.0 (with
-    unknown association it is not run: deviation (6) of the notes); "EKF fails" is EKF's
+    tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
     RMSE above UHS's (paired). Each part decided on its own configurations."""
     uhs, ekf = CONFIGS[assoc, "uhs", 100], CONFIGS[assoc, "ekf", None]
     parts = [Claim(f"matches FastSLAM {v} (1000)",
@@ -75,8 +75,8 @@ def claim(text: str, assoc: str) -> Claim:
 EXPERIMENT = Experiment(
     NAME, "5.1.2", "the whole corridor of nearby landmarks under the thesis' non-Gaussian "
     "noise (every filter told the true noise): FastSLAM 1.0/2.0 with 100 and 1000 "
-    "particles, HS and UHS with 100, EKF-SLAM; unknown association for every filter "
-    "(FastSLAM 2.0 with 100 only, for compute), and known ids for every filter", specs,
+    "particles, HS and UHS with 100, EKF-SLAM; unknown association for every filter, "
+    "and known ids for every filter", specs,
     notes=notes(NAME), reference_columns=("association",), claims=(
         claim("§5.1.2: UHS with 100 particles matches FastSLAM with 1000, and EKF-SLAM with "
               "unknown association fails (every filter with unknown association)", "unknown"),

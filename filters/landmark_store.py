@@ -289,14 +289,7 @@ class TreeStore(LandmarkStore):
         return node
 
     def get(self, slots) -> LandmarkBlock:
-        slots = np.broadcast_to(np.asarray(slots, dtype=np.int64), (self.n,))
-        leaf = self._leaf_ids(self.roots, slots)
-        off = slots % self.block
-        out = LandmarkBlock.empty(self.n)
-        ok = leaf >= 0
-        for k, v in self._leaves.items():
-            getattr(out, k)[ok] = v[leaf[ok], off[ok]]
-        return out
+        return self.get_pairs(np.arange(self.n), np.broadcast_to(slots, (self.n,)))
 
     def get_pairs(self, rows: np.ndarray, slots: np.ndarray) -> LandmarkBlock:
         rows = np.asarray(rows, dtype=np.int64)

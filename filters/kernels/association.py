@@ -8,7 +8,15 @@ import math
 
 import numpy as np
 
-from filters.kernels._common import AVAILABLE, LOG_2PI, TWO_PI, jit, numba, use_parallel
+from filters.kernels._common import (
+    AVAILABLE,
+    LOG_2PI,
+    TWO_PI,
+    jit,
+    landmark_terms,
+    numba,
+    use_parallel,
+)
 from filters.kernels._common import wrap as _wrap
 
 
@@ -148,18 +156,8 @@ def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used
                         sin2 = cross * cross / q
                     if sin2 / s_bb > d2_limit:
                         continue
-                r = math.sqrt(q)
-                nu0 = z0 - r
-                nu1 = _wrap(z1 - math.atan2(dy, dx) + poses[i, 2])
-                h00, h01 = dx / r, dy / r
-                h10, h11 = -dy / q, dx / q
-                q00 = a * h00 + b * h01
-                q01 = a * h10 + b * h11
-                q10 = b * h00 + cc * h01
-                q11 = b * h10 + cc * h11
-                s00 = h00 * q00 + h01 * q10 + r00
-                s01 = h00 * q01 + h01 * q11 + r01
-                s11 = h10 * q01 + h11 * q11 + r11
+                nu0, nu1, h00, h01, h10, h11, _, _, _, _, s00, s01, s11 = landmark_terms(
+                    dx, dy, z0, z1, poses[i, 2], a, b, cc, r00, r01, r11)
                 if has_pose_cov:  # + H_x P_v H_x^T, as RangeBearingEKF
                     t00 = -(p00 * h00 + p01 * h01)
                     t01 = -(p10 * h00 + p11 * h01)

@@ -8,8 +8,16 @@ import math
 
 import numpy as np
 
-from filters.kernels._common import AVAILABLE, BLOCK, LOG_2PI, jit, numba, use_parallel
-from filters.kernels._common import wrap as _wrap
+from filters.kernels._common import (
+    AVAILABLE,
+    BLOCK,
+    LOG_2PI,
+    jit,
+    landmark_terms,
+    numba,
+    posterior,
+    use_parallel,
+)
 
 
 def _update_landmarks(means, covs, logodds, active, labels, z, slots, is_new, new_labels,
@@ -49,35 +57,15 @@ def _update_landmarks(means, covs, logodds, active, labels, z, slots, is_new, ne
                 continue
             if new_only:  # the associated ones are done (weigh_known's fused pass)
                 continue
-            dx = means[s, i, 0] - px
-            dy = means[s, i, 1] - py
-            q = dx * dx + dy * dy
-            r = math.sqrt(q)
-            nu0 = z0 - r
-            nu1 = _wrap(z1 - math.atan2(dy, dx) + ph)
-            h00, h01 = dx / r, dy / r
-            h10, h11 = -dy / q, dx / q
+            mx, my = means[s, i, 0], means[s, i, 1]
             a, b, cc = covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 1]
-            p00 = a * h00 + b * h01
-            p01 = a * h10 + b * h11
-            p10 = b * h00 + cc * h01
-            p11 = b * h10 + cc * h11
-            s00 = h00 * p00 + h01 * p10 + r00
-            s01 = h00 * p01 + h01 * p11 + r01
-            s11 = h10 * p01 + h11 * p11 + r11
-            det = s00 * s11 - s01 * s01
-            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-            k00 = p00 * i00 + p01 * i01
-            k01 = p00 * i01 + p01 * i11
-            k10 = p10 * i00 + p11 * i01
-            k11 = p10 * i01 + p11 * i11
-            means[s, i, 0] = means[s, i, 0] + k00 * nu0 + k01 * nu1
-            means[s, i, 1] = means[s, i, 1] + k10 * nu0 + k11 * nu1
-            c01 = b - (k00 * p10 + k01 * p11)
-            covs[s, i, 0, 0] = a - (k00 * p00 + k01 * p01)
-            covs[s, i, 0, 1] = c01
-            covs[s, i, 1, 0] = c01
-            covs[s, i, 1, 1] = cc - (k10 * p10 + k11 * p11)
+            nu0, nu1, _, _, _, _, p00, p01, p10, p11, s00, s01, s11 = landmark_terms(
+                mx - px, my - py, z0, z1, ph, a, b, cc, r00, r01, r11)
+            m0, m1, c00, c01, c11 = posterior(mx, my, a, b, cc, nu0, nu1, p00, p01, p10,
+                                              p11, s00, s01, s11)
+            means[s, i, 0], means[s, i, 1] = m0, m1
+            covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 0], covs[s, i, 1, 1] = \
+                c00, c01, c01, c11
             logodds[s, i] = min(logodds[s, i] + hit, maximum)
 
 
@@ -107,38 +95,19 @@ def _weigh_known(z, slots, is_new, means, covs, logodds, poses, r00, r01, r11, l
                     continue
                 mx, my = means[s, i, 0], means[s, i, 1]
                 a, b, cc = covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 1]
-                dx = mx - poses[i, 0]
-                dy = my - poses[i, 1]
-                q = dx * dx + dy * dy
-                r = math.sqrt(q)
-                nu0 = z[k, 0] - r
-                nu1 = _wrap(z[k, 1] - math.atan2(dy, dx) + poses[i, 2])
-                h00, h01 = dx / r, dy / r
-                h10, h11 = -dy / q, dx / q
-                q00 = a * h00 + b * h01
-                q01 = a * h10 + b * h11
-                q10 = b * h00 + cc * h01
-                q11 = b * h10 + cc * h11
-                s00 = h00 * q00 + h01 * q10 + r00
-                s01 = h00 * q01 + h01 * q11 + r01
-                s11 = h10 * q01 + h11 * q11 + r11
+                nu0, nu1, _, _, _, _, p00, p01, p10, p11, s00, s01, s11 = landmark_terms(
+                    mx - poses[i, 0], my - poses[i, 1], z[k, 0], z[k, 1], poses[i, 2], a, b,
+                    cc, r00, r01, r11)
                 det = s00 * s11 - s01 * s01
                 m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
                 innov[k, i, 0], innov[k, i, 1] = nu0, nu1
                 innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
                 add[i] += -0.5 * (m2 + math.log(det)) - LOG_2PI
-                i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-                k00 = q00 * i00 + q01 * i01
-                k01 = q00 * i01 + q01 * i11
-                k10 = q10 * i00 + q11 * i01
-                k11 = q10 * i01 + q11 * i11
-                means[s, i, 0] = mx + k00 * nu0 + k01 * nu1
-                means[s, i, 1] = my + k10 * nu0 + k11 * nu1
-                c01 = b - (k00 * q10 + k01 * q11)
-                covs[s, i, 0, 0] = a - (k00 * q00 + k01 * q01)
-                covs[s, i, 0, 1] = c01
-                covs[s, i, 1, 0] = c01
-                covs[s, i, 1, 1] = cc - (k10 * q10 + k11 * q11)
+                m0, m1, c00, c01, c11 = posterior(mx, my, a, b, cc, nu0, nu1, p00, p01, p10,
+                                                  p11, s00, s01, s11)
+                means[s, i, 0], means[s, i, 1] = m0, m1
+                covs[s, i, 0, 0], covs[s, i, 0, 1], covs[s, i, 1, 0], covs[s, i, 1, 1] = \
+                    c00, c01, c01, c11
                 logodds[s, i] = min(logodds[s, i] + hit, maximum)
 
 

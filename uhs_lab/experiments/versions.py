@@ -49,6 +49,8 @@ PUBLISHED: dict[str, str] = {
     # corridor runs (59,505 steps, seed 0) of FastSLAM 1.0 (1000) and 2.0 (100) with
     # unknown association give the stored runs' figures to 12 digits or more
     "121c8137ad3b": "fd7b8321d01c",
+    # the kernels' shared landmark-term helpers (#44): all 148 golden runs within 1e-9
+    "1a0f583357d9": "fd7b8321d01c",
 }
 
 

@@ -20,6 +20,13 @@ HybridSLAM run). A UHS run costs about a CPU-minute. Run from the project root::
     python examples/07_double_loop_consistency.py --label uhs/500 --seeds 0-9
     python examples/07_double_loop_consistency.py --label uhs/500 --as-filter hybrid
     python examples/07_double_loop_consistency.py --label ekf --seeds 0-9
+    python examples/07_double_loop_consistency.py --seeds 0-29 --jobs 2 \
+        --option submap_steps=240 --option min_ess=0      # a schedule of the sweep
+    python examples/07_double_loop_consistency.py --seeds 0-29 --jobs 2 --oracle
+
+With a hybrid it also prints, per lap, each submap's rigid-offset NEES at export (3 dof:
+:func:`uhs_lab.fusion_diagnostics.rigid_offset_nees`) and the jump of the global pose
+NEES at each fusion.
 
 .. image:: ../../examples/results/thesis_ch5/double_loop_time.png
    :alt: double_loop_time.png
@@ -31,6 +38,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
+import json
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +52,7 @@ from uhs_gym.geometry import compose_point, compose_pose, inverse_pose, wrap_ang
 from uhs_lab import run_episode
 from uhs_lab.experiments import EXPERIMENTS
 from uhs_lab.experiments.runner import build_env
+from uhs_lab.fusion_diagnostics import record_fusions
 
 SNAPSHOT_STEPS = 80  #: the Gaussian filters' map is looked at every this many steps
 LAPS = 2
@@ -74,6 +85,7 @@ class RunCheck:
     local_nees: np.ndarray
     local_dof: np.ndarray
     local_pose_nees: np.ndarray
+    fusions: list = dataclasses.field(default_factory=list)  # FusionRecord per fusion
 
 
 def map_check(t: float, x: np.ndarray, cov: np.ndarray, ids: np.ndarray,
@@ -95,9 +107,12 @@ def map_check(t: float, x: np.ndarray, cov: np.ndarray, ids: np.ndarray,
 
 
 def double_loop_run(label: str, seed: int, as_filter: str | None = None,
-                    max_steps: int | None = None) -> RunCheck:
+                    max_steps: int | None = None, options: dict | None = None,
+                    oracle: bool = False) -> RunCheck:
     """Replay the ``double_loop`` configuration ``label`` at ``seed`` (with
-    ``as_filter``: that filter in its place), recording what :class:`RunCheck` holds."""
+    ``as_filter``: that filter in its place; ``options`` added to its filter options;
+    ``oracle``: the hybrids fuse at the true state), recording what :class:`RunCheck`
+    holds."""
     exp = EXPERIMENTS["double_loop"]
     all_specs = exp.specs(exp.runs, "full")
     specs = [s for s in all_specs if s.label == label and s.seed == seed]
@@ -114,8 +129,9 @@ def double_loop_run(label: str, seed: int, as_filter: str | None = None,
     if max_steps is not None:
         spec = dataclasses.replace(spec, max_steps=max_steps)
     truth = make_scenario(spec.scenario, seed=0).landmarks
-    env = build_env(spec)
+    env = build_env(spec, filter_options=options)
     filt = env.filter
+    records = record_fusions(env, oracle=oracle) if hasattr(filt, "fuse") else []
     maps: list[MapCheck] = []
     local: list[tuple] = []  # (time, local state, covariance, labels)
     hybrid = hasattr(filt, "fuse")
@@ -172,7 +188,7 @@ def double_loop_run(label: str, seed: int, as_filter: str | None = None,
         start = end
     return RunCheck(label if as_filter is None else f"{as_filter} ({label}'s spec)", seed,
                     t, err, arr["pose_cov"], maps, np.array(lt), np.array(ln),
-                    np.array(ld, dtype=int), np.array(lp))
+                    np.array(ld, dtype=int), np.array(lp), records)
 
 
 def summarise(runs: list[RunCheck]) -> list[str]:
@@ -214,6 +230,17 @@ def summarise(runs: list[RunCheck]) -> list[str]:
             lines.append(f"  submaps at fusion, {half}: {len(nees)}, local NEES per dof "
                          f"{nees.sum() / dof.sum():.2f}, local pose NEES mean {pose.mean():.2f}"
                          f" (3 dof)")
+    if any(r.fusions for r in runs):
+        t_half = runs[0].time[lap]
+        bound = chi2.ppf(0.999, 3)
+        for half, sel in (("lap 1", lambda x: x <= t_half), ("lap 2", lambda x: x > t_half)):
+            recs = [f for r in runs for f in r.fusions if sel(f.time)]
+            off = np.array([f.offset_nees for f in recs])
+            jump = np.array([f.jump for f in recs])
+            lines.append(f"  fusions, {half}: {len(recs)}, submap rigid-offset NEES mean "
+                         f"{off.mean():.2f} (3 dof), above chi2_3(0.999) "
+                         f"{np.mean(off > bound) * 100:.1f} %; global pose NEES jump at "
+                         f"fusion mean {jump.mean():+.2f}, median {np.median(jump):+.2f}")
     t_end = max(r.time[-1] for r in runs)
     rows = []
     for k in range(10):
@@ -243,12 +270,34 @@ def main(argv=None) -> list[str]:
     ap.add_argument("--as-filter", default=None, choices=("hybrid", "uhs"),
                     help="run this hybrid with the label's specification")
     ap.add_argument("--max-steps", type=int, default=None, help="cut each run short")
+    ap.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
+                    help='a filter option added to the spec\'s, e.g. submap_steps=240 or '
+                         'gate_failure=\'"fuse"\' (repeatable)')
+    ap.add_argument("--oracle", action="store_true",
+                    help="hybrids: fuse with Jacobians / sigma points at the true state")
+    ap.add_argument("--jobs", type=int, default=1, help="processes, one seed each")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
     except ValueError:
         ap.error(f"--seeds must be integers and ranges like 0-9, got {args.seeds!r}")
-    runs = [double_loop_run(args.label, s, args.as_filter, args.max_steps) for s in seeds]
+    options = {}
+    for text in args.option:
+        key, sep, value = text.partition("=")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            sep = ""
+        if not sep or not key:
+            ap.error(f"--option must be KEY=JSON, e.g. submap_steps=240, got {text!r}")
+    job = functools.partial(double_loop_run, args.label, as_filter=args.as_filter,
+                            max_steps=args.max_steps, options=options or None,
+                            oracle=args.oracle)
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            runs = list(pool.map(job, seeds))
+    else:
+        runs = [job(s) for s in seeds]
     lines = summarise(runs)
     print("\n".join(lines), flush=True)
     return lines

@@ -126,9 +126,11 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
             [0, 100]).
         belief_map: landmarks in :meth:`belief`: ``"best"`` particle's map or the
             weighted ``"mean"`` per label.
-        spread_correction: scale the pose block of the particle spread in the reported
-            pose covariance and in :meth:`posterior_gaussian` by :meth:`spread_factor`
-            (a small-sample correction). Off by default
+        spread_correction: scale the particle spread in the reported pose covariance
+            and in :meth:`posterior_gaussian` by :meth:`spread_factor` (a small-sample
+            correction): ``True`` or ``"pose"`` (the pose block), ``"full"`` (in
+            :meth:`posterior_gaussian` the whole spread, landmarks and cross terms too)
+            or ``False``. Off by default
             (over a long run all particles descend from one ancestor and the factor
             saturates); the hybrid filters turn it on for their short submaps, where it
             makes the fused map consistent with 100 particles.
@@ -161,7 +163,7 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
                  merge_nis: float = 4.0,
                  max_range: float | None = None, fov_deg: float = 360.0,
                  max_detections: int | None = None, occlusion_radius: float = 0.0,
-                 belief_map: str = "best", spread_correction: bool = False,
+                 belief_map: str = "best", spread_correction: bool | str = False,
                  backend: str = "numba") -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
@@ -194,10 +196,13 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
         self.ml_sample = bool(ml_sample)
         self.existence = (association == "ml") if existence is None else bool(existence)
         self.belief_map = belief_map
-        if not isinstance(spread_correction, (bool, np.bool_)):
-            raise ValueError(f"spread_correction must be True or False, "
+        if isinstance(spread_correction, (bool, np.bool_)):
+            spread_correction = "pose" if spread_correction else False
+        if spread_correction not in (False, "pose", "full"):
+            raise ValueError(f"spread_correction must be True, False, 'pose' or 'full', "
                              f"got {spread_correction!r}")
-        self.spread_correction = bool(spread_correction)
+        #: ``False``, ``"pose"`` or ``"full"`` (``True`` reads ``"pose"``)
+        self.spread_correction: bool | str = spread_correction
         s0 = 2.0 * self.sensor_noise_cov
         self.log_p0 = float(-0.5 * (new_landmark_nis + math.log(np.linalg.det(s0))) - LOG_2PI)
         self._log_det_r = math.log(np.linalg.det(self.sensor_noise_cov))
@@ -409,8 +414,8 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
         ``w`` (default: the current ones), ``n_e`` counted over the particles' Eve
         indices (:func:`filters.moments.spread_factor`).
 
-        With ``spread_correction`` only the *pose* block of the spread is scaled
-        (:func:`filters.moments.moment_match` says why).
+        With ``spread_correction="pose"`` only the *pose* block of the spread is scaled
+        (:func:`filters.moments.moment_match` says why), with ``"full"`` all of it.
         """
         return moments.spread_factor(self.eve, self.weights if w is None else w)
 
@@ -467,7 +472,8 @@ class FastSLAM(KnownAssociation, MLAssociation, SLAMFilter):
         labels, _, _, per = self._label_moments(w)
         factor = self.spread_factor(w) if self.spread_correction else 1.0
         pose_covs = self._pose_spread_cov()
-        mean, cov = moments.moment_match(self.poses, pose_covs, w, pose_mean, per, factor)
+        mean, cov = moments.moment_match(self.poses, pose_covs, w, pose_mean, per, factor,
+                                         block=self.spread_correction or "pose")
         return mean, cov, labels
 
 

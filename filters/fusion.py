@@ -36,6 +36,7 @@ from uhs_gym.geometry import (
     compose_point_jacobians,
     compose_pose,
     compose_pose_jacobians,
+    inverse_pose,
     wrap_angle,
 )
 
@@ -54,9 +55,12 @@ class FusionResult:
     rejected_local: np.ndarray  # local indices that failed the gate
     #: each paired constraint's chi-square (2 dof) in pairing order, accepted or not
     constraint_chi2: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: the fusion's innovation: ``c^T S^-1 c`` of the accepted constraints together
+    #: the fusion's innovation: ``c^T S^-1 c`` of the fused constraints together
     #: (``2 x fused`` dof; 0 when none) — the NIS of the map-joining update
     nis: float = 0.0
+    #: global ids of the pairs over the gate that were fused all the same
+    #: (``gate_failure`` ``"fuse"`` / ``"inflate"``; counted in ``fused`` too)
+    forced_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 def _kalman_noise_free(z_mean, z_cov, nu, s, p_zy, jitter=1e-12):
@@ -79,12 +83,59 @@ def _touched(o: np.ndarray, pairs_cols: list) -> tuple[np.ndarray, list]:
     return cols, sub
 
 
+#: where a fusion form takes its Jacobians / sigma points (:class:`FusionForm`)
+LINEARISATIONS = ("estimate", "consistent")
+
+#: ``point(z, o, pairs_cols) -> z_lin``: the stack at which to linearise the
+#: constraints (``pairs_cols`` given) or the composition (``pairs_cols == []``)
+LinearisationPoint = Callable[[np.ndarray, np.ndarray, list], np.ndarray]
+
+
+def consistent_point(z: np.ndarray, o: np.ndarray, pairs_cols: list) -> np.ndarray:
+    """The stack with each paired local landmark replaced by its global landmark seen
+    from ``x_o`` (``l_j <- x_o^-1 ⊕ m_i``), so every constraint ``m_i - x_o ⊕ l_j``
+    holds at the point. Linearised there, a constraint carries no information along a
+    rotation of the whole global estimate (its Jacobian annihilates it, as it does a
+    translation); linearised at the estimate it does, in proportion to the innovation
+    (Huang, Mourikis & Roumeliotis's observability-constrained EKF; the cause of EKF-SLAM's
+    inconsistency in Huang & Dissanayake 2007). The composition is left at the estimate."""
+    if not pairs_cols:
+        return z
+    out = z.copy()
+    inv = inverse_pose(z[o])
+    for mc, lc in pairs_cols:
+        out[lc] = compose_point(inv, z[mc])
+    return out
+
+
 class FusionForm(ABC):
     """How the fusion linearises: the identity constraints and the composition.
 
     ``z``, ``P`` are the stacked ``[X; L]`` mean and covariance, ``o`` the columns of
     ``x_o``; a pair's columns are ``(global landmark columns, local landmark columns)``.
+    ``linearisation``: ``"estimate"`` (Jacobians / sigma points at the stack's mean),
+    ``"consistent"`` (the constraints at :func:`consistent_point`) or a
+    :data:`LinearisationPoint` (e.g. the true state, for an oracle counterfactual); the
+    values (innovations, composed means) always come from the estimate.
     """
+
+    def __init__(self, linearisation: str | LinearisationPoint = "estimate") -> None:
+        if not callable(linearisation) and linearisation not in LINEARISATIONS:
+            raise ValueError(f"linearisation must be one of {list(LINEARISATIONS)} or a "
+                             f"callable (z, o, pairs_cols) -> z_lin, got {linearisation!r}")
+        self.linearisation = linearisation
+
+    def point(self, z: np.ndarray, o: np.ndarray, pairs_cols: list) -> np.ndarray:
+        """The stack at which to linearise (``z`` itself under ``"estimate"``)."""
+        if self.linearisation == "estimate":
+            return z
+        if self.linearisation == "consistent":
+            return consistent_point(z, o, pairs_cols)
+        z_lin = np.asarray(self.linearisation(z, o, pairs_cols), dtype=float)
+        if z_lin.shape != z.shape:
+            raise ValueError(f"the linearisation point must have the stack's shape "
+                             f"{z.shape}, got {z_lin.shape}")
+        return z_lin
 
     @abstractmethod
     def gate_terms(self, z: np.ndarray, P: np.ndarray, o: np.ndarray,
@@ -108,16 +159,17 @@ class LinearFusion(FusionForm):
     """EKF form: Jacobians of the compound operators (DESIGN §10)."""
 
     @staticmethod
-    def _constraint(z, o, pairs_cols):
-        """Stacked constraint values ``c (2p,)`` and Jacobian ``H (2p, nZ)``."""
+    def _constraint(z, o, pairs_cols, z_lin=None):
+        """Stacked constraint values ``c (2p,)`` at ``z`` and Jacobian ``H (2p, nZ)`` at
+        ``z_lin`` (default ``z``)."""
+        z_lin = z if z_lin is None else z_lin
         p = len(pairs_cols)
         c = np.zeros(2 * p)
         h = np.zeros((2 * p, len(z)))
         xo = z[o]
         for k, (mc, lc) in enumerate(pairs_cols):
-            l = z[lc]
-            ja, jp = compose_point_jacobians(xo, l)
-            c[2 * k: 2 * k + 2] = z[mc] - compose_point(xo, l)
+            ja, jp = compose_point_jacobians(z_lin[o], z_lin[lc])
+            c[2 * k: 2 * k + 2] = z[mc] - compose_point(xo, z[lc])
             h[2 * k: 2 * k + 2, mc] = np.eye(2)
             h[2 * k: 2 * k + 2, o] = -ja
             h[2 * k: 2 * k + 2, lc] = -jp
@@ -127,22 +179,24 @@ class LinearFusion(FusionForm):
         # H is zero outside x_o and the paired landmarks: H P H^T from their block only
         # (O(p^2), not O(p n^2) on the whole stack, as the update needs for P_Zc)
         cols, sub = _touched(o, pairs_cols)
-        c, h = self._constraint(z[cols], np.arange(3), sub)
+        z_lin = self.point(z, o, pairs_cols)
+        c, h = self._constraint(z[cols], np.arange(3), sub, z_lin[cols])
         return c, h @ P[np.ix_(cols, cols)] @ h.T
 
     def update_terms(self, z, P, o, pairs_cols):
-        c, h = self._constraint(z, o, pairs_cols)
+        c, h = self._constraint(z, o, pairs_cols, self.point(z, o, pairs_cols))
         return c, h @ P @ h.T, P @ h.T
 
     def compose(self, z, P, o, v, new_cols, keep):
         u = len(new_cols)
-        ja, jb = compose_pose_jacobians(z[o], z[v])
+        zl = self.point(z, o, [])
+        ja, jb = compose_pose_jacobians(zl[o], zl[v])
         g = np.zeros((3 + 2 * u, len(z)))
         g[:3, o] = ja
         g[:3, v] = jb
         mean = [compose_pose(z[o], z[v])]
         for r, lc in enumerate(new_cols):
-            pa, pp = compose_point_jacobians(z[o], z[lc])
+            pa, pp = compose_point_jacobians(zl[o], zl[lc])
             g[3 + 2 * r: 5 + 2 * r, o] = pa
             g[3 + 2 * r: 5 + 2 * r, lc] = pp
             mean.append(compose_point(z[o], z[lc]))
@@ -154,10 +208,26 @@ class UnscentedFusion(FusionForm):
     """UKF form: sigma points over the variables each step touches; the rest of the
     state is reached by statistical linear regression (:func:`filters.ukf.regress`)."""
 
-    def __init__(self, rule: SigmaRule) -> None:
+    def __init__(self, rule: SigmaRule,
+                 linearisation: str | LinearisationPoint = "estimate") -> None:
         if not isinstance(rule, SigmaRule):
             raise ValueError(f"rule must be a SigmaRule, got {rule!r}")
+        super().__init__(linearisation)
         self.rule = rule
+
+    def _transform(self, z, z_lin, p_ss, fn, in_angles, out_angles=()):
+        """The unscented transform at ``z_lin``, its mean moved to the estimate ``z``:
+        ``fn(z) + (UT mean - fn(z_lin))`` (the transform's second-order term kept)."""
+        mean, p_yy, p_sy = self.rule.transform(z_lin, p_ss, fn, in_angles=in_angles,
+                                               out_angles=out_angles)
+        if z_lin is not z:
+            shift = fn(z[None])[0] - fn(z_lin[None])[0]
+            for a in out_angles:
+                shift[a] = wrap_angle(shift[a])
+            mean = mean + shift
+            for a in out_angles:
+                mean[a] = wrap_angle(mean[a])
+        return mean, p_yy, p_sy
 
     def _moments(self, z, P, o, pairs_cols):
         """Unscented moments of the constraints over the variables they touch:
@@ -175,7 +245,10 @@ class UnscentedFusion(FusionForm):
             return out
 
         p_ss = P[np.ix_(cols, cols)]
-        c_mean, p_cc, p_sc = self.rule.transform(z[cols], p_ss, fn, in_angles=(2,))
+        z_lin = self.point(z, o, pairs_cols)
+        zc = z[cols]
+        c_mean, p_cc, p_sc = self._transform(zc, zc if z_lin is z else z_lin[cols], p_ss,
+                                             fn, (2,))
         return c_mean, p_cc, p_sc, cols, p_ss
 
     def update_terms(self, z, P, o, pairs_cols):
@@ -199,8 +272,10 @@ class UnscentedFusion(FusionForm):
             return np.concatenate(out, axis=1)
 
         p_ss = P[np.ix_(in_cols, in_cols)]
-        mean, p_nn, p_sn = self.rule.transform(z[in_cols], p_ss, fn, in_angles=(2, 5),
-                                               out_angles=(2,))
+        z_lin = self.point(z, o, [])
+        zi = z[in_cols]
+        mean, p_nn, p_sn = self._transform(zi, zi if z_lin is z else z_lin[in_cols], p_ss,
+                                           fn, (2, 5), (2,))
         return mean, p_nn, regress(P[np.ix_(keep, in_cols)], p_ss, p_sn).T
 
 
@@ -311,26 +386,49 @@ def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarr
     return pairs, unmatched
 
 
+#: what a paired constraint over the fusion gate becomes (:func:`fuse_submap`)
+GATE_FAILURES = ("drop", "fuse", "inflate")
+
+
 def _gate_and_condition(form: FusionForm, st: _Stack, pairs: list[tuple[int, int]],
-                        gate: float) -> tuple[list, list, np.ndarray, float]:
-    """Chi-square gate per pair, then one batch noise-free update of the stack with the
-    accepted constraints; returns ``(accepted, rejected)`` pairs, each pair's chi-square
-    and the accepted constraints' joint NIS ``c^T S^-1 c``."""
-    accepted, rejected, chi2 = [], [], []
+                        gate: float, gate_failure: str = "drop"
+                        ) -> tuple[list, list, list, np.ndarray, float]:
+    """Chi-square gate per pair, then one batch update of the stack with the accepted
+    constraints; returns the ``accepted``, ``rejected`` and ``forced`` pairs (forced:
+    over the gate, fused all the same under ``gate_failure`` ``"fuse"`` or
+    ``"inflate"``), each pair's chi-square and the fused constraints' joint NIS
+    ``c^T S^-1 c`` (over the inflated ``S`` where a pair was inflated)."""
+    accepted, rejected, forced, chi2 = [], [], [], []
+    fused, noise = [], []  # in pairing order: the pairs fused and their added noise
     for i, j in pairs:
         c, s = form.gate_terms(st.z, st.P, st.o, [(st.mcols(i), st.lcols(j))])
         d2 = float(c @ np.linalg.solve(s + 1e-12 * np.eye(2), c))
         chi2.append(d2)
-        (accepted if d2 < gate else rejected).append((i, j))
+        if d2 < gate:
+            accepted.append((i, j))
+        elif gate_failure == "drop":
+            rejected.append((i, j))
+            continue
+        else:
+            forced.append((i, j))
+        fused.append((i, j))
+        # "inflate": the pair gets the noise (d2 / gate - 1) S of its own innovation
+        # covariance, so it reads exactly at the gate: fused as the least surprising
+        # constraint the gate allows, not as the impossible one the model calls it
+        noise.append((d2 / gate - 1.0) * s if d2 >= gate and gate_failure == "inflate"
+                     else None)
     nis = 0.0
-    if accepted:
-        cols = [(st.mcols(i), st.lcols(j)) for i, j in accepted]
+    if fused:
+        cols = [(st.mcols(i), st.lcols(j)) for i, j in fused]
         c, s, p_zy = form.update_terms(st.z, st.P, st.o, cols)
+        for k, r in enumerate(noise):
+            if r is not None:
+                s[2 * k: 2 * k + 2, 2 * k: 2 * k + 2] += r
         nis = float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
         st.z, st.P = _kalman_noise_free(st.z, st.P, -c, s, p_zy)
         st.z[2] = wrap_angle(st.z[2])
         st.z[st.ng + 2] = wrap_angle(st.z[st.ng + 2])
-    return accepted, rejected, np.array(chi2), nis
+    return accepted, rejected, forced, np.array(chi2), nis
 
 
 def _compose_and_marginalise(form: FusionForm, st: _Stack,
@@ -366,7 +464,7 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
                 rule: SigmaRule | None = None, gate: float = 13.82,
                 association: str = "ids", gate_accept: float = 9.21, gate_new: float = 25.0,
                 next_id: int = 0, jcbb_confidence: float = 0.99,
-                jcbb_max_nodes: int = 2000) -> FusionResult:
+                jcbb_max_nodes: int = 2000, gate_failure: str = "drop") -> FusionResult:
     """Fuse a local submap Gaussian into the global one.
 
     Args:
@@ -381,7 +479,15 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
             constraints' joint NIS under this ``form``, one search over the submap with
             a budget of ``jcbb_max_nodes`` nodes; ``gate_new`` as for ``"nn"``).
         next_id: first id for new landmarks under ``"nn"`` / ``"jcbb"``.
+        gate_failure: what a paired constraint over ``gate`` becomes: ``"drop"`` (not
+            fused, counted in ``rejected``; what the submap knew of the landmark is
+            lost), ``"fuse"`` (fused as if it had passed) or ``"inflate"`` (fused with the
+            noise ``(chi2 / gate - 1) S`` added to its innovation covariance ``S``, so it
+            reads at the gate). Never a new landmark: a pair keeps its global one.
     """
+    if gate_failure not in GATE_FAILURES:
+        raise ValueError(f"gate_failure must be one of {list(GATE_FAILURES)}, "
+                         f"got {gate_failure!r}")
     strategy = _form(form, rule)
     ng, nl = len(x_g), len(x_l)
     P = np.zeros((ng + nl, ng + nl))
@@ -399,7 +505,8 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
                                  gate_accept, gate_new, joint_nis=joint_nis,
                                  jcbb_confidence=jcbb_confidence,
                                  jcbb_max_nodes=jcbb_max_nodes)
-    accepted, rejected, chi2, nis = _gate_and_condition(strategy, st, pairs, gate)
+    accepted, rejected, forced, chi2, nis = _gate_and_condition(strategy, st, pairs, gate,
+                                                                gate_failure)
     x_out, P_out = _compose_and_marginalise(strategy, st, unmatched)
     u = len(unmatched)
     if association == "ids":
@@ -408,7 +515,8 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         new_ids = np.arange(next_id, next_id + u, dtype=np.int64)
     return FusionResult(
         x=x_out, P=P_out, ids=np.concatenate([ids_g.astype(np.int64), new_ids]),
-        fused=len(accepted), rejected=len(rejected), new=u,
-        matched_ids=ids_g[[i for i, _ in accepted]].astype(np.int64),
+        fused=len(accepted) + len(forced), rejected=len(rejected), new=u,
+        matched_ids=ids_g[[i for i, _ in accepted + forced]].astype(np.int64),
         rejected_local=np.array([j for _, j in rejected], dtype=np.int64),
-        constraint_chi2=chi2, nis=nis)
+        constraint_chi2=chi2, nis=nis,
+        forced_ids=ids_g[[i for i, _ in forced]].astype(np.int64))

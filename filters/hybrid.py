@@ -27,13 +27,23 @@ global frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from filters.base import Belief, SLAMFilter
 from filters.ekf import EKFSLAM
 from filters.fastslam import FastSLAM, FastSLAM1, FastSLAM2
 from filters.footprint import SensorFootprint
-from filters.fusion import FusionForm, FusionResult, LinearFusion, UnscentedFusion, fuse_submap
+from filters.fusion import (
+    GATE_FAILURES,
+    LINEARISATIONS,
+    FusionForm,
+    FusionResult,
+    LinearFusion,
+    UnscentedFusion,
+    fuse_submap,
+)
 from filters.gaussian import GaussianSLAM
 from filters.ukf import UKFSLAM
 from uhs_gym.geometry import (
@@ -61,8 +71,29 @@ class HybridSLAM(SLAMFilter):
         max_spread: ... or when the particles' position spread (1 sigma) exceeds this
             [m] (default: off).
         fusion_gate: chi-square gate of each identity constraint (2 dof, default 13.82,
-            99.9 %; in (0, 1e6]); pairs that fail are not fused and counted as
-            ``fusion_rejected``.
+            99.9 %; in (0, 1e6]).
+        gate_failure: what a pair over the gate becomes (:func:`~filters.fusion.fuse_submap`):
+            ``"drop"`` (not fused, counted as ``fusion_rejected``), ``"fuse"`` (fused as
+            if it had passed) or ``"inflate"`` (fused with its innovation covariance
+            inflated to read at the gate); the last two count ``fusion_forced`` and list
+            the landmarks in ``last_fusion["forced_ids"]`` (``info["fusion"]``). Never a
+            new landmark. Default (``None``): ``"fuse"`` with known ids — an id is
+            certain, and EKF/UKF-SLAM apply every known-id observation without a gate, so
+            the hybrids get the same information — and ``"drop"`` under ``"nn"`` /
+            ``"jcbb"``, where a pair over the gate is a doubtful association. Until
+            #43 every failure was dropped (``"drop"``): on the ACFR car park with its raw
+            odometry the loop closures were then refused and the hybrids ended 2-4x
+            EKF-SLAM's error (``docs/fusion_diagnosis.md``).
+        linearisation: where the fusion takes its Jacobians (HybridSLAM) or sigma points
+            (UHS) for the identity constraints: ``"consistent"`` (default: at the point
+            where each holds, :func:`~filters.fusion.consistent_point`, so a fusion
+            carries no information along a rotation of the whole estimate) or
+            ``"estimate"`` (at the current estimate, the fusion until #43: on the double
+            loop its global map grew overconfident fusion after fusion,
+            ``docs/fusion_diagnosis.md``).
+        max_heading_std: end a submap when the local heading's standard deviation
+            passes this [rad] (default: off): submaps as long as the heading allows
+            instead of a fixed count of steps.
         loop_closure_time: a landmark fused after not being seen for more than this
             many seconds counts as a loop-closure event (default 30 s).
         association: ``"known"`` (local FastSLAM and fusion by id), ``"nn"`` (local
@@ -75,8 +106,11 @@ class HybridSLAM(SLAMFilter):
             pairing, the constraints' joint NIS under the fusion's linearisation, at the
             global filter's ``jcbb_confidence`` — EKF/UKF-SLAM's JCBB applied to the
             submap as one scan).
-        spread_correction: apply the local filter's small-sample factor to the pose
-            spread it exports (:meth:`FastSLAM.spread_factor`, default on): with 100
+        spread_correction: apply the local filter's small-sample factor
+            (:meth:`FastSLAM.spread_factor`) to the particle spread it exports: ``True``
+            or ``"pose"`` (default: the pose block), ``"full"`` (the whole spread: pose,
+            landmarks and their cross terms, so a landmark mapped from the particles'
+            poses late in a submap carries the correction too) or ``False``. With 100
             particles the moment-matched submap pose is otherwise overconfident by about
             15 % (FastSLAM 2.0) and the pose NEES leaves its band.
         local_options, global_options: passed to the local / global filter.
@@ -98,11 +132,13 @@ class HybridSLAM(SLAMFilter):
                  n_particles: int = 100, local: str | None = None, submap_steps: int = 80,
                  submap_distance: float | None = None, min_ess: float = 0.1,
                  max_spread: float | None = None, fusion_gate: float = 13.82,
+                 gate_failure: str | None = None, max_heading_std: float | None = None,
+                 linearisation: str = "consistent",
                  loop_closure_time: float = 30.0, association: str = "known",
                  local_options: dict | None = None, global_options: dict | None = None,
                  max_range: float | None = None, fov_deg: float = 360.0,
                  max_detections: int | None = None,
-                 spread_correction: bool = True) -> None:
+                 spread_correction: bool | str = True) -> None:
         super().__init__(vehicle, motion_noise_cov, sensor_noise_cov, association,
                          motion_noise=motion_noise, sensor_noise=sensor_noise)
         local = local or self.default_local
@@ -115,6 +151,16 @@ class HybridSLAM(SLAMFilter):
         if max_spread is not None:
             check_positive("max_spread", max_spread, maximum=1e6)
         check_positive("fusion_gate", fusion_gate, maximum=1e6)
+        if gate_failure is None:
+            gate_failure = "fuse" if association == "known" else "drop"
+        if gate_failure not in GATE_FAILURES:
+            raise ValueError(f"gate_failure must be one of {list(GATE_FAILURES)}, "
+                             f"got {gate_failure!r}")
+        if linearisation not in LINEARISATIONS:
+            raise ValueError(f"linearisation must be one of {list(LINEARISATIONS)}, "
+                             f"got {linearisation!r}")
+        if max_heading_std is not None:
+            check_positive("max_heading_std", max_heading_std, maximum=math.pi)
         check_positive("loop_closure_time", loop_closure_time, allow_zero=True, maximum=1e7)
         # the local filter gets the noise models themselves (it removes their means and
         # samples / weights with them); the hybrid passes u and z through untouched
@@ -141,12 +187,15 @@ class HybridSLAM(SLAMFilter):
         self.min_ess = float(min_ess)
         self.max_spread = max_spread
         self.fusion_gate = float(fusion_gate)
+        self.gate_failure = gate_failure
+        self.max_heading_std = None if max_heading_std is None else float(max_heading_std)
         self.loop_closure_time = float(loop_closure_time)
+        self.linearisation = linearisation
         self.fusion: FusionForm = self._fusion_form()
 
     def _fusion_form(self) -> FusionForm:
         """How submaps are fused (HybridSLAM: linearised)."""
-        return LinearFusion()
+        return LinearFusion(self.linearisation)
 
     # ------------------------------------------------------------------ cycle
 
@@ -157,8 +206,8 @@ class HybridSLAM(SLAMFilter):
         self._last_seen: dict[int, float] = {}
         self.fusion_positions: list[np.ndarray] = []
         self.last_fusion: dict | None = None
-        for key in ("fusions", "fused", "fusion_rejected", "fusion_new", "loop_closures",
-                    "fusion_nis_dof"):
+        for key in ("fusions", "fused", "fusion_rejected", "fusion_forced", "fusion_new",
+                    "loop_closures", "fusion_nis_dof"):
             self.counters[key] = 0
         self.counters["fusion_nis"] = 0.0
         self._start_submap()
@@ -207,6 +256,10 @@ class HybridSLAM(SLAMFilter):
             return True
         if self.local.last_ess < self.min_ess * self.n_particles:
             return True
+        if self.max_heading_std is not None:
+            _, cov = self.local.pose_moments()
+            if cov[2, 2] > self.max_heading_std**2:
+                return True
         if self.max_spread is not None:
             spread = np.sqrt(np.trace(np.cov(self.local.poses[:, :2].T,
                                               aweights=self.local.weights)))
@@ -224,7 +277,8 @@ class HybridSLAM(SLAMFilter):
                           gate=self.fusion_gate,
                           association="ids" if known else self.association,
                           gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id,
-                          jcbb_confidence=g.jcbb_confidence, jcbb_max_nodes=g.jcbb_max_nodes)
+                          jcbb_confidence=g.jcbb_confidence, jcbb_max_nodes=g.jcbb_max_nodes,
+                          gate_failure=self.gate_failure)
         g.set_state(res.x, res.P, res.ids, next_id=None if known else g.next_id + res.new)
         # loop closures: fused landmarks not seen for loop_closure_time seconds
         closures = 0
@@ -238,6 +292,7 @@ class HybridSLAM(SLAMFilter):
         c["fusions"] += 1
         c["fused"] += res.fused
         c["fusion_rejected"] += res.rejected
+        c["fusion_forced"] += len(res.forced_ids)
         c["fusion_new"] += res.new
         c["new_landmarks"] += res.new
         c["associated"] += res.fused
@@ -246,7 +301,8 @@ class HybridSLAM(SLAMFilter):
         c["fusion_nis_dof"] += 2 * res.fused
         self.last_fusion = dict(index=c["fusions"], time=self.time, fused=res.fused,
                                 rejected=res.rejected, new=res.new, loop_closures=closures,
-                                nis=res.nis, nis_dof=2 * res.fused)
+                                nis=res.nis, nis_dof=2 * res.fused,
+                                forced_ids=res.forced_ids.tolist())
         self.fusion_positions.append(res.x[:2].copy())
         self._start_submap()
         return res
@@ -316,4 +372,4 @@ class UnscentedHybridSLAM(HybridSLAM):
 
     def _fusion_form(self) -> FusionForm:
         """Unscented fusion with the global UKF's own sigma-point rule."""
-        return UnscentedFusion(self.global_.rule)
+        return UnscentedFusion(self.global_.rule, self.linearisation)

@@ -88,20 +88,26 @@ def label_moments(means: np.ndarray, covs: np.ndarray, labels: np.ndarray,
 
 
 def moment_match(poses: np.ndarray, pose_covs: np.ndarray, weights: np.ndarray,
-                 pose_mean: np.ndarray, per_particle, factor: float = 1.0
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 pose_mean: np.ndarray, per_particle, factor: float = 1.0,
+                 block: str = "pose") -> tuple[np.ndarray, np.ndarray]:
     """One Gaussian over ``(pose, landmarks)`` (thesis eq. 3.16–3.19).
 
     ``s_n = (x_v^n, m_1^n .. m_K^n)``, ``C_n = blockdiag(P_v^n, Sigma_1^n ..)``; mean
     ``sum w_n s_n`` with the heading replaced by ``pose_mean``'s circular mean, and
     covariance ``sum w_n (C_n + d_n d_n^T)``. ``per_particle`` is the last item of
-    :func:`label_moments` (``None``: no landmarks). Only the pose block of the spread is
-    scaled by ``factor``: the pose covariance is pure sample spread, while landmark
-    blocks are dominated by the particles' analytic EKF covariances; pose–landmark
-    cross terms are left alone, so the regression of the pose on the landmarks (what a
-    fusion uses to correct the pose) is unchanged and only the residual pose
-    uncertainty grows. Returns ``(mean (3 + 2K,), cov (3 + 2K, 3 + 2K))``.
+    :func:`label_moments` (``None``: no landmarks). ``block="pose"``: only the pose
+    block of the spread is scaled by ``factor`` — the pose covariance is pure sample
+    spread, while the landmark blocks of landmarks seen early are dominated by the
+    particles' analytic EKF covariances; pose–landmark cross terms are left alone, so the
+    regression of the pose on the landmarks (what a fusion uses to correct the pose) is
+    unchanged and only the residual pose uncertainty grows. ``block="full"``: the whole
+    spread is scaled — a landmark first seen late in a submap is placed from the
+    particles' poses, so its position (and the submap's common offset) is sample spread
+    too, with the same small-sample bias. Returns ``(mean (3 + 2K,), cov (3 + 2K,
+    3 + 2K))``.
     """
+    if block not in ("pose", "full"):
+        raise ValueError(f"block must be 'pose' or 'full', got {block!r}")
     w = weights
     n = len(w)
     k = 0 if per_particle is None else per_particle[0].shape[1]
@@ -122,6 +128,9 @@ def moment_match(poses: np.ndarray, pose_covs: np.ndarray, weights: np.ndarray,
     d[:, 2] = wrap_angle(d[:, 2])
     spread = (d * w[:, None]).T @ d
     if factor != 1.0:
-        spread[:3, :3] *= factor
+        if block == "full":
+            spread *= factor
+        else:
+            spread[:3, :3] *= factor
     cov = np.einsum("n,nij->ij", w, blocks) + spread
     return mean, sym(cov)

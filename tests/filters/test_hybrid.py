@@ -60,7 +60,8 @@ def _exact_reference(x_g, P_g, x_l, P_l):
     return T @ mu_c, T @ P_c @ T.T
 
 
-@pytest.mark.parametrize("form", ["linear", "unscented"])
+@pytest.mark.parametrize("form", ["linear", "unscented", "linear-consistent",
+                                  "unscented-consistent"])
 def test_fusion_is_the_exact_kalman_solution_in_the_linear_gaussian_case(form):
     rng = np.random.default_rng(0)
     x_g, P_g, ids_g, x_l, P_l, ids_l = _linear_case(rng)
@@ -70,6 +71,11 @@ def test_fusion_is_the_exact_kalman_solution_in_the_linear_gaussian_case(form):
     x_l[5:7] = np.linalg.solve(np.array([[math.cos(0.7), -math.sin(0.7)],
                                          [math.sin(0.7), math.cos(0.7)]]), x_g[5:7] - x_g[:2])
     x_l[3:7] += 0.05
+    if form.endswith("-consistent"):  # linearised where the constraints hold
+        from filters.fusion import LinearFusion, UnscentedFusion
+
+        form = (LinearFusion("consistent") if form.startswith("linear")
+                else UnscentedFusion(MerweScaled(), "consistent"))
     res = fuse_submap(x_g, P_g, ids_g, x_l, P_l, ids_l, form=form, rule=MerweScaled())
     ref_mean, ref_cov = _exact_reference(x_g, P_g, x_l, P_l)
     assert res.fused == 2 and res.new == 1 and res.rejected == 0

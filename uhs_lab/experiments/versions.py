@@ -24,7 +24,7 @@ import hashlib
 from pathlib import Path
 
 #: bump when a change alters what a run computes (and regenerate the golden files)
-RESULTS_VERSION = 1
+RESULTS_VERSION = 2
 
 #: source whose change can change results: relative to the project root (folders
 #: recursively)
@@ -51,6 +51,11 @@ PUBLISHED: dict[str, str] = {
     "121c8137ad3b": "fd7b8321d01c",
     # the kernels' shared landmark-term helpers (#44): all 148 golden runs within 1e-9
     "1a0f583357d9": "fd7b8321d01c",
+    # hybrid fusion (#43), RESULTS_VERSION 2: known-id pairs over the fusion gate are
+    # fused (gate_failure="fuse") and the constraints linearised where they hold
+    # (linearisation="consistent"); the hybrids' 54 of the 148 golden runs changed,
+    # regenerated
+    "07fc0ecca180": "07fc0ecca180",
 }
 
 

@@ -14,7 +14,8 @@ global and local filters are parts, not copies::
          │                pose spread scaled by n_e / (n_e - 4): FastSLAM.spread_factor)
          ▼
     fuse into global X = (x_o, m_1..m_M):  identity constraints m_i = x_o ⊕ l_j
-         (chi-square gated; failures not fused), append new x_o ⊕ l_j,
+         (chi-square gated: known ids fuse failures too, nn/jcbb drop them; linearised
+         where each holds), append new x_o ⊕ l_j,
          pose x_o <- x_o ⊕ x_v, marginalise L               (CLSF / map joining)
          ▼
     submap k+1 starts at the new x_o

@@ -180,10 +180,10 @@ def test_ranking_and_nees_small_monte_carlo():
 
 @pytest.mark.slow
 def test_ranking_and_nees_20_seeds_full_loop():
-    """Measured (20 seeds): the ranking holds (position RMSE UHS 0.203, HS 0.237, FS1 0.332,
-    FS2 0.370 m); UHS N=100's average NEES is inside the 95 % band on 98.7 % of the steps
-    (mean 3.09), HybridSLAM's on 79.9 % (mean 3.81). Without the small-sample pose-spread
-    factor: 87.5 % (mean 3.5) and 2.9 % (mean 5.3)."""
+    """Measured (20 seeds, 2026-12-24): the ranking holds (position RMSE UHS 0.217, HS
+    0.248, FS1 0.332, FS2 0.370 m); UHS N=100's average NEES is inside the 95 % band on
+    97.4 % of the steps (mean 3.11), HybridSLAM's on 84.6 % (mean 3.69). Without the
+    small-sample pose-spread factor (before #43): 87.5 % (mean 3.5) and 2.9 % (mean 5.3)."""
     _check_ranking_and_consistency(range(20), None, min_inside=0.95, hs_min_inside=0.75)
 
 

@@ -25,6 +25,7 @@ VARIANTS = {"before #43": dict(gate_failure="drop", linearisation="estimate"), "
 def main(n_seeds: int) -> None:
     lo, hi = chi2_band(3, n_seeds)
     for name in ("uhs", "hybrid"):
+        per_seed = {}
         for variant, opts in VARIANTS.items():
             rmse, nees, wall = [], [], []
             for seed in range(n_seeds):
@@ -44,6 +45,10 @@ def main(n_seeds: int) -> None:
             print(f"{name:7s} {variant:11s} RMSE {r.mean():.3f} ± {half:.3f} m, average NEES "
                   f"in its {n_seeds}-run band {np.mean((avg >= lo) & (avg <= hi)) * 100:.1f} % "
                   f"(mean {avg.mean():.2f}), {np.mean(wall):.2f} s a lap", flush=True)
+            per_seed[variant] = r
+        d = per_seed["today"] - per_seed["before #43"]
+        print(f"{name:7s} today - before #43, paired: {d.mean():+.4f} ± "
+              f"{1.96 * d.std(ddof=1) / math.sqrt(len(d)):.4f} m", flush=True)
 
 
 if __name__ == "__main__":

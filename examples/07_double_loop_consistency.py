@@ -15,7 +15,7 @@ options and seeds) and measures, against the simulator's truth:
   the robot are shifted together, which re-observation cannot correct.
 
 ``--as-filter hybrid`` runs HybridSLAM with UHS's specification (the experiment has no
-HybridSLAM run). A UHS run costs about a CPU-minute. Run from the project root::
+HybridSLAM run). A UHS run costs about 10 CPU-seconds. Run from the project root::
 
     python examples/07_double_loop_consistency.py --label uhs/500 --seeds 0-9
     python examples/07_double_loop_consistency.py --label uhs/500 --as-filter hybrid

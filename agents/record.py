@@ -11,7 +11,6 @@ extra (imageio).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -95,15 +94,8 @@ def _main(args: argparse.Namespace) -> int:
     pin_threads(1)
     cfg = read_config(check_model(args.model)) if args.model else {}
     task = args.task or cfg.get("task", "CarLikeSLAM-Explore-v0")
-    if args.env_kwargs is not None:
-        try:
-            env_kwargs = json.loads(args.env_kwargs)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--env-kwargs is not JSON: {exc}") from None
-    else:
-        env_kwargs = cfg.get("env_kwargs", {})
-    if not isinstance(env_kwargs, dict):
-        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    env_kwargs = (commandline.json_object("--env-kwargs", args.env_kwargs)
+                  if args.env_kwargs is not None else cfg.get("env_kwargs", {}))
     env = gym.make(task, filter=cfg.get("filter", "ekf"), render_mode="rgb_array", **env_kwargs)
     if args.model:
         policy = load_model(args.model, env)

@@ -408,12 +408,7 @@ def _settings(args: argparse.Namespace) -> tuple[dict, dict]:
     model's own (``config.json`` beside it)."""
     given = {k: getattr(args, k) for k in RESUMED}
     if given["env_kwargs"] is not None:
-        try:
-            given["env_kwargs"] = json.loads(given["env_kwargs"])
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--env-kwargs is not JSON: {exc}") from None
-        if not isinstance(given["env_kwargs"], dict):
-            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+        given["env_kwargs"] = commandline.json_object("--env-kwargs", given["env_kwargs"])
     if args.resume is None:
         return {k: DEFAULTS[k] if v is None else v for k, v in given.items()}, {}
     if args.hyperparams:

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import pickle
 import tempfile
@@ -123,25 +124,37 @@ def output_file(option: str, path: str | os.PathLike,
     return path
 
 
-def input_file(option: str, path: str | os.PathLike) -> Path:
-    """A file a command will read: it exists and is a file."""
+def _existing(option: str, path: str | os.PathLike, folder: bool) -> Path:
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{option} {str(path)!r} does not exist")
-    if not path.is_file():
+    if folder and not path.is_dir():
+        raise ValueError(f"{option} {str(path)!r} is a file, not a folder")
+    if not folder and not path.is_file():
         raise ValueError(f"{option} {str(path)!r} is not a file")
     return path
 
 
+def input_file(option: str, path: str | os.PathLike) -> Path:
+    """A file a command will read: it exists and is a file."""
+    return _existing(option, path, folder=False)
+
+
 def input_dir(option: str, path: str | os.PathLike) -> Path:
     """A folder a command will read: it exists and is a folder."""
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{option} {str(path)!r} does not exist")
-    if not path.is_dir():
-        raise ValueError(f"{option} {str(path)!r} is a file, not a folder")
-    return path
+    return _existing(option, path, folder=True)
+
+
+def json_object(option: str, text: str) -> dict:
+    """An argument holding a JSON object (e.g. ``--env-kwargs '{"k": 1}'``), parsed."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{option} is not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"{option} must be a JSON object, got {text!r}")
+    return value
 
 
 __all__ = ["USER_ERRORS", "ArgumentParser", "HelpFormatter", "add_debug", "input_dir",
-           "input_file", "one_line", "output_dir", "output_file", "run"]
+           "input_file", "json_object", "one_line", "output_dir", "output_file", "run"]

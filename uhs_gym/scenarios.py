@@ -28,6 +28,15 @@ from uhs_gym.models.noise import (
     default_sensor_noise,
 )
 from uhs_gym.models.sensor import SensorParams
+from uhs_gym.routes import (
+    arc_frame,
+    band_landmarks,
+    heading,
+    polyline_length,
+    rounded_rect,
+    segment_distance,
+    serpentine,
+)
 from uhs_gym.validation import as_float_array, check_int, check_positive
 
 #: the largest coordinate a landmark, waypoint or start may have [m]: 1000 km, beyond any
@@ -163,95 +172,6 @@ class Scenario:
         return replace(self, **changes)
 
 
-# ----------------------------------------------------------------------------- geometry helpers
-
-
-def _rounded_rect(cx: float, cy: float, width: float, height: float, radius: float,
-                  start_side_mid: bool = True, step: float = 8.0) -> np.ndarray:
-    """Counter-clockwise rounded rectangle as waypoints, starting at the middle of the
-    bottom side (heading east)."""
-    hw, hh = width / 2 - radius, height / 2 - radius
-    pts: list[tuple[float, float]] = []
-
-    def line(p0, p1):
-        n = max(1, int(math.ceil(math.dist(p0, p1) / step)))
-        for k in range(1, n + 1):
-            t = k / n
-            pts.append((p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])))
-
-    def arc(c, a0):
-        for k in range(1, 7):
-            a = a0 + k * (math.pi / 2) / 6
-            pts.append((c[0] + radius * math.cos(a), c[1] + radius * math.sin(a)))
-
-    y0 = cy - height / 2
-    line((cx, y0), (cx + hw, y0))
-    arc((cx + hw, cy - hh), -math.pi / 2)
-    line((cx + width / 2, cy - hh), (cx + width / 2, cy + hh))
-    arc((cx + hw, cy + hh), 0.0)
-    line((cx + hw, cy + height / 2), (cx - hw, cy + height / 2))
-    arc((cx - hw, cy + hh), math.pi / 2)
-    line((cx - width / 2, cy + hh), (cx - width / 2, cy - hh))
-    arc((cx - hw, cy - hh), math.pi)
-    line((cx - hw, y0), (cx, y0))
-    # the start point (cx, y0) closes the lap; drop the duplicate end
-    return np.array([(cx, y0)] + pts[:-1])
-
-
-def _segment_distance(points: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
-    """Distance from each point ``(P, 2)`` to the polyline ``(W, 2)`` (vectorised)."""
-    a = poly if not closed else np.vstack([poly, poly[:1]])
-    p0, p1 = a[:-1], a[1:]
-    d = p1 - p0
-    len2 = np.maximum(np.sum(d * d, axis=1), 1e-12)
-    rel = points[:, None, :] - p0[None, :, :]
-    t = np.clip(np.sum(rel * d[None], axis=2) / len2[None], 0.0, 1.0)
-    closest = p0[None] + t[..., None] * d[None]
-    return np.min(np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1)), axis=1)
-
-
-def _arc_frame(poly: np.ndarray, closed: bool, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points and unit left normals at arc lengths ``s`` along a polyline."""
-    a = poly if not closed else np.vstack([poly, poly[:1]])
-    seg = np.diff(a, axis=0)
-    seg_len = np.hypot(*seg.T)
-    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-    s = np.mod(s, cum[-1]) if closed else np.clip(s, 0.0, cum[-1])
-    idx = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    t = (s - cum[idx]) / np.maximum(seg_len[idx], 1e-12)
-    pts = a[idx] + t[:, None] * seg[idx]
-    tangent = seg[idx] / np.maximum(seg_len[idx], 1e-12)[:, None]
-    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-    return pts, normal
-
-
-def _polyline_length(poly: np.ndarray, closed: bool) -> float:
-    a = poly if not closed else np.vstack([poly, poly[:1]])
-    return float(np.sum(np.hypot(*np.diff(a, axis=0).T)))
-
-
-def _band_landmarks(rng: np.random.Generator, route: np.ndarray, closed: bool, n: int,
-                    min_offset: float, max_offset: float) -> np.ndarray:
-    """``n`` landmarks scattered on both sides of a route, between ``min_offset`` and
-    ``max_offset`` from it (rejection keeps corners clear of the route)."""
-    length = _polyline_length(route, closed)
-    out = np.empty((0, 2))
-    while len(out) < n:
-        m = 2 * (n - len(out)) + 8
-        s = rng.uniform(0.0, length, m)
-        side = rng.choice(np.array([-1.0, 1.0]), m)
-        off = rng.uniform(min_offset, max_offset, m)
-        pts, normal = _arc_frame(route, closed, s)
-        cand = pts + (side * off)[:, None] * normal
-        keep = _segment_distance(cand, route, closed) >= min_offset * 0.999
-        out = np.vstack([out, cand[keep]])
-    return out[:n]
-
-
-def _heading(p0, p1) -> float:
-    return math.atan2(p1[1] - p0[1], p1[0] - p0[0])
-
-
 # ----------------------------------------------------------------------------- presets
 
 _PRESETS: dict[str, Callable[..., Scenario]] = {}
@@ -260,34 +180,6 @@ _PRESETS: dict[str, Callable[..., Scenario]] = {}
 def _preset(fn: Callable[..., Scenario]) -> Callable[..., Scenario]:
     _PRESETS[fn.__name__] = fn
     return fn
-
-
-def _serpentine(width: float, lane_spacing: float, length: float, step: float = 0.5
-                ) -> np.ndarray:
-    """A boustrophedon centreline from the origin heading east: straight lanes
-    ``width - lane_spacing`` long, ``lane_spacing`` apart, joined by half circles of radius
-    ``lane_spacing / 2`` (so the centreline spans ``width`` in x), cut at arc length
-    ``length``; a dense ``(P, 2)`` polyline, points ``step`` apart."""
-    r = lane_spacing / 2
-    straight = width - lane_spacing
-    pts = [np.zeros((1, 2))]
-    s, lane = 0.0, 0
-    while s < length:
-        y = lane * lane_spacing
-        x0, x1 = (0.0, straight) if lane % 2 == 0 else (straight, 0.0)
-        n = max(1, int(math.ceil(straight / step)))
-        pts.append(np.stack([np.linspace(x0, x1, n + 1)[1:], np.full(n, y)], axis=1))
-        sign = 1.0 if lane % 2 == 0 else -1.0  # east lanes turn left, west lanes right
-        n = max(2, int(math.ceil(math.pi * r / step)))
-        a = np.linspace(-math.pi / 2, math.pi / 2, n + 1)[1:]
-        pts.append(np.stack([x1 + sign * r * np.cos(a), y + r + r * np.sin(a)], axis=1))
-        s += straight + math.pi * r
-        lane += 1
-    poly = np.vstack(pts)
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
-    keep = int(np.searchsorted(cum, length, side="right"))
-    end, _ = _arc_frame(poly, False, np.array([length]))
-    return np.vstack([poly[:keep], end])
 
 
 @_preset
@@ -312,7 +204,7 @@ def corridor(seed: int = 0, n_landmarks: int = 1800, spacing: float = 5.0,
         # centreline as a dense polyline y = A sin(2 pi x / lambda), resampled by arc length
         x = np.linspace(0.0, length, int(length) + 1)
         centre = np.stack([x, amplitude * np.sin(2 * np.pi * x / wavelength)], axis=1)
-        centre[:, 0] *= length / _polyline_length(centre, False)  # arc length ``length``
+        centre[:, 0] *= length / polyline_length(centre, False)  # arc length ``length``
         layout = "winding road"
     else:
         check_positive("lane_spacing", lane_spacing, maximum=1000.0)
@@ -323,24 +215,24 @@ def corridor(seed: int = 0, n_landmarks: int = 1800, spacing: float = 5.0,
         if not width > 2 * lane_spacing:
             raise ValueError(f"width must exceed 2 * lane_spacing = {2 * lane_spacing:g} m, "
                              f"got {width!r}")
-        centre = _serpentine(float(width), float(lane_spacing), length)
+        centre = serpentine(float(width), float(lane_spacing), length)
         layout = f"road to and fro, lanes {lane_spacing:g} m apart"
     n_side = n_landmarks // 2
     s = spacing * (np.arange(n_side) + 0.5)
-    pts, normal = _arc_frame(centre, False, s)
+    pts, normal = arc_frame(centre, False, s)
     jitter = rng.uniform(-0.5, 0.5, (2, n_side, 2))
     left = pts + half_width * normal + jitter[0]
     right = pts - half_width * normal + jitter[1]
     lms = np.vstack([left, right])
     if n_landmarks % 2:
         lms = np.vstack([lms, pts[-1:] + half_width * normal[-1:]])
-    total = _polyline_length(centre, False)
+    total = polyline_length(centre, False)
     wp_step = 25.0 if width is None else 5.0  # the turns need the denser route
-    wps, _ = _arc_frame(centre, False, np.arange(wp_step, total, wp_step))
+    wps, _ = arc_frame(centre, False, np.arange(wp_step, total, wp_step))
     wps = np.vstack([wps, centre[-1:]])
     return Scenario(
         name="corridor", landmarks=lms, waypoints=wps,
-        start_pose=np.array([0.0, 0.0, _heading(centre[0], centre[1])]),
+        start_pose=np.array([0.0, 0.0, heading(centre[0], centre[1])]),
         cruise_speed=3.0, sensor=SensorParams(max_range=100.0, fov_deg=180.0),
         max_detections=64, switch_distance=2.0,
         description=f"{layout}, {n_landmarks} landmarks {spacing:g} m apart on both sides",
@@ -364,12 +256,12 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
     rng = np.random.default_rng(seed)
     wps = np.array([[20, 20], [150, 60], [260, 40], [400, 120], [460, 260], [380, 400],
                     [230, 460], [90, 400], [40, 250]], dtype=float)
-    length = _polyline_length(wps, False)
+    length = polyline_length(wps, False)
     s_centres = np.linspace(0.08, 0.96, n_clumps) * length
     side = np.where(np.arange(n_clumps) % 2 == 0, 1.0, -1.0)
     offs = (np.arange(per_clump) - (per_clump - 1) / 2) * min_spacing
     s_all = (s_centres[:, None] + offs[None, :]).ravel()
-    pts, normal = _arc_frame(wps, False, s_all)
+    pts, normal = arc_frame(wps, False, s_all)
     lateral = 5.0 + rng.uniform(-0.05, 0.05, len(s_all))
     lms = pts + (np.repeat(side, per_clump) * lateral)[:, None] * normal
     if noise == "zero_motion":
@@ -380,7 +272,7 @@ def dense_road(seed: int = 0, n_clumps: int = 36, per_clump: int = 12, min_spaci
         motion, sensor = default_motion_noise(), Gaussian(np.zeros(2))
     return Scenario(
         name="dense_road", landmarks=lms, waypoints=wps[1:],
-        start_pose=np.array([wps[0, 0], wps[0, 1], _heading(wps[0], wps[1])]),
+        start_pose=np.array([wps[0, 0], wps[0, 1], heading(wps[0], wps[1])]),
         cruise_speed=2.0, sensor=SensorParams(max_range=200.0, fov_deg=180.0),
         max_detections=128, motion_noise=motion, sensor_noise=sensor, switch_distance=3.0,
         arena=(-50.0, 550.0, -50.0, 550.0),
@@ -395,8 +287,8 @@ def _loop_scenario(name: str, seed: int, width: float, height: float, n_landmark
                    min_offset: float = 3.0, max_offset: float = 10.0) -> Scenario:
     rng = np.random.default_rng(seed)
     radius = min(10.0, width / 5, height / 5)
-    wps = _rounded_rect(cx, cy, width, height, radius)
-    lms = _band_landmarks(rng, wps, True, n_landmarks, min_offset, max_offset)
+    wps = rounded_rect(cx, cy, width, height, radius)
+    lms = band_landmarks(rng, wps, True, n_landmarks, min_offset, max_offset)
     return Scenario(
         name=name, landmarks=lms, waypoints=wps, closed=True, n_loops=n_loops,
         start_pose=np.array([wps[0, 0], wps[0, 1], 0.0]), cruise_speed=speed,
@@ -445,10 +337,10 @@ def loop_area(seed: int = 0, area: float = 1000.0, per_m2: float = 1.0,
     n = max(1, int(round(per_m2 * area)))
     rng = np.random.default_rng(seed)
     route = side - 4.0
-    wps = _rounded_rect(0.0, 0.0, route, route, min(10.0, route / 5))
+    wps = rounded_rect(0.0, 0.0, route, route, min(10.0, route / 5))
     # at random points of the field, but clear of the road (the car would hit them)
-    length = _polyline_length(wps, True)
-    road, _ = _arc_frame(wps, True, np.arange(0.0, length, 0.25))
+    length = polyline_length(wps, True)
+    road, _ = arc_frame(wps, True, np.arange(0.0, length, 0.25))
     lms = np.empty((0, 2))
     while len(lms) < n:
         cand = rng.uniform(-side / 2, side / 2, (2 * n, 2))
@@ -472,10 +364,10 @@ def clusters(seed: int = 0, n_clusters: int = 6, per_cluster: int = 3,
     check_int("per_cluster", per_cluster, minimum=1, maximum=1000)
     check_positive("cluster_radius", cluster_radius, maximum=1000.0)
     rng = np.random.default_rng(seed)
-    wps = _rounded_rect(0.0, 15.0, 40.0, 30.0, 6.0, step=5.0)
-    length = _polyline_length(wps, True)
+    wps = rounded_rect(0.0, 15.0, 40.0, 30.0, 6.0, step=5.0)
+    length = polyline_length(wps, True)
     s = (np.arange(n_clusters) + 0.5) / n_clusters * length
-    pts, normal = _arc_frame(wps, True, s)
+    pts, normal = arc_frame(wps, True, s)
     side = np.where(np.arange(n_clusters) % 2 == 0, 1.0, -1.0)
     centres = pts + (side * (4.0 + cluster_radius))[:, None] * normal
     ang = rng.uniform(0, 2 * np.pi, (n_clusters, per_cluster))
@@ -522,7 +414,7 @@ def domestic(seed: int = 0, spacing: float = 1.0) -> Scenario:
 
 
 def _grid_route_scenario(name: str, lms: np.ndarray, description: str) -> Scenario:
-    wps = _rounded_rect(0.0, 0.0, 40.0, 40.0, 5.0, step=5.0)
+    wps = rounded_rect(0.0, 0.0, 40.0, 40.0, 5.0, step=5.0)
     return Scenario(
         name=name, landmarks=lms, waypoints=wps, closed=True,
         start_pose=np.array([0.0, -20.0, 0.0]), cruise_speed=2.0,
@@ -551,11 +443,11 @@ def random(seed: int = 0, n_landmarks: int = 64, half_size: float = 40.0) -> Sce
     check_int("n_landmarks", n_landmarks, minimum=1, maximum=100_000)
     check_positive("half_size", half_size, maximum=5000.0)
     rng = np.random.default_rng(seed)
-    wps = _rounded_rect(0.0, 0.0, 40.0, 40.0, 5.0, step=5.0)
+    wps = rounded_rect(0.0, 0.0, 40.0, 40.0, 5.0, step=5.0)
     out = np.empty((0, 2))
     while len(out) < n_landmarks:
         cand = rng.uniform(-half_size, half_size, (2 * n_landmarks, 2))
-        out = np.vstack([out, cand[_segment_distance(cand, wps, True) >= 3.0]])
+        out = np.vstack([out, cand[segment_distance(cand, wps, True) >= 3.0]])
     scen = _grid_route_scenario("random", out[:n_landmarks],
                                 f"{n_landmarks} landmarks uniformly at random")
     if half_size > 45.0:

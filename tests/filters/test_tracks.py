@@ -110,7 +110,7 @@ def test_clutter_stays_out_of_the_gaussian_map(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs"])
 def test_soak_1e5_steps_with_clutter_stays_bounded_and_healthy(name):
-    from uhs_lab.bench import bench_soak
+    from uhs_lab.soak import bench_soak
 
     (r,) = bench_soak([name], 100_000)
     assert r["max_mapped"] <= 1.5 * r["seen"] and not r["nan"]

@@ -56,6 +56,10 @@ PUBLISHED: dict[str, str] = {
     # (linearisation="consistent"); the hybrids' 54 of the 148 golden runs changed,
     # regenerated
     "07fc0ecca180": "07fc0ecca180",
+    # FastSLAM's belief and export, the scenarios' route geometry and the soak benchmark in
+    # their own modules, --env-kwargs parsed by one
+    # helper: all 148 golden runs unchanged
+    "f9637a19727f": "07fc0ecca180",
 }
 
 

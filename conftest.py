@@ -13,6 +13,10 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 # ``python -m`` entry points run their CLI on import
 collect_ignore_glob = ["*/__main__.py"]
+collect_ignore = []
 if importlib.util.find_spec("gtsam") is None:
     # the optional iSAM2 reference cannot be imported without gtsam (tests skip it by name)
-    collect_ignore = ["filters/smoothing.py"]
+    collect_ignore.append("filters/smoothing.py")
+if importlib.util.find_spec("stable_baselines3") is None:
+    # the SB3 adapter needs the 'rl' extra
+    collect_ignore.append("agents/sb3_vec.py")

@@ -14,6 +14,7 @@ import numpy as np
 
 from agents.waypoint import WaypointController, steer_toward
 from filters.wrappers import find_slam_wrapper
+from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import observe_jacobians
 from uhs_gym.models.vehicle import motion
 
@@ -67,11 +68,16 @@ def lawnmower_controller(env, spacing: float = 15.0, margin: float = 12.0,
 
 
 class _Steer:
-    """Steering toward a goal point with the controller's law (rate-limited)."""
+    """Steering toward a goal point with the controller's law (rate-limited over the time
+    between two decisions: ``decision_period`` control steps of a ``SLAMBelief`` env)."""
 
     def __init__(self, env, speed: float) -> None:
         base = env.unwrapped
-        self.vehicle, self.dt, self.speed = base.vehicle, base.dt, speed
+        try:
+            period = find_slam_wrapper(env).decision_period
+        except ValueError:
+            period = 1
+        self.vehicle, self.dt, self.speed = base.vehicle, base.dt * period, speed
         self.steer = 0.0
 
     def toward(self, pose, goal) -> np.ndarray:
@@ -106,11 +112,18 @@ class _Coverage:
 
 
 class FrontierExplorer:
-    """Head for the nearest arena cell not yet covered by the sensor footprint (from the
-    estimated pose), re-targeting when it is covered."""
+    """Head for the arena cell not yet covered by the sensor footprint (from the
+    estimated pose) that is nearest, counting ``turn_cost`` metres per radian of turn,
+    re-targeting when it is covered or after ``patience`` decisions without reaching it
+    (then it is given up); when the point ``lookahead`` metres ahead leaves the arena
+    (less ``edge``), it turns toward the arena's centre first."""
 
-    def __init__(self, env, cell: float = 8.0, speed: float = 2.0, margin: float = 8.0) -> None:
+    def __init__(self, env, cell: float = 8.0, speed: float = 2.0, margin: float = 8.0,
+                 patience: int = 40, turn_cost: float = 5.0, lookahead: float = 12.0,
+                 edge: float = 5.0) -> None:
         self.env, self.cell, self.speed, self.margin = env, cell, speed, margin
+        self.patience, self.turn_cost = int(patience), float(turn_cost)
+        self.lookahead, self.edge = float(lookahead), float(edge)
         self.reset()
 
     def reset(self) -> None:
@@ -121,22 +134,110 @@ class FrontierExplorer:
                        & (c[:, 1] > ymin + self.margin) & (c[:, 1] < ymax - self.margin))
         self.steer = _Steer(self.env, self.speed)
         self.goal = None
+        self.since = 0
+        self.given_up = np.zeros(len(c), dtype=bool)
+
+    def toward(self, pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The action steering toward ``goal`` (toward the centre near the arena's edge)."""
+        xmin, xmax, ymin, ymax = self.env.unwrapped.arena
+        ahead = pose[:2] + self.lookahead * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        e = self.edge
+        if not (xmin + e < ahead[0] < xmax - e and ymin + e < ahead[1] < ymax - e):
+            goal = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
+        return self.steer.toward(pose, goal)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset()
         pose = np.asarray(obs["pose_mean"], dtype=float)
         self.cov.mark(pose[:2])
-        todo = np.flatnonzero(~self.cov.seen & self.inside)
+        self.since += 1
+        if self.goal is not None and self.since > self.patience:
+            self.given_up[self.goal] = True  # circling it: the turning circle is too wide
+            self.goal = None
         if self.goal is None or self.cov.seen[self.goal]:
+            self.since = 0
+            todo = np.flatnonzero(~self.cov.seen & self.inside & ~self.given_up)
             if todo.size:
-                d = np.hypot(*(self.cov.centres[todo] - pose[:2]).T)
-                self.goal = int(todo[np.argmin(d)])
+                dv = self.cov.centres[todo] - pose[:2]
+                turn = np.abs(wrap_angle(np.arctan2(dv[:, 1], dv[:, 0]) - pose[2]))
+                self.goal = int(todo[np.argmin(np.hypot(*dv.T) + self.turn_cost * turn)])
             else:
                 self.goal = None
         if self.goal is None:
             return np.array([-1.0, 0.0], np.float32), state
-        return self.steer.toward(pose, self.cov.centres[self.goal]), state
+        return self.toward(pose, self.cov.centres[self.goal]), state
+
+
+class ActiveLoopCloser(FrontierExplorer):
+    """Active loop closing (after Stachniss, Hähnel & Burgard 2004): explore by frontiers;
+    when the position uncertainty (the largest standard deviation of the pose
+    covariance's position block [m]) passes ``high``, drive back to the best-known
+    mapped landmark (smallest ``sqrt(trace)`` of its covariance plus ``per_metre``
+    times its distance, not within ``margin`` of the arena's edge) until the
+    uncertainty falls below ``max(low, drop * its value at the start)`` or
+    ``patience_close`` decisions pass, then resume exploring. The next closure starts
+    above ``max(high, rearm * the uncertainty it ended at)``, so a closure that cannot
+    shrink it further is not repeated at once."""
+
+    def __init__(self, env, high: float = 0.7, low: float = 0.35, drop: float = 0.5,
+                 rearm: float = 1.5, per_metre: float = 0.02, patience_close: int = 60,
+                 **frontier) -> None:
+        if not (0 < low < high):
+            raise ValueError(f"need 0 < low < high, got low={low!r}, high={high!r}")
+        self.high, self.low, self.drop, self.rearm = float(high), float(low), drop, rearm
+        self.per_metre, self.patience_close = float(per_metre), int(patience_close)
+        self.slam = find_slam_wrapper(env)
+        super().__init__(env, **frontier)
+
+    def reset(self) -> None:
+        super().reset()
+        self.closing: int | None = None
+        self.closures = 0
+        self.trigger = self.high
+        self._t_close = 0
+        self._std0 = math.inf
+
+    def _target(self, belief, pose: np.ndarray) -> int | None:
+        if not belief.n_landmarks:
+            return None
+        lm = belief.landmark_means
+        sd = np.sqrt(np.trace(belief.landmark_covs, axis1=1, axis2=2))
+        d = np.hypot(*(lm - pose[:2]).T)
+        score = sd + self.per_metre * d
+        score[d < 6.0] = np.inf  # in view already: the next one
+        xmin, xmax, ymin, ymax = self.env.unwrapped.arena
+        m = self.margin
+        score[(lm[:, 0] < xmin + m) | (lm[:, 0] > xmax - m)
+              | (lm[:, 1] < ymin + m) | (lm[:, 1] > ymax - m)] = np.inf
+        return int(np.argmin(score)) if np.isfinite(score).any() else None
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        b = self.slam.belief
+        pose = np.asarray(obs["pose_mean"], dtype=float)
+        std = math.sqrt(max(float(np.linalg.eigvalsh(b.pose_cov[:2, :2]).max()), 0.0))
+        if self.closing is None and std > self.trigger:
+            self.closing = self._target(b, pose)
+            if self.closing is not None:
+                self.closures += 1
+                self._t_close, self._std0 = 0, std
+        if self.closing is not None:
+            self._t_close += 1
+            if std < max(self.low, self.drop * self._std0) or self._t_close > self.patience_close:
+                self.closing = None
+                self.trigger = max(self.high, self.rearm * std)
+            else:
+                goal = b.landmark_means[self.closing]
+                if np.hypot(*(goal - pose[:2])) < 5.0:  # reached: the next best-known
+                    nxt = self._target(b, pose)
+                    if nxt is not None:
+                        self.closing, goal = nxt, b.landmark_means[nxt]
+                self.cov.mark(pose[:2])
+                self.since = 0
+                return self.toward(pose, goal), state
+        return super().predict(obs, state, None, deterministic)
 
 
 class GreedyInfoExplorer:
@@ -221,10 +322,20 @@ class GreedyInfoExplorer:
         return self.action.copy(), state
 
 
-def make_baselines(env, seed: int = 0) -> dict:
+#: the frontier explorers' margin [m] from the arena's edge, per task (the ActiveSLAM
+#: task's arena reaches 20 m past its landmark field)
+FRONTIER_MARGINS = {"CarLikeSLAM-ActiveSLAM-v0": 10.0}
+
+
+def make_baselines(env, seed: int = 0, margin: float | None = None) -> dict:
     """The baseline policies for ``env`` (an active-SLAM task env), by name:
-    ``random``, ``lawnmower``, ``greedy_info`` and ``frontier``."""
+    ``random``, ``lawnmower``, ``greedy_info``, ``frontier`` and ``loop_closer``
+    (:class:`ActiveLoopCloser`); ``margin``: the frontier explorers' margin [m]
+    (default: :data:`FRONTIER_MARGINS` for the task's id, else 8)."""
+    if margin is None:
+        margin = FRONTIER_MARGINS.get(getattr(env.spec, "id", None), 8.0)
     return {"random": RandomPolicy(env.action_space, seed),
             "lawnmower": lawnmower_controller(env),
             "greedy_info": GreedyInfoExplorer(env),
-            "frontier": FrontierExplorer(env)}
+            "frontier": FrontierExplorer(env, margin=margin),
+            "loop_closer": ActiveLoopCloser(env, margin=margin)}

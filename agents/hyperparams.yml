@@ -27,10 +27,12 @@
 ppo:
   CarLikeSLAM-Explore-v0:
     n_timesteps: 400000
-    n_envs: 2
+    # 16 batched envs x 32 steps: the tuned rollout of 512 decisions per update (it was
+    # 2 worker processes x 256 steps), 4.8 min on this machine instead of 30.4
+    n_envs: 16
     normalize: true
     env_kwargs: {decision_period: 8}
-    n_steps: 256
+    n_steps: 32
     batch_size: 64
     learning_rate: 4.3142007849475726e-4
     n_epochs: 5
@@ -52,6 +54,22 @@ ppo:
     gae_lambda: 0.95
     clip_range: 0.2
     ent_coef: 1.0e-8  # the search's floor for "0"
+    policy_kwargs: {net_arch: [128, 128]}
+  CarLikeSLAM-ActiveSLAM-v0:
+    # not tuned: Explore's settings with a longer rollout and horizon (1200 decisions an
+    # episode)
+    n_timesteps: 600000
+    n_envs: 16
+    normalize: true
+    env_kwargs: {decision_period: 8}
+    n_steps: 64
+    batch_size: 128
+    learning_rate: 3.0e-4
+    n_epochs: 5
+    gamma: 0.995
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
     policy_kwargs: {net_arch: [128, 128]}
 sac:
   CarLikeSLAM-Explore-v0:
@@ -79,6 +97,21 @@ sac:
     learning_starts: 1000
     gamma: 0.995
     tau: 0.02
+    train_freq: 4
+    gradient_steps: 4
+    policy_kwargs: {net_arch: [64, 64]}
+  CarLikeSLAM-ActiveSLAM-v0:
+    # not tuned: Explore's settings, 4 batched envs
+    n_timesteps: 150000
+    n_envs: 4
+    normalize: false
+    env_kwargs: {decision_period: 8}
+    learning_rate: 3.0e-4
+    buffer_size: 150000
+    batch_size: 256
+    learning_starts: 2000
+    gamma: 0.995
+    tau: 0.01
     train_freq: 4
     gradient_steps: 4
     policy_kwargs: {net_arch: [64, 64]}

@@ -149,6 +149,82 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, float(sum(terms.values())), terminated, truncated, info
 
 
+def position_uncertainty(pose_cov: np.ndarray) -> np.ndarray:
+    """``U = 1/4 log det P_xy`` of pose covariances ``(..., 3, 3)``: the log of the
+    geometric mean of the position standard deviations [log m] (floored at ``log 1e-6``
+    for the known start pose)."""
+    sign, logdet = np.linalg.slogdet(np.asarray(pose_cov)[..., :2, :2])
+    return np.where(sign > 0, 0.25 * np.maximum(logdet, 4 * math.log(1e-6)), math.log(1e-6))
+
+
+class UncertaintyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """The ActiveSLAM task's reward (after Placed et al.'s pdrl-aslam): the belief's pose
+    uncertainty drives it, so a loop closure pays most when the robot is lost.
+
+    Terms (logged in ``info["reward_terms"]``; the env's own reward is replaced), with
+    ``U`` of :func:`position_uncertainty` and the potential ``Phi = exp(2 U)`` (the
+    geometric-mean position variance [m^2]):
+
+    - ``uncertainty``: ``w_uncertainty * (Phi_{t-1} - Phi_t)``. ``Phi`` is convex in
+      ``U``, so the same drop of the log-det pays ``exp(2 U)`` times more when the robot
+      is lost (a closure from 2 m pays 400 times one from 0.1 m), and as a potential
+      difference its episode sum telescopes to ``Phi(start) - Phi(end)``: getting lost
+      and found again cannot farm it.
+    - ``discovery``: ``w_discovery`` per landmark mapped for the first time, paid only
+      when the position standard deviation (``exp U``) is below ``confident`` [m] or the
+      uncertainty fell during the decision — a landmark mapped while lost is mapped
+      where the robot wrongly thinks it is.
+    - ``control``: ``-w_control * |a|^2`` per control step held; ``exit``: ``-w_exit``
+      for leaving the arena.
+    """
+
+    TERMS = ("uncertainty", "discovery", "control", "exit")
+
+    def __init__(self, env: gym.Env, w_uncertainty: float = 10.0, w_discovery: float = 1.0,
+                 confident: float = 0.5, w_control: float = 0.002, w_exit: float = 50.0
+                 ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, w_uncertainty=w_uncertainty, w_discovery=w_discovery, confident=confident,
+            w_control=w_control, w_exit=w_exit)
+        gym.Wrapper.__init__(self, env)
+        for name, value in (("w_uncertainty", w_uncertainty), ("w_discovery", w_discovery),
+                            ("w_control", w_control), ("w_exit", w_exit)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if not (math.isfinite(confident) and confident > 0):
+            raise ValueError(f"confident must be a positive distance [m], got {confident!r}")
+        self.slam = find_slam_wrapper(env)
+        self.w = dict(uncertainty=w_uncertainty, discovery=w_discovery, control=w_control,
+                      exit=w_exit)
+        self.log_confident = math.log(confident)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        b = info["belief"]
+        self._u = float(position_uncertainty(b.pose_cov))
+        self._mapped: set[int] = set(b.landmark_ids.tolist())
+        return obs, info
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        b = info["belief"]
+        u = float(position_uncertainty(b.pose_cov))
+        terms = dict.fromkeys(self.TERMS, 0.0)
+        terms["uncertainty"] = self.w["uncertainty"] * (math.exp(2 * self._u) - math.exp(2 * u))
+        new = [i for i in b.landmark_ids.tolist() if i not in self._mapped]
+        self._mapped.update(new)
+        if new and (u < self.log_confident or u < self._u):
+            terms["discovery"] = self.w["discovery"] * len(new)
+        self._u = u
+        a = np.asarray(action, dtype=float)
+        terms["control"] = -self.w["control"] * float(a @ a) * info.get("held_steps", 1)
+        if info.get("event") == "left_arena":
+            terms["exit"] = -self.w["exit"]
+        info = dict(info)
+        info["reward_terms"] = terms
+        return obs, float(sum(terms.values())), terminated, truncated, info
+
+
 class CoverageReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Ground-truth baseline reward: +``w_discovery`` per true landmark detected for the
     first time (the env's ``new_landmarks``), ``-w_control |a|^2`` and the crash penalty.

@@ -1,8 +1,10 @@
-"""Registered active-SLAM tasks (``CarLikeSLAM-Explore-v0``, ``CarLikeSLAM-LoopClose-v0``).
+"""Registered active-SLAM tasks (``CarLikeSLAM-Explore-v0``, ``CarLikeSLAM-LoopClose-v0``,
+``CarLikeSLAM-ActiveSLAM-v0``).
 
-Both draw a new ``random`` landmark field from the reset seed every episode, run a
-filter (``filter="ekf"`` by default: the fastest) in :class:`filters.SLAMBelief` and
-reward with :class:`agents.rewards.ActiveSLAMReward`. ``import agents`` registers them
+Each draws a new ``random`` landmark field from the reset seed every episode and runs a
+filter (``filter="ekf"`` by default: the fastest) in :class:`filters.SLAMBelief`;
+Explore and LoopClose reward with :class:`agents.rewards.ActiveSLAMReward`, ActiveSLAM
+with :class:`agents.rewards.UncertaintyReward`. ``import agents`` registers them
 (or name the module in the id: ``gym.make("agents:CarLikeSLAM-Explore-v0")``).
 """
 
@@ -14,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import uhs_gym  # noqa: F401  (registers CarLikeSLAM-v0)
-from agents.rewards import ActiveSLAMReward
+from agents.rewards import ActiveSLAMReward, UncertaintyReward
 from filters import SLAMBelief, merge_options
 
 
@@ -89,12 +91,48 @@ def make_loop_close(filter: str = "ekf", n_landmarks: int = 100, max_steps: int 
     return ReturnBonus(env, w_return=w_return, w_final=w_final)
 
 
+#: the ActiveSLAM task's world: 60 landmarks in a 80 x 80 m square inside a 120 x 120 m
+#: arena, an 8 m laser, 240 s; collisions are off (the landmarks are point features)
+ACTIVE_SLAM_WORLD = dict(scenario="random", randomize_field=True, sensor_range=8.0,
+                         collision_radius=0.0, arena=(-60.0, 60.0, -60.0, 60.0))
+
+
+def make_active_slam(filter: str = "ekf", n_landmarks: int = 60, max_steps: int = 9600,
+                     k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
+                     reward_kwargs: dict | None = None, filter_options: dict | None = None,
+                     decision_period: int | None = None, **env_kwargs):
+    """ActiveSLAM: map a sparse field *accurately* — with an 8 m laser among 60
+    landmarks an explorer that never returns drifts (its map's error grows with the path),
+    and re-observing well-known landmarks (loop closure) is what corrects it. The
+    reward is :class:`agents.rewards.UncertaintyReward`; the primary metric, fixed
+    before any training, is ``accurately_mapped`` (true landmarks whose estimate lies
+    within 0.5 m of them at the end, :func:`uhs_gym.metrics.map_metrics`).
+    ``env_kwargs`` override :data:`ACTIVE_SLAM_WORLD` and go to ``CarLikeSLAM-v0``."""
+    world = {**ACTIVE_SLAM_WORLD, **env_kwargs}
+    options = merge_options(filter_options, n_particles=n_particles)
+    env = gym.make("CarLikeSLAM-v0", max_steps=max_steps,
+                   scenario_kwargs={"n_landmarks": n_landmarks, "half_size": 40.0}, **world)
+    if decision_period is None:
+        decision_period = env.unwrapped.steps_per_scan
+    env = SLAMBelief(env, filter, filter_options=options, k_nearest=k_nearest,
+                     flatten=flatten, info_joint_cov=False, decision_period=decision_period)
+    return UncertaintyReward(env, **(reward_kwargs or {}))
+
+
 TASKS = {"CarLikeSLAM-Explore-v0": "agents.tasks:make_explore",
-         "CarLikeSLAM-LoopClose-v0": "agents.tasks:make_loop_close"}
+         "CarLikeSLAM-LoopClose-v0": "agents.tasks:make_loop_close",
+         "CarLikeSLAM-ActiveSLAM-v0": "agents.tasks:make_active_slam"}
+
+
+#: natively batched versions (``gym.make_vec``'s default for these ids)
+VECTOR_TASKS = {"CarLikeSLAM-Explore-v0": "agents.vector_tasks:make_explore_vector",
+                "CarLikeSLAM-LoopClose-v0": "agents.vector_tasks:make_loop_close_vector",
+                "CarLikeSLAM-ActiveSLAM-v0": "agents.vector_tasks:make_active_slam_vector"}
 
 
 def register_tasks() -> None:
     """Register the task ids with Gymnasium (idempotent)."""
     for env_id, entry_point in TASKS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, disable_env_checker=True)
+            gym.register(id=env_id, entry_point=entry_point, disable_env_checker=True,
+                         vector_entry_point=VECTOR_TASKS[env_id])

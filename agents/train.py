@@ -118,7 +118,15 @@ def make_env_fn(task: str, filter: str, seed: int, env_kwargs: dict | None = Non
     return _make
 
 
-VEC_ENVS = ("auto", "dummy", "subproc")
+VEC_ENVS = ("auto", "batched", "dummy", "subproc")
+
+
+def batchable(filter: str, env_kwargs: dict | None = None) -> bool:
+    """Whether ``filter`` with these task kwargs runs in the natively batched env
+    (:mod:`agents.vector_tasks`): EKF-SLAM with known association."""
+    options = (env_kwargs or {}).get("filter_options") or {}
+    return filter == "ekf" and options.get("association", "known") == "known" \
+        and (env_kwargs or {}).get("n_particles") is None
 
 
 def check_env_kwargs(task: str, filter: str, env_kwargs: dict) -> None:
@@ -138,12 +146,31 @@ def check_env_kwargs(task: str, filter: str, env_kwargs: dict) -> None:
 
 def make_vec(task: str, filter: str, n_envs: int, seed: int, env_kwargs: dict | None = None,
              vec_env: str = "auto"):
-    """``n_envs`` envs seeded ``seed, seed + 1, ...``: ``SubprocVecEnv`` (a worker process
-    each) or ``DummyVecEnv`` (in this process); ``auto``: subprocesses when ``n_envs > 1``."""
+    """``n_envs`` envs seeded ``seed, seed + 1, ...``: ``batched`` (all envs stepped in one
+    numpy call in this process, :mod:`agents.vector_tasks` through
+    :mod:`agents.sb3_vec`; EKF-SLAM with known ids only), ``subproc`` (a worker process
+    each) or ``dummy`` (in this process, one after another). ``auto``: batched where the
+    filter allows, else subprocesses when ``n_envs > 1``. The episodes are the same
+    whichever runs them."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
+    can_batch = batchable(filter, env_kwargs)
+    if vec_env == "batched" and not can_batch:
+        raise ValueError(f"vec_env='batched' runs EKF-SLAM with known association; filter "
+                         f"{filter!r} with env_kwargs {env_kwargs} needs 'subproc' or 'dummy'")
+    if vec_env == "batched" or (vec_env == "auto" and can_batch):
+        from gymnasium.vector import AutoresetMode
+
+        from agents.sb3_vec import make_gymnasium_vec_env
+
+        register_tasks()
+        venv = gym.make_vec(task, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                            filter=filter, autoreset_mode=AutoresetMode.SAME_STEP,
+                            **(env_kwargs or {}))
+        venv.reset(seed=seed)  # as make_env_fn seeds each env (SB3 reseeds at learn)
+        return make_gymnasium_vec_env(venv)
     fns = [make_env_fn(task, filter, seed + k, env_kwargs) for k in range(n_envs)]
     if vec_env == "subproc" or (vec_env == "auto" and n_envs > 1):
         return SubprocVecEnv(fns, start_method="fork" if sys.platform != "win32" else "spawn")
@@ -386,8 +413,10 @@ def build_parser(prog: str = "python -m agents.train") -> argparse.ArgumentParse
                    help="continue training this saved model on its own task, filter, env "
                    "kwargs and vec-env settings (its config.json); flags given override them")
     p.add_argument("--vec-env", choices=VEC_ENVS, default=None,
-                   help="envs in worker processes (subproc) or in the learner's (dummy); "
-                   "auto (the default): subproc when n_envs > 1")
+                   help="all envs in one batched numpy env (batched; EKF with known ids), "
+                   "in worker processes (subproc) or one after another in the learner's "
+                   "(dummy); auto (the default): batched where the filter allows, else "
+                   "subproc when n_envs > 1")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--threads", type=int, default=1,
                    help="torch/BLAS threads of the learner (0: the libraries' defaults)")

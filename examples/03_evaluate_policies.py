@@ -37,8 +37,10 @@ from uhs_lab.experiments.verdicts import paired_difference
 #: LoopClose the end-of-episode return term, minus the distance from the start [m] (the
 #: task's "come back"; mapped landmarks in the table show it did not stay at home)
 PRIMARY = {"CarLikeSLAM-Explore-v0": ("mapped", True),
-           "CarLikeSLAM-LoopClose-v0": ("term_return", True)}
-COLUMNS = ("return", "mapped", "final_position_error", "final_nees", "path_length")
+           "CarLikeSLAM-LoopClose-v0": ("term_return", True),
+           "CarLikeSLAM-ActiveSLAM-v0": ("accurately_mapped", True)}
+COLUMNS = ("return", "mapped", "accurately_mapped", "map_rmse", "final_position_error",
+           "final_nees", "path_length")
 
 
 def _mean_ci(v: np.ndarray) -> str:

@@ -17,7 +17,8 @@ from uhs_gym.scenarios import Scenario, list_scenarios, make_scenario, register_
 __version__ = "0.1.0"
 
 if "CarLikeSLAM-v0" not in registry:
-    register(id="CarLikeSLAM-v0", entry_point="uhs_gym.envs.carlike_slam:CarLikeSLAMEnv")
+    register(id="CarLikeSLAM-v0", entry_point="uhs_gym.envs.carlike_slam:CarLikeSLAMEnv",
+             vector_entry_point="uhs_gym.envs.carlike_slam_vector:make_vector")
 
 __all__ = [
     "Gaussian",

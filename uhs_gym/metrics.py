@@ -91,17 +91,26 @@ def match_landmarks(belief, true_landmarks: np.ndarray, by: str = "ids",
     return r[keep], c[keep]
 
 
+#: an estimate within this distance [m] of its true landmark counts as accurately mapped
+ACCURATE_WITHIN = 0.5
+
+
 def map_metrics(belief, true_landmarks: np.ndarray, by: str = "ids",
-                max_distance: float = 3.0) -> dict[str, float]:
+                max_distance: float = 3.0, accurate_within: float = ACCURATE_WITHIN
+                ) -> dict[str, float]:
     """``map_rmse`` [m], ``map_in_2sigma`` (share of matched landmarks whose truth lies in
-    their 2-sigma ellipse), ``mapped``, ``matched`` and ``spurious`` counts."""
+    their 2-sigma ellipse), ``mapped``, ``matched`` and ``spurious`` counts, and
+    ``accurately_mapped``: true landmarks whose estimate lies within ``accurate_within``
+    [m] of them (the active-SLAM tasks' primary metric)."""
     est_i, true_i = match_landmarks(belief, true_landmarks, by, max_distance)
     m = belief.landmark_means.shape[0]
     out = {"mapped": float(m), "matched": float(len(est_i)), "spurious": float(m - len(est_i))}
     if len(est_i) == 0:
-        out.update(map_rmse=math.nan, map_in_2sigma=math.nan)
+        out.update(map_rmse=math.nan, map_in_2sigma=math.nan, accurately_mapped=0.0)
         return out
     e = true_landmarks[true_i] - belief.landmark_means[est_i]
+    dist = np.hypot(e[:, 0], e[:, 1])
+    out["accurately_mapped"] = float(np.unique(true_i[dist <= accurate_within]).size)
     covs = belief.landmark_covs[est_i]
     d2 = np.einsum("ni,ni->n", e, np.linalg.solve(covs, e[..., None])[..., 0])
     out["map_rmse"] = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))

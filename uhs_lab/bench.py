@@ -158,6 +158,10 @@ def _target_text(value: float, target: float | None, unit: str) -> str:
     return f"  [target <= {target:g} {unit}: {'met' if value <= target else 'NOT met'}]"
 
 
+def _at_least(value: float, target: float, unit: str) -> str:
+    return f"  [target >= {target:g} {unit}: {'met' if value >= target else 'NOT met'}]"
+
+
 def kernel_compile_seconds() -> tuple[float, float]:
     """Seconds a new process takes to run a few ML and known-id steps of FastSLAM 1.0
     and 2.0 on the compiled backend, with an empty numba cache (every kernel compiled)
@@ -416,7 +420,7 @@ def bench_rl(steps: int, repeats: int) -> None:
               f"{dps:>7,.0f} decisions/s, {sim:6.0f} simulated s per wall s{target}",
               flush=True)
     venv = make_vec("CarLikeSLAM-Explore-v0", "ekf", 2, seed=0,
-                    env_kwargs={"max_steps": 10**7})
+                    env_kwargs={"max_steps": 10**7}, vec_env="subproc")
     venv.reset()
     batch = np.tile(actions[:, None, :], (1, 2, 1))
     t0 = time.perf_counter()
@@ -432,7 +436,64 @@ def bench_rl(steps: int, repeats: int) -> None:
     pend_rate = _decisions_per_second(pend, actions[:, :1] * 2.0, repeats)[0]
     print(f"rl  raw CarLikeSLAM-v0 {raw:>9,.0f} steps/s, Pendulum-v1 {pend_rate:>9,.0f} "
           f"steps/s: ratio {raw / pend_rate:.2f} (target >= 0.7)", flush=True)
+    bench_vector(max(steps // 20, 50), repeats, pend_rate)
     bench_training_threads(2048)
+
+
+#: targets of the batched vector env (issue #45): raw B = 256 against Pendulum-v1's single
+#: env, and the full stack (EKF belief, one decision per scan) at B = 64 on one core
+VECTOR_RAW_TARGET = 20.0
+VECTOR_STACK_TARGET = 5000.0
+
+
+def bench_vector(steps: int, repeats: int, pendulum: float | None = None) -> None:
+    """The natively batched envs (``gym.make_vec``'s default): raw ``CarLikeSLAM-v0`` at
+    B = 256 (aggregate steps/s, against Pendulum-v1's single env measured here) and
+    Explore-v0 with the batched EKF belief and reward at one decision per scan, B = 16
+    and 64 (aggregate decisions/s, against the single env in the same run); the actions
+    are :func:`bench_rl`'s (slow, random steering), next to the targets."""
+    rng = np.random.default_rng(0)
+    if pendulum is None:
+        pendulum = _decisions_per_second(gym.make("Pendulum-v1"),
+                                         rng.uniform(-2, 2, (20 * steps, 1)), repeats)[0]
+    raw_kwargs = dict(scenario="random", randomize_field=True, collision_radius=0.25,
+                      max_steps=1600)
+    single = {"CarLikeSLAM-v0": _decisions_per_second(
+        gym.make("CarLikeSLAM-v0", **raw_kwargs), _bench_actions(rng, 20 * steps), repeats)[0],
+              "CarLikeSLAM-Explore-v0": _decisions_per_second(
+        gym.make("CarLikeSLAM-Explore-v0"), _bench_actions(rng, steps), repeats)[0]}
+    for env_id, b, kwargs, n in (("CarLikeSLAM-v0", 256, raw_kwargs, 4 * steps),
+                                 ("CarLikeSLAM-Explore-v0", 16, {}, steps),
+                                 ("CarLikeSLAM-Explore-v0", 64, {}, steps)):
+        venv = gym.make_vec(env_id, num_envs=b, **kwargs)
+        acts = _bench_actions(rng, 16 * b).reshape(16, b, 2)
+        best = 0.0
+        for rep in range(repeats):
+            venv.reset(seed=rep)
+            t0 = time.perf_counter()
+            for k in range(n):
+                venv.step(acts[k % 16])
+            best = max(best, n * b / (time.perf_counter() - t0))
+        venv.close()
+        if env_id == "CarLikeSLAM-v0":
+            ratio = best / pendulum
+            print(f"vec raw CarLikeSLAM-v0, B={b}: {best:>10,.0f} steps/s in aggregate "
+                  f"({best / single[env_id]:.1f}x its single env) = {ratio:.1f}x "
+                  f"Pendulum-v1's single env ({pendulum:,.0f} steps/s)"
+                  f"{_at_least(ratio, VECTOR_RAW_TARGET, 'x')}", flush=True)
+        else:
+            note = _at_least(best, VECTOR_STACK_TARGET, "decisions/s") if b == 64 else ""
+            print(f"vec Explore-v0 + batched EKF belief + reward, one decision per scan, "
+                  f"B={b}: {best:>8,.0f} decisions/s in aggregate "
+                  f"({best / single[env_id]:.1f}x the single env's "
+                  f"{single[env_id]:,.0f}){note}", flush=True)
+
+
+def _bench_actions(rng: np.random.Generator, n: int) -> np.ndarray:
+    """:func:`bench_rl`'s actions: slow (speed action -0.2), random steering."""
+    a = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+    a[:, 0] = -0.2
+    return a
 
 
 def bench_training_threads(timesteps: int) -> None:
@@ -503,6 +564,10 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
                        formatter_class=helper)
     p.add_argument("--steps", type=int, default=10000, help="steps per repeat")
     p.add_argument("--repeats", type=int, default=2, help="repeats (the best is reported)")
+    p = sub.add_parser("vector", help="the natively batched envs (gym.make_vec's default)",
+                       formatter_class=helper)
+    p.add_argument("--steps", type=int, default=400, help="batched steps per repeat")
+    p.add_argument("--repeats", type=int, default=2, help="repeats (the best is reported)")
     p = sub.add_parser("association",
                        help="FastSLAM's ML association on the corridor, pruned vs unpruned",
                        formatter_class=helper)
@@ -521,6 +586,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m uhs_lab bench") -
         bench_env(args.scenarios, args.steps, args.repeats)
     elif args.what == "rl":
         bench_rl(args.steps, args.repeats)
+    elif args.what == "vector":
+        bench_vector(args.steps, args.repeats)
     elif args.what == "soak":
         bench_soak(args.filters, args.steps)
     elif args.what == "association" and args.late_map:

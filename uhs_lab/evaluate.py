@@ -23,8 +23,10 @@ from uhs_gym.metrics import monte_carlo_summary
 from uhs_lab.episode import run_episode
 
 #: summary entries of :func:`run_episode` reported per policy
-METRICS = ("return", "mapped", "final_position_error", "final_nees", "path_length", "steps")
-TABLE_COLUMNS = ("return", "mapped", "final_position_error", "final_nees", "path_length")
+METRICS = ("return", "mapped", "accurately_mapped", "map_rmse", "final_position_error",
+           "final_nees", "path_length", "steps")
+TABLE_COLUMNS = ("return", "mapped", "accurately_mapped", "map_rmse", "final_position_error",
+                 "final_nees", "path_length")
 
 
 def run_policy(policy, env: gym.Env, seed: int, max_steps: int | None = None) -> dict:

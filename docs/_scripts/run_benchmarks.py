@@ -25,6 +25,7 @@ BENCHMARKS = {
     "filters": ["filters"],
     "particles": ["particles"],
     "rl": ["rl"],
+    "vector": ["vector"],
     "association": ["association"],
 }
 

@@ -21,7 +21,7 @@ from agents.baselines import (
 from agents.rewards import ActiveSLAMReward, CoverageReward
 from uhs_lab.evaluate import evaluate, run_policy
 
-TASKS = ["CarLikeSLAM-Explore-v0", "CarLikeSLAM-LoopClose-v0"]
+TASKS = ["CarLikeSLAM-Explore-v0", "CarLikeSLAM-LoopClose-v0", "CarLikeSLAM-ActiveSLAM-v0"]
 FILTERS = [("ekf", {}), ("ukf", {}), ("fastslam1", {"n_particles": 10}),
            ("fastslam2", {"n_particles": 10}), ("hybrid", {"n_particles": 10}),
            ("uhs", {"n_particles": 10})]

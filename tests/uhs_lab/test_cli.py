@@ -45,6 +45,17 @@ def test_bench_env_prints_steps_per_second():
 
 
 @pytest.mark.integration
+def test_bench_vector_prints_the_batched_rates_and_their_targets():
+    out = run("uhs_lab", "bench", "vector", "--steps", "10", "--repeats", "1", timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert any(line.startswith("vec raw CarLikeSLAM-v0, B=256") and "x Pendulum-v1" in line
+               and "[target >= 20 x" in line for line in lines), out.stdout
+    assert any("B=64" in line and "decisions/s" in line and "[target >= 5000" in line
+               for line in lines), out.stdout
+
+
+@pytest.mark.integration
 def test_bench_particles_prints_both_backends_and_the_targets():
     out = run("uhs_lab", "bench", "particles", "--particles", "50", "--steps", "10",
               "--repeats", "1", timeout=300)
@@ -130,7 +141,8 @@ def test_example_02_small(tmp_path):
     results = load_example("02_train_ppo_explore").main(
         ["--timesteps", "1024", "--n-envs", "1", "--episodes", "1", "--eval-freq", "512",
          "--out", str(out), "--env-kwargs", '{"max_steps": 100}'])
-    assert set(results) == {"PPO (trained)", "random", "lawnmower", "greedy_info", "frontier"}
+    assert set(results) == {"PPO (trained)", "random", "lawnmower", "greedy_info", "frontier",
+                            "loop_closer"}
     assert (out / "model.zip").exists() and (out / "evaluation.md").exists()
     assert (out / "learning_curve.png").exists()
     assert not (out / "checkpoints").exists()

@@ -32,10 +32,13 @@ RESULT_SOURCES = ("uhs_gym", "filters", "uhs_lab/episode.py", "uhs_lab/slam_env.
                   "uhs_lab/experiments/runner.py", "uhs_lab/experiments/spec.py")
 
 #: files under :data:`RESULT_SOURCES` that no run reads (file formats, drawing, the command
-#: line's error discipline, the dataset converter): their changes never stale a result
+#: line's error discipline, the dataset converter, the batched vector envs for RL): their
+#: changes never stale a result
 RESULT_EXCLUDE = ("uhs_gym/commandline.py", "uhs_gym/dataset_convert.py",
                   "uhs_gym/detection.py", "uhs_gym/mapfile.py", "uhs_gym/rendering.py",
-                  "uhs_gym/tum.py")
+                  "uhs_gym/tum.py", "uhs_gym/envs/batched_worlds.py",
+                  "uhs_gym/envs/carlike_slam_vector.py", "filters/batched_ekf.py",
+                  "filters/vector_belief.py")
 
 #: digest (see :func:`source_digest`) -> the code version its stored runs are named by:
 #: code whose runs were stored under a name of the earlier byte-hash scheme, verified
@@ -60,6 +63,10 @@ PUBLISHED: dict[str, str] = {
     # their own modules, --env-kwargs parsed by one
     # helper: all 148 golden runs unchanged
     "f9637a19727f": "07fc0ecca180",
+    # the batched vector envs registered as vector_entry_point and the accurately-mapped
+    # count added to map_metrics (a new key; every other value the same): all 149
+    # golden runs unchanged
+    "7dbd78e8aa89": "07fc0ecca180",
 }
 
 

@@ -9,7 +9,8 @@ way but drives back to its best-known landmarks whenever its position uncertaint
 metric, fixed before any training, is ``accurately_mapped`` — true landmarks whose
 estimate ends within 0.5 m of them — and the verdict needs the paired 95 % interval of
 ``loop_closer − frontier`` to exclude zero. Writes ``baselines.md``, ``episodes.json``
-and ``drift.png`` (position error against time, mean and spread over the episodes).
+and ``drift.png`` (position error against time, mean and 10-90 % band over the
+episodes still running).
 
     python examples/10_active_loop_closing.py --episodes 30
 
@@ -94,11 +95,14 @@ def main(argv: list[str] | None = None) -> dict:
 
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     for name, runs in curves.items():
-        n = min(len(t) for t, _ in runs)
-        t = runs[0][0][:n]
-        e = np.stack([pe[:n] for _, pe in runs])
-        ax.plot(t, e.mean(axis=0), label=f"{name} (mean)")
-        ax.fill_between(t, np.percentile(e, 10, axis=0), np.percentile(e, 90, axis=0),
+        # episodes that end early (leaving the arena) drop out of the later statistics
+        n = max(len(t) for t, _ in runs)
+        t = next(t for t, _ in runs if len(t) == n)
+        e = np.full((len(runs), n), np.nan)
+        for j, (_, pe) in enumerate(runs):
+            e[j, :len(pe)] = pe
+        ax.plot(t, np.nanmean(e, axis=0), label=f"{name} (mean)")
+        ax.fill_between(t, np.nanpercentile(e, 10, axis=0), np.nanpercentile(e, 90, axis=0),
                         alpha=0.2)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position error [m]")

@@ -213,6 +213,8 @@ class BatchedEKFSLAM:
                  matched: np.ndarray) -> None:
         """The batch update of :meth:`EKFSLAM._correct` for the matched observations."""
         keep = matched.any(axis=1)
+        if not keep.any():  # a group of filters that only start landmarks this scan
+            return
         rows, z, slot, matched = rows[keep], z[keep], slot[keep], matched[keep]
         order, present = self._compact(matched)
         z = np.take_along_axis(z, order[:, :, None], axis=1)

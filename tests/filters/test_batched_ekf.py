@@ -87,6 +87,37 @@ def test_repeated_new_ids_in_one_scan_start_one_landmark():
     np.testing.assert_allclose(batched.P[0, :single.n, :single.n], single.P, atol=1e-12)
 
 
+def test_filters_grouped_by_map_size_with_only_new_landmarks_in_a_group():
+    """Sixteen filters: eight with large maps that see only known landmarks, eight
+    fresh ones that see only new landmarks, so one size group has nothing to correct."""
+    b = 16
+    singles = [EKFSLAM() for _ in range(b)]
+    batched = BatchedEKFSLAM(b, 40, singles[0])
+    rng = np.random.default_rng(4)
+    for i, f in enumerate(singles):
+        f.reset(np.zeros(3))
+        batched.reset(i, np.zeros(3))
+    z0 = np.stack([rng.uniform(5, 30, 30), rng.uniform(-3, 3, 30)], 1)
+    ids0 = np.arange(30)
+    big = np.arange(8)
+    for i in big:  # the large maps
+        singles[i].update(z0, ids0)
+    zb = np.zeros((b, 30, 2))
+    zb[:8] = z0
+    valid = np.zeros((b, 30), bool)
+    valid[:8] = True
+    batched.update(zb, np.tile(ids0, (b, 1)), valid)
+    z1 = z0[:5] + 0.01
+    zs = np.tile(z1, (b, 1, 1))
+    ids1 = np.tile(np.arange(5), (b, 1))
+    for f in singles:
+        f.update(z1, ids1[0])
+    batched.update(zs, ids1, np.ones((b, 5), bool))
+    for i, f in enumerate(singles):
+        np.testing.assert_allclose(batched.x[i, :f.n], f.x, atol=1e-12)
+        np.testing.assert_allclose(batched.P[i, :f.n, :f.n], f.P, atol=1e-12)
+
+
 def test_refuses_what_it_does_not_batch():
     with pytest.raises(ValueError, match="known association"):
         BatchedEKFSLAM(2, 10, EKFSLAM(association="nn"))

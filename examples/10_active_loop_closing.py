@@ -1,5 +1,5 @@
 """10 — Loop closure pays: the ActiveSLAM task, frontier vs active loop closing
-==========================================================================
+=============================================================================
 
 ``CarLikeSLAM-ActiveSLAM-v0`` puts 60 landmarks in an 80 x 80 m square, gives the car an
 8 m laser and 240 s. The frontier explorer keeps driving into new ground, so its pose

@@ -26,12 +26,44 @@ import gymnasium as gym
 import numpy as np
 
 from filters import find_slam_wrapper
+from uhs_gym.validation import check_positive
 
 
 def _half_logdet(covs: np.ndarray) -> np.ndarray:
     sign, logdet = np.linalg.slogdet(covs)
     # a singular covariance (e.g. the known start pose) has -inf entropy; floor it
     return 0.5 * np.where(sign > 0, logdet, -50.0)
+
+
+def check_weights(**weights: float | None) -> None:
+    """Each given weight must be finite and >= 0 (``None``: not used); a ``ValueError``
+    names the first that is not."""
+    for name, value in weights.items():
+        if value is not None:
+            check_positive(name, value, allow_zero=True)
+
+
+def active_slam_weights(w_info: float, w_discovery: float, w_loop: float, w_control: float,
+                        w_exit: float, w_collision: float, loop_time: float,
+                        expected_landmarks: int | None, prior_std: float) -> dict[str, float]:
+    """:class:`ActiveSLAMReward`'s settings checked: its term weights by term name."""
+    check_weights(w_info=w_info, w_discovery=w_discovery, w_loop=w_loop, w_control=w_control,
+                  w_exit=w_exit, w_collision=w_collision, loop_time=loop_time)
+    check_positive("prior_std", prior_std)
+    if expected_landmarks is not None and expected_landmarks < 0:
+        raise ValueError(f"expected_landmarks must be >= 0, got {expected_landmarks!r}")
+    return dict(info=w_info, discovery=w_discovery, loop=w_loop, control=w_control,
+                exit=w_exit, collision=w_collision)
+
+
+def uncertainty_weights(w_uncertainty: float, w_discovery: float, confident: float,
+                        w_control: float, w_exit: float) -> dict[str, float]:
+    """:class:`UncertaintyReward`'s settings checked: its term weights by term name."""
+    check_weights(w_uncertainty=w_uncertainty, w_discovery=w_discovery, w_control=w_control,
+                  w_exit=w_exit)
+    check_positive("confident", confident)
+    return dict(uncertainty=w_uncertainty, discovery=w_discovery, control=w_control,
+                exit=w_exit)
 
 
 class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -74,18 +106,9 @@ class ActiveSLAMReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             w_exit=w_exit, w_collision=w_collision, loop_time=loop_time,
             expected_landmarks=expected_landmarks, prior_std=prior_std)
         gym.Wrapper.__init__(self, env)
-        for name, value in (("w_info", w_info), ("w_discovery", w_discovery),
-                            ("w_loop", w_loop), ("w_control", w_control), ("w_exit", w_exit),
-                            ("w_collision", w_collision), ("loop_time", loop_time)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        if not (math.isfinite(prior_std) and prior_std > 0):
-            raise ValueError(f"prior_std must be > 0, got {prior_std!r}")
+        self.w = active_slam_weights(w_info, w_discovery, w_loop, w_control, w_exit,
+                                     w_collision, loop_time, expected_landmarks, prior_std)
         self.slam = find_slam_wrapper(env)  # ValueError if there is none
-        if expected_landmarks is not None and expected_landmarks < 0:
-            raise ValueError(f"expected_landmarks must be >= 0, got {expected_landmarks!r}")
-        self.w = dict(info=w_info, discovery=w_discovery, loop=w_loop, control=w_control,
-                      exit=w_exit, collision=w_collision)
         self.loop_time = float(loop_time)
         self.expected_landmarks = expected_landmarks
         self.prior_entropy = 0.5 * math.log((prior_std**2) ** 2)
@@ -187,15 +210,8 @@ class UncertaintyReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self, w_uncertainty=w_uncertainty, w_discovery=w_discovery, confident=confident,
             w_control=w_control, w_exit=w_exit)
         gym.Wrapper.__init__(self, env)
-        for name, value in (("w_uncertainty", w_uncertainty), ("w_discovery", w_discovery),
-                            ("w_control", w_control), ("w_exit", w_exit)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        if not (math.isfinite(confident) and confident > 0):
-            raise ValueError(f"confident must be a positive distance [m], got {confident!r}")
+        self.w = uncertainty_weights(w_uncertainty, w_discovery, confident, w_control, w_exit)
         self.slam = find_slam_wrapper(env)
-        self.w = dict(uncertainty=w_uncertainty, discovery=w_discovery, control=w_control,
-                      exit=w_exit)
         self.log_confident = math.log(confident)
 
     def reset(self, *, seed=None, options=None):

@@ -10,13 +10,11 @@ with :class:`agents.rewards.UncertaintyReward`. ``import agents`` registers them
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 
 import uhs_gym  # noqa: F401  (registers CarLikeSLAM-v0)
-from agents.rewards import ActiveSLAMReward, UncertaintyReward
+from agents.rewards import ActiveSLAMReward, UncertaintyReward, check_weights
 from filters import SLAMBelief, merge_options
 
 
@@ -52,9 +50,7 @@ class ReturnBonus(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, w_return: float = 1.0, w_final: float = 1.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, w_return=w_return, w_final=w_final)
         gym.Wrapper.__init__(self, env)
-        for name, v in (("w_return", w_return), ("w_final", w_final)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        check_weights(w_return=w_return, w_final=w_final)
         self.w_return, self.w_final = float(w_return), float(w_final)
 
     def reset(self, **kwargs):

@@ -18,7 +18,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from agents.rewards import UncertaintyReward, position_uncertainty
+from agents.rewards import (
+    UncertaintyReward,
+    active_slam_weights,
+    check_weights,
+    position_uncertainty,
+    uncertainty_weights,
+)
 from agents.tasks import ACTIVE_SLAM_WORLD, make_active_slam, make_explore, make_loop_close
 from filters.vector_belief import SLAMBeliefVectorEnv
 
@@ -42,20 +48,9 @@ class ActiveSLAMVectorReward:
                  loop_time: float = 20.0, expected_landmarks: int | None = None,
                  prior_std: float = 10.0, w_return: float | None = None,
                  w_final: float | None = None) -> None:
-        for name, value in (("w_info", w_info), ("w_discovery", w_discovery),
-                            ("w_loop", w_loop), ("w_control", w_control), ("w_exit", w_exit),
-                            ("w_collision", w_collision), ("loop_time", loop_time)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        if not (math.isfinite(prior_std) and prior_std > 0):
-            raise ValueError(f"prior_std must be > 0, got {prior_std!r}")
-        if expected_landmarks is not None and expected_landmarks < 0:
-            raise ValueError(f"expected_landmarks must be >= 0, got {expected_landmarks!r}")
-        for name, v in (("w_return", w_return), ("w_final", w_final)):
-            if v is not None and not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
-        self.w = dict(info=w_info, discovery=w_discovery, loop=w_loop, control=w_control,
-                      exit=w_exit, collision=w_collision)
+        self.w = active_slam_weights(w_info, w_discovery, w_loop, w_control, w_exit,
+                                     w_collision, loop_time, expected_landmarks, prior_std)
+        check_weights(w_return=w_return, w_final=w_final)
         self.loop_time = float(loop_time)
         self.expected_landmarks = expected_landmarks
         self.prior_entropy = 0.5 * math.log((prior_std**2) ** 2)
@@ -156,14 +151,7 @@ class UncertaintyVectorReward:
     def __init__(self, w_uncertainty: float = 10.0, w_discovery: float = 1.0,
                  confident: float = 0.5, w_control: float = 0.002, w_exit: float = 50.0
                  ) -> None:
-        for name, value in (("w_uncertainty", w_uncertainty), ("w_discovery", w_discovery),
-                            ("w_control", w_control), ("w_exit", w_exit)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        if not (math.isfinite(confident) and confident > 0):
-            raise ValueError(f"confident must be a positive distance [m], got {confident!r}")
-        self.w = dict(uncertainty=w_uncertainty, discovery=w_discovery, control=w_control,
-                      exit=w_exit)
+        self.w = uncertainty_weights(w_uncertainty, w_discovery, confident, w_control, w_exit)
         self.log_confident = math.log(confident)
         self._b = 0
 

@@ -15,7 +15,7 @@ from filters.ekf import EKFSLAM
 from filters.wrappers import SLAMBelief
 from uhs_gym.envs.batched_worlds import EVENTS, BatchedWorlds
 from uhs_gym.envs.carlike_slam import CarLikeSLAMEnv
-from uhs_gym.envs.carlike_slam_vector import seeds_for
+from uhs_gym.envs.carlike_slam_vector import reset_mask, seeds_for
 from uhs_gym.models.vehicle import motion
 from uhs_gym.validation import check_int
 
@@ -270,15 +270,9 @@ class SLAMBeliefVectorEnv(VectorEnv):
         """Reset every env (or those of ``options["reset_mask"]``); seeds as Gymnasium's
         vector envs derive them (``seed + i``)."""
         seeds = seeds_for(seed, self.num_envs)
-        opts = dict(options or {})
-        mask = opts.pop("reset_mask", None)
-        mask = (np.ones(self.num_envs, dtype=bool) if mask is None
-                else np.asarray(mask, dtype=bool))
-        if mask.shape != (self.num_envs,):
-            raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), "
-                             f"got {mask.shape}")
+        mask, opts = reset_mask(options, self.num_envs)
         rows = np.flatnonzero(mask)
-        self._start(rows, [seeds[i] for i in rows.tolist()], opts or None)
+        self._start(rows, [seeds[i] for i in rows.tolist()], opts)
         self._pending[mask] = False
         last = self._blank(self.num_envs)
         if self.reward is not None:

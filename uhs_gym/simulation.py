@@ -30,6 +30,30 @@ class Scan:
     ids: np.ndarray
 
 
+def missed_and_clutter(rng: np.random.Generator, sensor: SensorParams, idx: np.ndarray,
+                       r: np.ndarray, b: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A scan's random part after its geometry: each landmark in view ``idx`` (range
+    ``r`` [m], bearing ``b`` [rad]) detected with ``sensor.detection_prob``, then Poisson
+    clutter (id -1) uniform over the footprint's area, drawn from ``rng`` in this order."""
+    if sensor.detection_prob < 1.0 and idx.size:
+        keep = rng.random(idx.size) < sensor.detection_prob
+        idx, r, b = idx[keep], r[keep], b[keep]
+    if sensor.clutter_rate > 0.0:
+        n_c = int(rng.poisson(sensor.clutter_rate))
+        if n_c:
+            # uniform over the footprint's area (annular sector)
+            u = rng.random((2, n_c))
+            r_lo2 = sensor.min_range**2
+            rc = np.sqrt(r_lo2 + u[0] * (sensor.max_range**2 - r_lo2))
+            half = math.pi if sensor.fov_deg >= 360.0 else math.radians(sensor.fov_deg) / 2.0
+            bc = (2.0 * u[1] - 1.0) * half
+            idx = np.concatenate([idx, np.full(n_c, -1)])
+            r = np.concatenate([r, rc])
+            b = np.concatenate([b, bc])
+    return idx, r, b
+
+
 class World:
     """True state of one car among fixed point landmarks.
 
@@ -115,20 +139,7 @@ class World:
         if not self._full_fov:
             keep = np.abs(b) <= self._half_fov
             idx, r, b = idx[keep], r[keep], b[keep]
-        if sensor.detection_prob < 1.0 and idx.size:
-            keep = rng.random(idx.size) < sensor.detection_prob
-            idx, r, b = idx[keep], r[keep], b[keep]
-        if sensor.clutter_rate > 0.0:
-            n_c = int(rng.poisson(sensor.clutter_rate))
-            if n_c:
-                # uniform over the footprint's area (annular sector)
-                u = rng.random((2, n_c))
-                r_lo2 = sensor.min_range**2
-                rc = np.sqrt(r_lo2 + u[0] * (sensor.max_range**2 - r_lo2))
-                bc = (2.0 * u[1] - 1.0) * (math.pi if self._full_fov else self._half_fov)
-                idx = np.concatenate([idx, np.full(n_c, -1)])
-                r = np.concatenate([r, rc])
-                b = np.concatenate([b, bc])
+        idx, r, b = missed_and_clutter(rng, sensor, idx, r, b)
         order = np.argsort(r, kind="stable")[: self.max_detections]
         z = np.stack([r[order], b[order]], axis=1)
         if z.shape[0] and not self._sensor_noise_zero:

@@ -27,6 +27,7 @@ from uhs_gym.envs.carlike_slam import NO_DETECTION, CarLikeSLAMEnv
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.noise import Gaussian
 from uhs_gym.models.vehicle import motion
+from uhs_gym.simulation import missed_and_clutter
 from uhs_gym.validation import check_int
 
 #: coordinates of a padding landmark (worlds with fewer landmarks than the batch's most):
@@ -339,27 +340,11 @@ class BatchedWorlds:
 
     def _scan_each(self, worlds, inside, r, bearing, out_z, out_ids, n_det) -> None:
         """:meth:`World.scan`'s draws (detection probability, clutter, noise), per world."""
-        sensor = self.sensor
         k = self.max_detections
-        full_fov = sensor.fov_deg >= 360.0
-        half_fov = math.radians(sensor.fov_deg) / 2.0
         for j, i in enumerate(worlds.tolist()):
             g = self.envs[i].np_random
             sel = np.flatnonzero(inside[j])
-            rr, bb = r[j, sel], bearing[j, sel]
-            if sensor.detection_prob < 1.0 and sel.size:
-                keep = g.random(sel.size) < sensor.detection_prob
-                sel, rr, bb = sel[keep], rr[keep], bb[keep]
-            if sensor.clutter_rate > 0.0:
-                n_c = int(g.poisson(sensor.clutter_rate))
-                if n_c:
-                    u = g.random((2, n_c))
-                    r_lo2 = sensor.min_range**2
-                    rc = np.sqrt(r_lo2 + u[0] * (sensor.max_range**2 - r_lo2))
-                    bc = (2.0 * u[1] - 1.0) * (math.pi if full_fov else half_fov)
-                    sel = np.concatenate([sel, np.full(n_c, -1)])
-                    rr = np.concatenate([rr, rc])
-                    bb = np.concatenate([bb, bc])
+            sel, rr, bb = missed_and_clutter(g, self.sensor, sel, r[j, sel], bearing[j, sel])
             order = np.argsort(rr, kind="stable")[:k]
             c = order.size
             z = np.stack([rr[order], bb[order]], axis=1)

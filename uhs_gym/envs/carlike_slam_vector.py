@@ -32,6 +32,18 @@ def seeds_for(seed: int | list | None, num_envs: int) -> list[int | None]:
     return seeds
 
 
+def reset_mask(options: dict | None, num_envs: int) -> tuple[np.ndarray, dict | None]:
+    """The envs a vector ``reset(options=...)`` resets — ``options["reset_mask"]``
+    ``(num_envs,)``, all by default — and the options left for each env's own reset."""
+    opts = dict(options or {})
+    mask = opts.pop("reset_mask", None)
+    mask = np.ones(num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    if mask.shape != (num_envs,):
+        raise ValueError(f"options['reset_mask'] must have shape ({num_envs},), "
+                         f"got {mask.shape}")
+    return mask, opts or None
+
+
 class CarLikeSLAMVectorEnv(VectorEnv):
     """``num_envs`` ``CarLikeSLAM-v0`` worlds stepped in one numpy call each step
     (:class:`~uhs_gym.envs.batched_worlds.BatchedWorlds`), the vector env
@@ -140,16 +152,10 @@ class CarLikeSLAMVectorEnv(VectorEnv):
         other ``options`` go to each env's reset, e.g. ``start_pose``). Seeds as
         :func:`seeds_for` derives them."""
         seeds = seeds_for(seed, self.num_envs)
-        opts = dict(options or {})
-        mask = opts.pop("reset_mask", None)
-        mask = (np.ones(self.num_envs, dtype=bool) if mask is None
-                else np.asarray(mask, dtype=bool))
-        if mask.shape != (self.num_envs,):
-            raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), "
-                             f"got {mask.shape}")
+        mask, opts = reset_mask(options, self.num_envs)
         obs = self._empty_obs() if not hasattr(self, "_obs") else self._obs
         for i in np.flatnonzero(mask).tolist():
-            self._reset_into(i, obs, seeds[i], opts or None)
+            self._reset_into(i, obs, seeds[i], opts)
         self._pending[mask] = False
         self._obs = obs
         return {k: v.copy() for k, v in obs.items()}, self._infos(None, np.zeros(

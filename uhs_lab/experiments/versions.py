@@ -67,6 +67,9 @@ PUBLISHED: dict[str, str] = {
     # count added to map_metrics (a new key; every other value the same): all 149
     # golden runs unchanged
     "7dbd78e8aa89": "07fc0ecca180",
+    # the scan's detection and clutter draws in one function the batched env shares:
+    # all 149 golden runs unchanged
+    "d0ba9b0767a5": "07fc0ecca180",
 }
 
 

@@ -27,6 +27,7 @@ from agents.rewards import (
 )
 from agents.tasks import ACTIVE_SLAM_WORLD, make_active_slam, make_explore, make_loop_close
 from filters.vector_belief import SLAMBeliefVectorEnv
+from uhs_gym.envs.carlike_slam_vector import check_autoreset_mode
 
 #: the order :class:`~agents.rewards.ActiveSLAMReward` sums its terms in
 TERMS = ("info", "discovery", "loop", "control", "exit", "collision")
@@ -189,7 +190,7 @@ def _vector(single_factory, num_envs: int, filter: str, batched_kwargs: dict,
             "association", "known") != "known":
         return gym.vector.SyncVectorEnv(
             [lambda: single_factory(filter=filter, **single_kwargs)] * num_envs,
-            autoreset_mode=AutoresetMode(autoreset_mode))
+            autoreset_mode=check_autoreset_mode(autoreset_mode))
     return SLAMBeliefVectorEnv(num_envs, filter=filter, autoreset_mode=autoreset_mode,
                                **batched_kwargs)
 

@@ -15,7 +15,7 @@ from filters.ekf import EKFSLAM
 from filters.wrappers import SLAMBelief
 from uhs_gym.envs.batched_worlds import EVENTS, BatchedWorlds
 from uhs_gym.envs.carlike_slam import CarLikeSLAMEnv
-from uhs_gym.envs.carlike_slam_vector import reset_mask, seeds_for
+from uhs_gym.envs.carlike_slam_vector import check_autoreset_mode, reset_mask, seeds_for
 from uhs_gym.models.vehicle import motion
 from uhs_gym.validation import check_int
 
@@ -96,12 +96,7 @@ class SLAMBeliefVectorEnv(VectorEnv):
             raise ValueError(f"filter must be 'ekf' for the batched belief env (the one "
                              f"filter batched), got {filter!r}; run other filters with "
                              "vectorization_mode='sync' or SB3's vector envs")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(f"autoreset_mode must be one of "
-                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
-                             ) from None
+        mode = check_autoreset_mode(autoreset_mode)
         self.worlds = BatchedWorlds(num_envs, **env_kwargs)
         self.num_envs = b = self.worlds.num_envs
         template = self.worlds.template

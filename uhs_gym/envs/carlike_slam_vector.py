@@ -32,6 +32,15 @@ def seeds_for(seed: int | list | None, num_envs: int) -> list[int | None]:
     return seeds
 
 
+def check_autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
+    """``value`` as an ``AutoresetMode`` (its enum or its value, e.g. ``"SameStep"``)."""
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                         f"got {value!r}") from None
+
+
 def reset_mask(options: dict | None, num_envs: int) -> tuple[np.ndarray, dict | None]:
     """The envs a vector ``reset(options=...)`` resets — ``options["reset_mask"]``
     ``(num_envs,)``, all by default — and the options left for each env's own reset."""
@@ -81,12 +90,7 @@ class CarLikeSLAMVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, autoreset_mode: AutoresetMode | str =
                  AutoresetMode.NEXT_STEP, max_episode_steps: int | None = None,
                  **env_kwargs: Any) -> None:
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(f"autoreset_mode must be one of "
-                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
-                             ) from None
+        mode = check_autoreset_mode(autoreset_mode)
         if max_episode_steps is not None:  # gym.make_vec passes the spec's limit
             env_kwargs.setdefault("max_steps", max_episode_steps)
         self.worlds = BatchedWorlds(num_envs, **env_kwargs)

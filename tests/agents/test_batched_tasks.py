@@ -108,3 +108,19 @@ def test_ppo_learns_through_the_batched_env(tmp_path):
                   eval_freq=10**6, vec_env="batched")
     assert model.num_timesteps >= 256
     assert (tmp_path / "r" / "model.zip").exists()
+
+
+def test_flat_observations_and_other_slot_counts_match_too():
+    b, kw = 2, {"max_steps": 160, "flatten": True, "k_nearest": 4}
+    ref = gym.make_vec("CarLikeSLAM-Explore-v0", num_envs=b, vectorization_mode="sync", **kw)
+    bat = gym.make_vec("CarLikeSLAM-Explore-v0", num_envs=b, **kw)
+    o1, _ = ref.reset(seed=1)
+    o2, _ = bat.reset(seed=1)
+    assert bat.single_observation_space == ref.single_observation_space
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        a = rng.uniform(-1, 1, (b, 2)).astype(np.float32)
+        o1, r1, *_ = ref.step(a)
+        o2, r2, *_ = bat.step(a)
+        np.testing.assert_allclose(o2, o1, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(r2, r1, atol=1e-9, rtol=0)

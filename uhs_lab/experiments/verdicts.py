@@ -38,6 +38,9 @@ class Verdict(str, Enum):
     DOES_NOT_HOLD = "does not hold"
     INCONCLUSIVE = "inconclusive"
     NOT_RUN = "not run"
+    #: the rule's second edition: a figure whose set-up the thesis does not state, or a
+    #: consistency reference that fails its own band (:mod:`uhs_lab.experiments.rule2`)
+    NOT_COMPARABLE = "not comparable"
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,7 @@ def label_of(x: Label) -> str:
 def combine(parts: Iterable[Judgement]) -> Judgement:
     """All of several verdicts (an empty ``measured``): *not run* when any is, *holds*
     when every one holds, *does not hold* when any does not, else the first
-    *inconclusive* (with its detail)."""
+    *inconclusive* (with its detail), else *not comparable*."""
     parts = list(parts)
     verdicts = [p.verdict for p in parts]
     if Verdict.NOT_RUN in verdicts:
@@ -82,6 +85,8 @@ def combine(parts: Iterable[Judgement]) -> Judgement:
     if Verdict.DOES_NOT_HOLD in verdicts:
         return Judgement("", Verdict.DOES_NOT_HOLD)
     first = next((p for p in parts if p.verdict is Verdict.INCONCLUSIVE), None)
+    if first is None and Verdict.NOT_COMPARABLE in verdicts:
+        return Judgement("", Verdict.NOT_COMPARABLE)
     return Judgement("", Verdict.INCONCLUSIVE, first.detail if first else "")
 
 

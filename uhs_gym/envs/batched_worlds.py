@@ -102,6 +102,8 @@ class BatchedWorlds:
         self._used = np.zeros(b, dtype=np.int64)   # pairs used
         self._state_before: list[dict | None] = [None] * b
         self.has_reset = np.zeros(b, dtype=bool)
+        #: each world's generator (its env's ``np_random``, taken again at every reset)
+        self._gens: list[np.random.Generator | None] = [None] * b
 
     # ------------------------------------------------------------------ reset
 
@@ -112,6 +114,7 @@ class BatchedWorlds:
         info. A ``ValueError`` leaves the world as it was."""
         env = self.envs[index]
         obs, info = env.reset(seed=seed, options=options)
+        self._gens[index] = env.np_random
         lm = env.landmarks
         n = lm.shape[0]
         if n > self.landmarks.shape[1]:  # a world with more landmarks: widen the padding
@@ -253,7 +256,7 @@ class BatchedWorlds:
         if not self._gaussian_odometry:  # a generic model: one draw per step, as the env
             noise = self.motion_noise
             for j, i in enumerate(idx.tolist()):
-                out[j] += noise.sample(self.envs[i].np_random)
+                out[j] += noise.sample(self._gens[i])
             return out
         spc = self.steps_per_scan
         refill = idx[self._used[idx] >= self._drawn[idx]]
@@ -262,9 +265,9 @@ class BatchedWorlds:
             left = self.max_steps[refill] - self.steps[refill]
             # a truncated episode stepped on (the single env allows it) draws whole cycles
             pairs = np.where(left > 0, np.minimum(to_scan, left), to_scan)
-            envs, bufs, states = self.envs, self._odo_noise, self._state_before
+            gens, bufs, states = self._gens, self._odo_noise, self._state_before
             for i, p in zip(refill.tolist(), pairs.tolist(), strict=True):
-                g = envs[i].np_random
+                g = gens[i]
                 states[i] = g.bit_generator.state
                 bufs[i, :p] = g.standard_normal((p, 2))
             self._drawn[refill] = pairs
@@ -277,7 +280,7 @@ class BatchedWorlds:
         """Put the generators of ``worlds`` (their episodes ended mid-cycle) where the
         single env's would be: before the cycle's draw, then the pairs actually used."""
         for i in worlds.tolist():
-            g = self.envs[i].np_random
+            g = self._gens[i]
             g.bit_generator.state = self._state_before[i]
             used = int(self._used[i])
             if used:
@@ -314,18 +317,18 @@ class BatchedWorlds:
             out_ids[worlds, :order.shape[1]] = order
             n_det[worlds] = count
             if not self.sensor_noise.is_zero:
-                envs = self.envs
+                gens = self._gens
                 if type(self.sensor_noise) is Gaussian:
                     # Gaussian.sample's own draw, without its per-call checks
                     sigma = self.sensor_noise.sigma
                     for i, c in zip(worlds.tolist(), count.tolist(), strict=True):
                         if c:
-                            out_z[i, :c] += envs[i].np_random.standard_normal((c, 2)) * sigma
+                            out_z[i, :c] += gens[i].standard_normal((c, 2)) * sigma
                 else:
                     noise = self.sensor_noise
                     for i, c in zip(worlds.tolist(), count.tolist(), strict=True):
                         if c:
-                            out_z[i, :c] += noise.sample(envs[i].np_random, c)
+                            out_z[i, :c] += noise.sample(gens[i], c)
         if not self.sensor_noise.is_zero:
             out_z[worlds, :, 1] = wrap_angle(out_z[worlds, :, 1])
         valid = (np.arange(k) < n_det[worlds, None]) & (out_ids[worlds] >= 0)
@@ -342,7 +345,7 @@ class BatchedWorlds:
         """:meth:`World.scan`'s draws (detection probability, clutter, noise), per world."""
         k = self.max_detections
         for j, i in enumerate(worlds.tolist()):
-            g = self.envs[i].np_random
+            g = self._gens[i]
             sel = np.flatnonzero(inside[j])
             sel, rr, bb = missed_and_clutter(g, self.sensor, sel, r[j, sel], bearing[j, sel])
             order = np.argsort(rr, kind="stable")[:k]

@@ -186,7 +186,7 @@ class BatchedEKFSLAM:
         self.last_association[rows] = assoc
 
     @staticmethod
-    def _groups(m: np.ndarray, ratio: float = 1.3, least: int = 8) -> list[np.ndarray]:
+    def _groups(m: np.ndarray, ratio: float = 1.3, least: int = 16) -> list[np.ndarray]:
         """Indices of ``m`` (landmark counts) in groups of similar counts: sorted, a new
         group starts where the count passes ``ratio`` times the group's first (and the
         group holds ``least`` already), so the padding to a group's largest map stays

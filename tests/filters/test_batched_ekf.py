@@ -88,9 +88,9 @@ def test_repeated_new_ids_in_one_scan_start_one_landmark():
 
 
 def test_filters_grouped_by_map_size_with_only_new_landmarks_in_a_group():
-    """Sixteen filters: eight with large maps that see only known landmarks, eight
-    fresh ones that see only new landmarks, so one size group has nothing to correct."""
-    b = 16
+    """32 filters: 16 with large maps that see only known landmarks, 16 fresh ones that
+    see only new landmarks, so one size group (of at least 16) has nothing to correct."""
+    b = 32
     singles = [EKFSLAM() for _ in range(b)]
     batched = BatchedEKFSLAM(b, 40, singles[0])
     rng = np.random.default_rng(4)
@@ -99,13 +99,13 @@ def test_filters_grouped_by_map_size_with_only_new_landmarks_in_a_group():
         batched.reset(i, np.zeros(3))
     z0 = np.stack([rng.uniform(5, 30, 30), rng.uniform(-3, 3, 30)], 1)
     ids0 = np.arange(30)
-    big = np.arange(8)
+    big = np.arange(16)
     for i in big:  # the large maps
         singles[i].update(z0, ids0)
     zb = np.zeros((b, 30, 2))
-    zb[:8] = z0
+    zb[:16] = z0
     valid = np.zeros((b, 30), bool)
-    valid[:8] = True
+    valid[:16] = True
     batched.update(zb, np.tile(ids0, (b, 1)), valid)
     z1 = z0[:5] + 0.01
     zs = np.tile(z1, (b, 1, 1))

@@ -186,11 +186,14 @@ class BatchedEKFSLAM:
         self.last_association[rows] = assoc
 
     @staticmethod
-    def _groups(m: np.ndarray, ratio: float = 1.3, least: int = 16) -> list[np.ndarray]:
+    def _groups(m: np.ndarray, ratio: float = 1.3, least: int | None = None
+                ) -> list[np.ndarray]:
         """Indices of ``m`` (landmark counts) in groups of similar counts: sorted, a new
         group starts where the count passes ``ratio`` times the group's first (and the
-        group holds ``least`` already), so the padding to a group's largest map stays
-        small and the groups few."""
+        group holds ``least`` already, default a quarter of the filters and at least 8),
+        so the padding to a group's largest map stays small and the groups few."""
+        if least is None:
+            least = max(8, len(m) // 4)
         order = np.argsort(m, kind="stable")
         groups, start = [], 0
         ms = m[order]

@@ -12,6 +12,8 @@ from uhs_lab.experiments.rule2 import (
     at_least,
     at_most,
     band_pass_rate,
+    claim,
+    knee_below_or_tie,
     nees_ratio,
     not_comparable,
     seeds_for_power,
@@ -113,3 +115,20 @@ def test_combine_with_not_comparable_parts():
     assert combine([hold, nc]).verdict is Verdict.NOT_COMPARABLE
     assert combine([hold, nc, inc]).verdict is Verdict.INCONCLUSIVE
     assert combine([nc, Judgement("", Verdict.DOES_NOT_HOLD)]).verdict is Verdict.DOES_NOT_HOLD
+
+
+def test_a_claim_is_decided_by_its_decisive_parts_and_names_the_one_that_decided():
+    holds = Judgement("UHS − EKF = −0.2 ± 0.1", Verdict.HOLDS)
+    fails = Judgement("UHS − FS2 = +16 ± 11", Verdict.DOES_NOT_HOLD)
+    j = claim([("UHS vs EKF", holds)], beside=[("UHS vs FastSLAM 2.0", fails)])
+    assert j.verdict is Verdict.HOLDS and "beside the claim" in j.measured
+    j = claim([("UHS vs EKF", holds), ("UHS vs FastSLAM 2.0", fails)])
+    assert j.verdict is Verdict.DOES_NOT_HOLD and j.detail == "decided by UHS vs FastSLAM 2.0"
+    with pytest.raises(ValueError, match="decisive"):
+        claim([])
+
+
+def test_tied_knees_are_inconclusive():
+    first = Judgement("knee 50 vs 50 particles", Verdict.DOES_NOT_HOLD)
+    assert knee_below_or_tie(first, 50, 50).verdict is Verdict.INCONCLUSIVE
+    assert knee_below_or_tie(first, 100, 50).verdict is Verdict.DOES_NOT_HOLD

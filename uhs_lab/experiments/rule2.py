@@ -17,11 +17,15 @@ edition; until then the report's verdicts are the first edition's.
   rule when the per-step NEES are autocorrelated (the rule's calibration).
 - :func:`seeds_for_power` — seeds at which an effect of the measured size is detected
   with 80 % power (the first edition's figure is the ≈ 50 %-power one).
+- :func:`claim` — a claim's verdict from its decisive parts only, named; comparators
+  outside the thesis reported beside it. :func:`knee_below_or_tie` — a tie is
+  *inconclusive*.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.stats import chi2, norm
@@ -33,6 +37,7 @@ from uhs_lab.experiments.verdicts import (
     Label,
     Rows,
     Verdict,
+    combine,
     label_of,
     not_run,
     paired,
@@ -181,6 +186,37 @@ def nees_ratio(rows: Rows, label: Label, reference: Label, margin: float = 0.10,
                      if math.isfinite(need) else "the measured ratio is at the margin")
 
 
+def claim(decisive: Sequence[tuple[str, Judgement]],
+          beside: Sequence[tuple[str, Judgement]] = ()) -> Judgement:
+    """A claim made of parts, second edition: the verdict is :func:`combine`'d over the
+    ``decisive`` parts only (the ones the thesis states), each named in the text; parts
+    ``beside`` it (comparators outside the thesis, e.g. FastSLAM 2.0 where the thesis
+    compares UHS with EKF) are reported after it and never decide it. The detail names
+    the part that decided a verdict other than *holds*."""
+    if not decisive:
+        raise ValueError("a claim needs at least one decisive part")
+    verdict = combine(j for _, j in decisive)
+    texts = [f"{name}: {j.measured} ({j.text})" for name, j in decisive]
+    if beside:
+        texts.append("beside the claim — " + "; ".join(
+            f"{name}: {j.measured} ({j.text})" for name, j in beside))
+    deciding = next((name for name, j in decisive if j.verdict is verdict.verdict),
+                    None) if verdict.verdict is not Verdict.HOLDS else None
+    detail = verdict.detail
+    if deciding is not None:
+        detail = f"decided by {deciding}" + (f"; {detail}" if detail else "")
+    return Judgement("; ".join(texts), verdict.verdict, detail)
+
+
+def knee_below_or_tie(judgement: Judgement, knee_a: float, knee_b: float) -> Judgement:
+    """The second edition's tie rule for :func:`~uhs_lab.experiments.verdicts.knee_below`:
+    equal knees (the first edition's *does not hold* "at zero throughout") are
+    *inconclusive* — a tie is no evidence against the claim."""
+    if judgement.verdict is Verdict.DOES_NOT_HOLD and knee_a == knee_b:
+        return Judgement(judgement.measured, Verdict.INCONCLUSIVE, "the knees are tied")
+    return judgement
+
+
 def band_pass_rate(n_runs: int, steps: int, rho: float, *, dof: int = 3,
                    share: float = CONSISTENT_SHARE, trials: int = 200,
                    rng: np.random.Generator | None = None) -> tuple[float, float]:
@@ -209,5 +245,5 @@ def band_pass_rate(n_runs: int, steps: int, rho: float, *, dof: int = 3,
     return float(np.mean(shares >= share)), float(shares.mean())
 
 
-__all__ = ["POWER", "at_least", "at_most", "band_pass_rate", "nees_ratio", "not_comparable",
-           "seeds_for_power"]
+__all__ = ["POWER", "at_least", "at_most", "band_pass_rate", "claim", "knee_below_or_tie",
+           "nees_ratio", "not_comparable", "seeds_for_power"]

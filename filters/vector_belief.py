@@ -121,18 +121,13 @@ class SLAMBeliefVectorEnv(VectorEnv):
         self.single_action_space = template.action_space
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
-        sp = self._dict_space.spaces
-        self._pose_lo = np.asarray(sp["pose_mean"].low, dtype=float) if "pose_mean" in sp \
-            else None
-        self._pose_hi = np.asarray(sp["pose_mean"].high, dtype=float) if "pose_mean" in sp \
-            else None
+        # the space's bounds, as SLAMBelief sets them
         xmin, xmax, ymin, ymax = template.arena
         span = max(xmax - xmin, ymax - ymin)
+        self._pose_lo = np.array([xmin - span, ymin - span, -np.pi], np.float32)
+        self._pose_hi = np.array([xmax + span, ymax + span, np.pi], np.float32)
         self._rel_bound = float(np.float32(3 * span))
         self._cov_bound = float(np.float32(cov_bound))
-        if "pose_mean" not in sp:
-            self._pose_lo = np.array([xmin - span, ymin - span, -np.pi], np.float32)
-            self._pose_hi = np.array([xmax + span, ymax + span, np.pi], np.float32)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = None

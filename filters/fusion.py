@@ -58,6 +58,8 @@ class FusionResult:
     #: the fusion's innovation: ``c^T S^-1 c`` of the fused constraints together
     #: (``2 x fused`` dof; 0 when none) — the NIS of the map-joining update
     nis: float = 0.0
+    #: :func:`select_submap`: the global ids whose estimate was replaced by the submap's
+    selected_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     #: global ids of the pairs over the gate that were fused all the same
     #: (``gate_failure`` ``"fuse"`` / ``"inflate"``; counted in ``fused`` too)
     forced_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -388,6 +390,9 @@ def associate(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarr
 
 #: what a paired constraint over the fusion gate becomes (:func:`fuse_submap`)
 GATE_FAILURES = ("drop", "fuse", "inflate")
+#: how a hybrid closes a loop: map joining (:func:`fuse_submap`) or the thesis' selection
+#: (:func:`select_submap`)
+LOOP_CLOSURES = ("join", "select")
 
 
 def _gate_and_condition(form: FusionForm, st: _Stack, pairs: list[tuple[int, int]],
@@ -459,6 +464,29 @@ def _compose_and_marginalise(form: FusionForm, st: _Stack,
     return x_out, 0.5 * (P_out + P_out.T)
 
 
+def _stack_and_pair(strategy: FusionForm, x_g, P_g, ids_g, x_l, P_l, ids_l, association,
+                    gate_accept, gate_new, jcbb_confidence, jcbb_max_nodes):
+    """The stacked ``[X; L]`` Gaussian (independent parts) and :func:`associate`'s pairs
+    and unmatched local landmarks (JCBB scored by the constraints' exact joint NIS)."""
+    ng, nl = len(x_g), len(x_l)
+    P = np.zeros((ng + nl, ng + nl))
+    P[:ng, :ng] = P_g
+    P[ng:, ng:] = P_l
+    st = _Stack(np.concatenate([x_g, x_l]), P, ng)
+
+    def joint_nis(hyp: list[tuple[int, int]]) -> float:
+        # both forms read only the touched block of the stack (_touched)
+        c, s = strategy.gate_terms(st.z, st.P, st.o,
+                                   [(st.mcols(i), st.lcols(j)) for i, j in hyp])
+        return float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
+
+    pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,
+                                 gate_accept, gate_new, joint_nis=joint_nis,
+                                 jcbb_confidence=jcbb_confidence,
+                                 jcbb_max_nodes=jcbb_max_nodes)
+    return st, pairs, unmatched
+
+
 def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
                 P_l: np.ndarray, ids_l: np.ndarray, *, form: str | FusionForm = "linear",
                 rule: SigmaRule | None = None, gate: float = 13.82,
@@ -489,22 +517,9 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         raise ValueError(f"gate_failure must be one of {list(GATE_FAILURES)}, "
                          f"got {gate_failure!r}")
     strategy = _form(form, rule)
-    ng, nl = len(x_g), len(x_l)
-    P = np.zeros((ng + nl, ng + nl))
-    P[:ng, :ng] = P_g
-    P[ng:, ng:] = P_l
-    st = _Stack(np.concatenate([x_g, x_l]), P, ng)
-
-    def joint_nis(hyp: list[tuple[int, int]]) -> float:
-        # both forms read only the touched block of the stack (_touched)
-        c, s = strategy.gate_terms(st.z, st.P, st.o,
-                                   [(st.mcols(i), st.lcols(j)) for i, j in hyp])
-        return float(c @ np.linalg.solve(s + 1e-12 * np.eye(len(c)), c))
-
-    pairs, unmatched = associate(x_g, P_g, ids_g, x_l, P_l, ids_l, association,
-                                 gate_accept, gate_new, joint_nis=joint_nis,
-                                 jcbb_confidence=jcbb_confidence,
-                                 jcbb_max_nodes=jcbb_max_nodes)
+    st, pairs, unmatched = _stack_and_pair(strategy, x_g, P_g, ids_g, x_l, P_l, ids_l,
+                                           association, gate_accept, gate_new,
+                                           jcbb_confidence, jcbb_max_nodes)
     accepted, rejected, forced, chi2, nis = _gate_and_condition(strategy, st, pairs, gate,
                                                                 gate_failure)
     x_out, P_out = _compose_and_marginalise(strategy, st, unmatched)
@@ -520,3 +535,60 @@ def fuse_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.nda
         rejected_local=np.array([j for _, j in rejected], dtype=np.int64),
         constraint_chi2=chi2, nis=nis,
         forced_ids=ids_g[[i for i, _ in forced]].astype(np.int64))
+
+
+def select_submap(x_g: np.ndarray, P_g: np.ndarray, ids_g: np.ndarray, x_l: np.ndarray,
+                  P_l: np.ndarray, ids_l: np.ndarray, rng: np.random.Generator, *,
+                  form: str | FusionForm = "linear", rule: SigmaRule | None = None,
+                  gate: float = 13.82, association: str = "ids", gate_accept: float = 9.21,
+                  gate_new: float = 25.0, next_id: int = 0, jcbb_confidence: float = 0.99,
+                  jcbb_max_nodes: int = 2000) -> FusionResult:
+    """The thesis' loop-closure rule (§5.2, §5.3.3) as a fusion variant: *select* between
+    the two estimates of a re-observed landmark instead of joining them.
+
+    For each pair (global landmark, submap landmark composed as ``x_o ⊕ l_j``) whose
+    difference passes the chi-square ``gate`` — the thesis' "acceptable range" — one of
+    the two estimates is chosen at random (``rng``, probability 1/2 each); a pair over
+    the gate keeps the global estimate ("the first observation data"). No constraint is
+    applied: a chosen submap estimate replaces the global landmark, mean and covariance,
+    with the correlations its composition with ``x_o`` gives (the old estimate's are
+    dropped). The robot pose becomes ``x_o ⊕ x_v`` and unmatched submap landmarks are
+    appended, as in :func:`fuse_submap`, whose arguments these are.
+
+    In the result ``fused`` counts the pairs inside the gate (either estimate kept),
+    ``rejected`` those over it, and ``selected_ids`` the global ids whose estimate the
+    submap's replaced.
+    """
+    strategy = _form(form, rule)
+    st, pairs, unmatched = _stack_and_pair(strategy, x_g, P_g, ids_g, x_l, P_l, ids_l,
+                                           association, gate_accept, gate_new,
+                                           jcbb_confidence, jcbb_max_nodes)
+    chi2, inside, taken, over = [], [], [], []
+    for i, j in pairs:
+        c, s = strategy.gate_terms(st.z, st.P, st.o, [(st.mcols(i), st.lcols(j))])
+        d2 = float(c @ np.linalg.solve(s + 1e-12 * np.eye(2), c))
+        chi2.append(d2)
+        if d2 >= gate:
+            over.append((i, j))
+            continue
+        inside.append((i, j))
+        if rng.random() < 0.5:
+            taken.append((i, j))
+    x_out, P_out = _compose_and_marginalise(strategy, st, unmatched + [j for _, j in taken])
+    # x_out is (pose, global landmarks, unmatched composed, taken composed): move each
+    # taken composition into its global landmark's place and drop the old estimate
+    ng, u = st.ng, len(unmatched)
+    order = np.arange(ng + 2 * u)
+    for k, (i, _) in enumerate(taken):
+        src = ng + 2 * (u + k)
+        order[3 + 2 * i: 5 + 2 * i] = (src, src + 1)
+    x_out, P_out = x_out[order], P_out[np.ix_(order, order)]
+    new_ids = (ids_l[unmatched].astype(np.int64) if association == "ids"
+               else np.arange(next_id, next_id + u, dtype=np.int64))
+    return FusionResult(
+        x=x_out, P=P_out, ids=np.concatenate([ids_g.astype(np.int64), new_ids]),
+        fused=len(inside), rejected=len(over), new=u,
+        matched_ids=ids_g[[i for i, _ in inside]].astype(np.int64),
+        rejected_local=np.array([j for _, j in over], dtype=np.int64),
+        constraint_chi2=np.array(chi2), nis=0.0,
+        selected_ids=ids_g[[i for i, _ in taken]].astype(np.int64))

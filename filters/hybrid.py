@@ -39,11 +39,13 @@ from filters.footprint import SensorFootprint
 from filters.fusion import (
     GATE_FAILURES,
     LINEARISATIONS,
+    LOOP_CLOSURES,
     FusionForm,
     FusionResult,
     LinearFusion,
     UnscentedFusion,
     fuse_submap,
+    select_submap,
 )
 from filters.gaussian import GaussianSLAM
 from filters.ukf import UKFSLAM
@@ -92,6 +94,11 @@ class HybridSLAM(SLAMFilter):
             ``"estimate"`` (at the current estimate, the fusion until #43: on the double
             loop its global map grew overconfident fusion after fusion,
             ``docs/fusion_diagnosis.md``).
+        loop_closure: ``"join"`` (default: map joining, :func:`~filters.fusion.fuse_submap`:
+            every re-observed landmark a noise-free identity constraint) or ``"select"``
+            (the thesis' rule, §5.2, :func:`~filters.fusion.select_submap`: of the two
+            estimates of a landmark inside the gate one is kept at random, over the gate
+            the global one; counted in ``fusion_selected``).
         max_heading_std: end a submap when the local heading's standard deviation
             passes this [rad] (default: off): submaps as long as the heading allows
             instead of a fixed count of steps.
@@ -134,7 +141,7 @@ class HybridSLAM(SLAMFilter):
                  submap_distance: float | None = None, min_ess: float = 0.1,
                  max_spread: float | None = None, fusion_gate: float = 13.82,
                  gate_failure: str | None = None, max_heading_std: float | None = None,
-                 linearisation: str = "consistent",
+                 linearisation: str = "consistent", loop_closure: str = "join",
                  loop_closure_time: float = 30.0, association: str = "known",
                  local_options: dict | None = None, global_options: dict | None = None,
                  max_range: float | None = None, fov_deg: float = 360.0,
@@ -160,6 +167,9 @@ class HybridSLAM(SLAMFilter):
         if linearisation not in LINEARISATIONS:
             raise ValueError(f"linearisation must be one of {list(LINEARISATIONS)}, "
                              f"got {linearisation!r}")
+        if loop_closure not in LOOP_CLOSURES:
+            raise ValueError(f"loop_closure must be one of {list(LOOP_CLOSURES)}, "
+                             f"got {loop_closure!r}")
         if max_heading_std is not None:
             check_positive("max_heading_std", max_heading_std, maximum=math.pi)
         check_positive("loop_closure_time", loop_closure_time, allow_zero=True, maximum=1e7)
@@ -192,6 +202,7 @@ class HybridSLAM(SLAMFilter):
         self.max_heading_std = None if max_heading_std is None else float(max_heading_std)
         self.loop_closure_time = float(loop_closure_time)
         self.linearisation = linearisation
+        self.loop_closure = loop_closure
         self.fusion: FusionForm = self._fusion_form()
 
     def _fusion_form(self) -> FusionForm:
@@ -274,12 +285,15 @@ class HybridSLAM(SLAMFilter):
         x_l, P_l, labels = self.local.posterior_gaussian()
         g = self.global_
         known = self.association == "known"
-        res = fuse_submap(g.x, g.P, g.ids, x_l, P_l, labels, form=self.fusion,
-                          gate=self.fusion_gate,
-                          association="ids" if known else self.association,
-                          gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id,
-                          jcbb_confidence=g.jcbb_confidence, jcbb_max_nodes=g.jcbb_max_nodes,
-                          gate_failure=self.gate_failure)
+        common = dict(form=self.fusion, gate=self.fusion_gate,
+                      association="ids" if known else self.association,
+                      gate_accept=g.gate_accept, gate_new=g.gate_new, next_id=g.next_id,
+                      jcbb_confidence=g.jcbb_confidence, jcbb_max_nodes=g.jcbb_max_nodes)
+        if self.loop_closure == "select":
+            res = select_submap(g.x, g.P, g.ids, x_l, P_l, labels, self.rng, **common)
+        else:
+            res = fuse_submap(g.x, g.P, g.ids, x_l, P_l, labels,
+                              gate_failure=self.gate_failure, **common)
         g.set_state(res.x, res.P, res.ids, next_id=None if known else g.next_id + res.new)
         # loop closures: fused landmarks not seen for loop_closure_time seconds
         closures = 0
@@ -299,10 +313,14 @@ class HybridSLAM(SLAMFilter):
         c["associated"] += res.fused
         c["loop_closures"] += closures
         c["fusion_nis"] += res.nis
-        c["fusion_nis_dof"] += 2 * res.fused
+        if self.loop_closure == "join":  # a selection applies no constraint
+            c["fusion_nis_dof"] += 2 * res.fused
+        else:
+            c["fusion_selected"] = c.get("fusion_selected", 0) + len(res.selected_ids)
         self.last_fusion = dict(index=c["fusions"], time=self.time, fused=res.fused,
                                 rejected=res.rejected, new=res.new, loop_closures=closures,
-                                nis=res.nis, nis_dof=2 * res.fused,
+                                nis=res.nis,
+                                nis_dof=2 * res.fused if self.loop_closure == "join" else 0,
                                 forced_ids=res.forced_ids.tolist())
         self.fusion_positions.append(res.x[:2].copy())
         self._start_submap()

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from filters import UnscentedHybridSLAM, make
-from filters.fusion import LinearFusion, UnscentedFusion, consistent_point, fuse_submap
+from filters.fusion import (
+    LinearFusion,
+    UnscentedFusion,
+    consistent_point,
+    fuse_submap,
+    select_submap,
+)
 from filters.moments import moment_match
 from filters.sigma_points import MerweScaled
 from tests.filters.test_hybrid import _linear_case
@@ -210,3 +216,86 @@ def test_known_ids_fuse_over_the_gate_by_default_associations_drop():
     assert UnscentedHybridSLAM(association="nn").gate_failure == "drop"
     assert UnscentedHybridSLAM(association="jcbb").gate_failure == "drop"
     assert HybridSLAM(gate_failure="drop").gate_failure == "drop"
+
+
+class _Coin:
+    """A stand-in generator whose ``random()`` always returns ``value``."""
+
+    def __init__(self, value: float) -> None:
+        self.value, self.calls = value, 0
+
+    def random(self) -> float:
+        self.calls += 1
+        return self.value
+
+
+def _drop_global(case, slot):
+    """The case without global landmark ``slot`` (and its rows/columns)."""
+    x_g, P_g, ids_g, x_l, P_l, ids_l = case
+    keep = np.array([c for c in range(len(x_g)) if c < 3 or (c - 3) // 2 != slot])
+    return x_g[keep], P_g[np.ix_(keep, keep)], np.delete(ids_g, slot), x_l, P_l, ids_l
+
+
+def _drop_local(case, j):
+    x_g, P_g, ids_g, x_l, P_l, ids_l = case
+    keep = np.array([c for c in range(len(x_l)) if c < 3 or (c - 3) // 2 != j])
+    return x_g, P_g, ids_g, x_l[keep], P_l[np.ix_(keep, keep)], np.delete(ids_l, j)
+
+
+@pytest.mark.parametrize("form", ["linear", "unscented"])
+def test_selecting_the_submaps_estimate_is_dropping_the_global_one_and_adding_it(form):
+    """Chosen submap estimates: exactly the join of a global map that never had those
+    landmarks (the submap's become new ones), reordered into their slots."""
+    rng = np.random.default_rng(5)
+    case = _linear_case(rng)
+    kw = dict(form=form, rule=MerweScaled(), gate=1e6)
+    sel = select_submap(*case, _Coin(0.0), **kw)
+    assert sel.selected_ids.tolist() == [10, 20] and sel.fused == 2 and sel.nis == 0.0
+    # the reference: no global landmarks at all, every local one new (ids 10, 20, 30)
+    ref = fuse_submap(*_drop_global(_drop_global(case, 1), 0), **kw)
+    assert ref.ids.tolist() == sel.ids.tolist() == [10, 20, 30]
+    np.testing.assert_allclose(sel.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(sel.P, ref.P, atol=1e-12)
+
+
+@pytest.mark.parametrize("form", ["linear", "unscented"])
+def test_keeping_the_global_estimate_ignores_the_submaps(form):
+    """Kept global estimates: the join of a submap that never saw those landmarks."""
+    rng = np.random.default_rng(6)
+    case = _linear_case(rng)
+    kw = dict(form=form, rule=MerweScaled(), gate=1e6)
+    sel = select_submap(*case, _Coin(0.9), **kw)
+    assert sel.selected_ids.tolist() == [] and sel.fused == 2
+    ref = fuse_submap(*_drop_local(_drop_local(case, 1), 0), **kw)
+    np.testing.assert_allclose(sel.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(sel.P, ref.P, atol=1e-12)
+    np.testing.assert_allclose(sel.x[3:7], case[0][3:7])  # the global means, untouched
+
+
+def test_a_pair_over_the_gate_keeps_the_global_estimate_without_a_draw():
+    rng = np.random.default_rng(1)
+    case = _off_by(rng, 25.0)
+    coin = _Coin(0.0)
+    sel = select_submap(*case, coin, gate=13.82)
+    assert sel.rejected == 1 and 10 not in sel.selected_ids.tolist()
+    assert coin.calls == 1  # only the pair inside the gate drew
+    np.testing.assert_allclose(sel.x[3:5], case[0][3:5])
+    assert np.all(np.linalg.eigvalsh(sel.P) > -1e-9)
+
+
+def test_the_hybrids_select_on_request_and_deterministically():
+    def run():
+        f = make("uhs", n_particles=20, submap_steps=4, loop_closure="select")
+        f.reset(np.zeros(3), seed=3)
+        for _ in range(6):
+            for _ in range(4):
+                f.predict(np.array([2.0, 0.05]), 0.025)
+            f.update(np.array([[10.0, 0.2], [12.0, -0.3]]), ids=np.array([5, 6]))
+        return f.belief()
+
+    a, b = run(), run()
+    np.testing.assert_array_equal(a.landmark_means, b.landmark_means)
+    assert a.counters["fusions"] == 6 and 0 < a.counters["fusion_selected"] <= 10
+    assert a.counters["fusion_nis_dof"] == 0
+    with pytest.raises(ValueError, match="loop_closure"):
+        make("hybrid", loop_closure="pick")

@@ -70,6 +70,10 @@ PUBLISHED: dict[str, str] = {
     # the scan's detection and clutter draws in one function the batched env shares:
     # all 149 golden runs unchanged
     "d0ba9b0767a5": "07fc0ecca180",
+    # the thesis' selection rule as a loop-closure option of the hybrids
+    # (loop_closure="select", default "join"), the stacking and pairing shared by both:
+    # all 149 golden runs unchanged
+    "65d1049de0d0": "07fc0ecca180",
 }
 
 

@@ -127,9 +127,10 @@ class GymnasiumVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [wrapper_class is Monitor for _ in self._get_indices(indices)]
 
-    def get_images(self):
-        raise NotImplementedError("the batched env does not render; train with "
-                                  "vec_env='subproc' or 'dummy' to record frames")
+    def get_images(self) -> list[None]:
+        """No frames: the batched env does not render (what ``DummyVecEnv`` returns for
+        envs made with ``render_mode=None``); record with ``vec_env="dummy"`` envs."""
+        return [None] * self.num_envs
 
 
 def make_gymnasium_vec_env(venv: gym.vector.VectorEnv) -> GymnasiumVecEnv:

@@ -18,6 +18,16 @@ from agents.rewards import ActiveSLAMReward, UncertaintyReward, check_weights
 from filters import SLAMBelief, merge_options
 
 
+def explore_world(n_landmarks: int, max_steps: int, **env_kwargs) -> dict:
+    """``CarLikeSLAM-v0``'s arguments for Explore and LoopClose: a new ``random`` field of
+    ``n_landmarks`` every reset, ``max_steps`` control steps, ``env_kwargs`` on top."""
+    env_kwargs.setdefault("randomize_field", True)
+    # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
+    env_kwargs.setdefault("collision_radius", 0.25)
+    return dict(scenario="random", max_steps=max_steps,
+                scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
+
+
 def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1600,
                  k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
                  reward_kwargs: dict | None = None, filter_options: dict | None = None,
@@ -29,12 +39,8 @@ def make_explore(filter: str = "ekf", n_landmarks: int = 100, max_steps: int = 1
     decision (default: one decision per laser scan, ``steps_per_scan`` = 8; 1 is the
     control rate);
     ``env_kwargs`` go to ``CarLikeSLAM-v0`` (``max_steps`` counts control steps)."""
-    env_kwargs.setdefault("randomize_field", True)
-    # a 0.5 m car-sized radius hits a tree every ~60 m in this dense field
-    env_kwargs.setdefault("collision_radius", 0.25)
     options = merge_options(filter_options, n_particles=n_particles)
-    env = gym.make("CarLikeSLAM-v0", scenario="random", max_steps=max_steps,
-                   scenario_kwargs={"n_landmarks": n_landmarks}, **env_kwargs)
+    env = gym.make("CarLikeSLAM-v0", **explore_world(n_landmarks, max_steps, **env_kwargs))
     if decision_period is None:
         decision_period = env.unwrapped.steps_per_scan
     # info_joint_cov=False: SubprocVecEnv pickles info every step
@@ -93,6 +99,14 @@ ACTIVE_SLAM_WORLD = dict(scenario="random", randomize_field=True, sensor_range=8
                          collision_radius=0.0, arena=(-60.0, 60.0, -60.0, 60.0))
 
 
+def active_slam_world(n_landmarks: int, max_steps: int, **env_kwargs) -> dict:
+    """``CarLikeSLAM-v0``'s arguments for ActiveSLAM: :data:`ACTIVE_SLAM_WORLD` with
+    ``n_landmarks`` in the 80 x 80 m square, ``env_kwargs`` on top."""
+    return dict(max_steps=max_steps,
+                scenario_kwargs={"n_landmarks": n_landmarks, "half_size": 40.0},
+                **{**ACTIVE_SLAM_WORLD, **env_kwargs})
+
+
 def make_active_slam(filter: str = "ekf", n_landmarks: int = 60, max_steps: int = 9600,
                      k_nearest: int = 8, flatten: bool = False, n_particles: int | None = None,
                      reward_kwargs: dict | None = None, filter_options: dict | None = None,
@@ -104,10 +118,8 @@ def make_active_slam(filter: str = "ekf", n_landmarks: int = 60, max_steps: int 
     before any training, is ``accurately_mapped`` (true landmarks whose estimate lies
     within 0.5 m of them at the end, :func:`uhs_gym.metrics.map_metrics`).
     ``env_kwargs`` override :data:`ACTIVE_SLAM_WORLD` and go to ``CarLikeSLAM-v0``."""
-    world = {**ACTIVE_SLAM_WORLD, **env_kwargs}
     options = merge_options(filter_options, n_particles=n_particles)
-    env = gym.make("CarLikeSLAM-v0", max_steps=max_steps,
-                   scenario_kwargs={"n_landmarks": n_landmarks, "half_size": 40.0}, **world)
+    env = gym.make("CarLikeSLAM-v0", **active_slam_world(n_landmarks, max_steps, **env_kwargs))
     if decision_period is None:
         decision_period = env.unwrapped.steps_per_scan
     env = SLAMBelief(env, filter, filter_options=options, k_nearest=k_nearest,

@@ -42,6 +42,7 @@ from agents.model_files import (  # NormalizedPolicy, load_model: imported from 
 )
 from agents.tasks import TASKS, register_tasks
 from agents.threads import pin_threads
+from agents.vector_tasks import batchable as task_batchable
 from uhs_gym import commandline
 from uhs_gym.metrics import pose_nees, position_error
 
@@ -124,9 +125,8 @@ VEC_ENVS = ("auto", "batched", "dummy", "subproc")
 def batchable(filter: str, env_kwargs: dict | None = None) -> bool:
     """Whether ``filter`` with these task kwargs runs in the natively batched env
     (:mod:`agents.vector_tasks`): EKF-SLAM with known association."""
-    options = (env_kwargs or {}).get("filter_options") or {}
-    return filter == "ekf" and options.get("association", "known") == "known" \
-        and (env_kwargs or {}).get("n_particles") is None
+    kw = env_kwargs or {}
+    return task_batchable(filter, kw.get("filter_options"), kw.get("n_particles"))
 
 
 def check_env_kwargs(task: str, filter: str, env_kwargs: dict) -> None:

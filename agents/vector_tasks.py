@@ -12,6 +12,7 @@ filter.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -25,8 +26,14 @@ from agents.rewards import (
     position_uncertainty,
     uncertainty_weights,
 )
-from agents.tasks import ACTIVE_SLAM_WORLD, make_active_slam, make_explore, make_loop_close
-from filters.vector_belief import SLAMBeliefVectorEnv
+from agents.tasks import (
+    active_slam_world,
+    explore_world,
+    make_active_slam,
+    make_explore,
+    make_loop_close,
+)
+from filters.vector_belief import SLAMBeliefVectorEnv, VectorReward
 from uhs_gym.envs.carlike_slam_vector import check_autoreset_mode
 
 #: the order :class:`~agents.rewards.ActiveSLAMReward` sums its terms in
@@ -184,26 +191,29 @@ class UncertaintyVectorReward:
         return reward, terms
 
 
-def _vector(single_factory, num_envs: int, filter: str, batched_kwargs: dict,
-            single_kwargs: dict, autoreset_mode) -> gym.vector.VectorEnv:
-    if filter != "ekf" or (single_kwargs.get("filter_options") or {}).get(
-            "association", "known") != "known":
+def batchable(filter: str, filter_options: dict | None = None,
+              n_particles: int | None = None) -> bool:
+    """Whether a task with this filter runs natively batched: EKF-SLAM with known ids."""
+    return (filter == "ekf" and n_particles is None
+            and (filter_options or {}).get("association", "known") == "known")
+
+
+def _vector(single_factory: Callable, num_envs: int, filter: str, autoreset_mode,
+            single: dict, world: dict, reward: Callable[[], VectorReward]
+            ) -> gym.vector.VectorEnv:
+    """The batched env of a task (its ``CarLikeSLAM-v0`` arguments ``world`` and its
+    batched ``reward()``), or a ``SyncVectorEnv`` of ``single_factory(filter=filter,
+    **single)`` envs where the filter is not batched."""
+    if single.get("n_particles") is not None and filter == "ekf":
+        raise ValueError("n_particles applies to particle filters, not 'ekf'")
+    if not batchable(filter, single.get("filter_options"), single.get("n_particles")):
         return gym.vector.SyncVectorEnv(
-            [lambda: single_factory(filter=filter, **single_kwargs)] * num_envs,
+            [lambda: single_factory(filter=filter, **single)] * num_envs,
             autoreset_mode=check_autoreset_mode(autoreset_mode))
+    belief = {k: single[k] for k in ("k_nearest", "flatten", "filter_options",
+                                     "decision_period")}
     return SLAMBeliefVectorEnv(num_envs, filter=filter, autoreset_mode=autoreset_mode,
-                               **batched_kwargs)
-
-
-def _task_kwargs(n_landmarks, max_steps, k_nearest, flatten, filter_options,
-                 decision_period, env_kwargs) -> dict:
-    env_kwargs = dict(env_kwargs)
-    env_kwargs.setdefault("randomize_field", True)
-    env_kwargs.setdefault("collision_radius", 0.25)
-    return dict(scenario="random", max_steps=max_steps,
-                scenario_kwargs={"n_landmarks": n_landmarks}, k_nearest=k_nearest,
-                flatten=flatten, filter_options=filter_options,
-                decision_period=decision_period, **env_kwargs)
+                               reward=reward(), **belief, **world)
 
 
 def make_explore_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks: int = 100,
@@ -219,12 +229,9 @@ def make_explore_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks: int
                   flatten=flatten, n_particles=n_particles, reward_kwargs=reward_kwargs,
                   filter_options=filter_options, decision_period=decision_period,
                   **env_kwargs)
-    if n_particles is not None and filter == "ekf":
-        raise ValueError("n_particles applies to particle filters, not 'ekf'")
-    batched = _task_kwargs(n_landmarks, max_steps, k_nearest, flatten, filter_options,
-                           decision_period, env_kwargs)
-    batched["reward"] = ActiveSLAMVectorReward(**(reward_kwargs or {}))
-    return _vector(make_explore, num_envs, filter, batched, single, autoreset_mode)
+    return _vector(make_explore, num_envs, filter, autoreset_mode, single,
+                   explore_world(n_landmarks, max_steps, **env_kwargs),
+                   lambda: ActiveSLAMVectorReward(**(reward_kwargs or {})))
 
 
 def make_loop_close_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks: int = 100,
@@ -241,13 +248,10 @@ def make_loop_close_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks: 
                   flatten=flatten, n_particles=n_particles, reward_kwargs=reward_kwargs,
                   w_return=w_return, w_final=w_final, filter_options=filter_options,
                   decision_period=decision_period, **env_kwargs)
-    if n_particles is not None and filter == "ekf":
-        raise ValueError("n_particles applies to particle filters, not 'ekf'")
-    batched = _task_kwargs(n_landmarks, max_steps, k_nearest, flatten, filter_options,
-                           decision_period, env_kwargs)
-    batched["reward"] = ActiveSLAMVectorReward(**(reward_kwargs or {}), w_return=w_return,
-                                               w_final=w_final)
-    return _vector(make_loop_close, num_envs, filter, batched, single, autoreset_mode)
+    return _vector(make_loop_close, num_envs, filter, autoreset_mode, single,
+                   explore_world(n_landmarks, max_steps, **env_kwargs),
+                   lambda: ActiveSLAMVectorReward(**(reward_kwargs or {}), w_return=w_return,
+                                                  w_final=w_final))
 
 
 def make_active_slam_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks: int = 60,
@@ -263,16 +267,11 @@ def make_active_slam_vector(num_envs: int = 1, filter: str = "ekf", n_landmarks:
                   flatten=flatten, n_particles=n_particles, reward_kwargs=reward_kwargs,
                   filter_options=filter_options, decision_period=decision_period,
                   **env_kwargs)
-    if n_particles is not None and filter == "ekf":
-        raise ValueError("n_particles applies to particle filters, not 'ekf'")
-    world = {**ACTIVE_SLAM_WORLD, **env_kwargs}
-    batched = dict(max_steps=max_steps,
-                   scenario_kwargs={"n_landmarks": n_landmarks, "half_size": 40.0},
-                   k_nearest=k_nearest, flatten=flatten, filter_options=filter_options,
-                   decision_period=decision_period, **world,
-                   reward=UncertaintyVectorReward(**(reward_kwargs or {})))
-    return _vector(make_active_slam, num_envs, filter, batched, single, autoreset_mode)
+    return _vector(make_active_slam, num_envs, filter, autoreset_mode, single,
+                   active_slam_world(n_landmarks, max_steps, **env_kwargs),
+                   lambda: UncertaintyVectorReward(**(reward_kwargs or {})))
 
 
-__all__ = ["ActiveSLAMVectorReward", "UncertaintyVectorReward", "make_active_slam_vector",
+__all__ = ["ActiveSLAMVectorReward", "UncertaintyVectorReward", "batchable",
+           "make_active_slam_vector",
            "make_explore_vector", "make_loop_close_vector"]

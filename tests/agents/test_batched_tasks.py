@@ -59,6 +59,7 @@ def test_sb3_adapter_equals_dummy_vec_env_of_monitored_envs():
     a = make_vec("CarLikeSLAM-Explore-v0", "ekf", 3, seed=0, env_kwargs=kw, vec_env="batched")
     b = make_vec("CarLikeSLAM-Explore-v0", "ekf", 3, seed=0, env_kwargs=kw, vec_env="dummy")
     assert a.env_is_wrapped(__import__("stable_baselines3").common.monitor.Monitor) == [True] * 3
+    assert a.get_images() == [None] * 3  # the batched env does not render
     for v in (a, b):
         v.seed(7)
     oa, ob = a.reset(), b.reset()

@@ -36,7 +36,7 @@ from filters import kernels
 from filters.base import SLAMFilter
 from filters.existence import Existence, inv2
 from filters.footprint import SensorFootprint
-from filters.known_update import InnovationRows, KnownAssociation
+from filters.known_update import InnovationRows, KernelTerms, KnownAssociation
 from filters.landmark_ekf import RangeBearingEKF
 from filters.landmark_store import (
     DenseStore,
@@ -49,6 +49,7 @@ from filters.logodds import LogOdds
 from filters.ml_association import MLAssociation
 from filters.moments import sym
 from filters.particle_belief import ParticleBelief, check_spread_correction
+from filters.pose_draw import draw_poses
 from filters.resampling import (
     RESAMPLERS,
     effective_sample_size,
@@ -144,13 +145,6 @@ class FastSLAM(KnownAssociation, MLAssociation, ParticleBelief, SLAMFilter):
     """
 
     supported_associations = ("known", "ml")
-    #: whether the compiled backend may compute what feeds the particles' state (their
-    #: poses, landmark means and covariances) — its C library's atan2, log, sin and cos
-    #: differ from numpy's SIMD ones in the last bit — or only decisions and bounds
-    #: (association choices, duplicate pairs, slot bounds, free slots), which do not
-    #: carry those bits on. FastSLAM 1.0: yes, its runs stay the numpy runs (a whole
-    #: 59,505-step study run gave the same figures to the last digit); FastSLAM 2.0: no
-    kernels_update_state = True
 
     def __init__(self, vehicle=None, motion_noise_cov=None, sensor_noise_cov=None, *,
                  motion_noise=None, sensor_noise=None,
@@ -315,8 +309,7 @@ class FastSLAM(KnownAssociation, MLAssociation, ParticleBelief, SLAMFilter):
         """A scan's landmark EKF updates (associated) and initialisations (new) from the
         poses, all at once: observation ``z[k]`` went to slot ``slots[k, i]`` of particle
         ``i`` (``(K, N)``; distinct per particle, so the updates are independent)."""
-        if self.backend == "numba" and self.kernels_update_state and \
-                isinstance(self.store, DenseStore):
+        if self.backend == "numba" and isinstance(self.store, DenseStore):
             ex = self.existence_model
             kernels.update_landmarks(self.store.data, z, slots, is_new, labels, self.poses,
                                      self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum)
@@ -458,17 +451,16 @@ class FastSLAM2(FastSLAM):
     for a 2-D control noise driving a 3-D pose over several steps has no closed form.
     """
 
-    #: its proposal draws through the eigenvectors of ``P_v`` (``eigh``), which a
-    #: last-bit change of ``P_v`` can turn when two eigenvalues are close: the draw
-    #: changes, and the run goes its own (equally valid) way within a few hundred steps
-    kernels_update_state = False
-
     def _reset(self, pose0, cov0) -> None:
         super()._reset(pose0, cov0)
         self.poses = np.tile(pose0, (self.n_particles, 1))  # x_hat: means, not samples
         self.pose_covs = np.tile(cov0, (self.n_particles, 1, 1))
 
     def _predict(self, u: np.ndarray, dt: float) -> None:
+        if self.backend == "numba":
+            self.poses, self.pose_covs = kernels.predict_proposal(
+                self.poses, self.pose_covs, u, dt, self.vehicle, self.motion_noise_cov)
+            return
         fx, fu = motion_jacobians(self.poses, u, dt, self.vehicle)
         self.pose_covs = sym(fx @ self.pose_covs @ np.swapaxes(fx, -1, -2)
                              + fu @ self.motion_noise_cov @ np.swapaxes(fu, -1, -2))
@@ -506,6 +498,31 @@ class FastSLAM2(FastSLAM):
         self._keep_innovation_terms(terms, self.logw.copy())
         self.logw += add
 
+    def _compiled_known(self) -> bool:
+        # its weights are the proposal's Gaussian ones with a sensor model too
+        return self.backend == "numba" and isinstance(self.store, DenseStore)
+
+    def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
+                               ) -> None:
+        """:meth:`_weigh_known`, :meth:`_finish_proposal` and the landmark updates from
+        the drawn poses, by the compiled kernels on the dense store (in place)."""
+        data = self.store.data
+        is_new = ~data.active[slot_of]  # (K, N)
+        prior = self.logw.copy()
+        add, innov = kernels.weigh_propose(z, slot_of, is_new, data, self.poses,
+                                           self.pose_covs, self.sensor_noise_cov,
+                                           self.log_p0)
+        every = np.flatnonzero(~is_new.any(axis=1))
+        rows = [InnovationRows(KernelTerms(innov), every)] if every.size else []
+        self._keep_innovation_terms(rows, prior)
+        self.logw += add
+        self._finish_proposal()
+        ex = self.existence_model
+        kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
+                                 is_new, np.broadcast_to(lids[:, None], is_new.shape),
+                                 self.poses, self.sensor_noise_cov, ex.logodds.hit,
+                                 ex.logodds.maximum)
+
     def _pose_position_trace(self) -> np.ndarray:
         return self.pose_covs[:, 0, 0] + self.pose_covs[:, 1, 1]
 
@@ -514,18 +531,22 @@ class FastSLAM2(FastSLAM):
 
     def _propose(self, zi, lm, slots, rows_mask) -> None:
         r = np.flatnonzero(rows_mask)
+        if self.backend == "numba":
+            kernels.condition_rows(zi, r, slots, lm.means, lm.covs, self.poses,
+                                   self.pose_covs, self.sensor_noise_cov)
+            return
         ekf = RangeBearingEKF(self.poses[r], lm.means[r, slots[r]],
                               lm.covs[r, slots[r]], zi, self.sensor_noise_cov,
                               pose_cov=self.pose_covs[r])
         self.poses[r], self.pose_covs[r] = ekf.condition_pose(self.poses[r])
 
     def _finish_proposal(self) -> None:
-        # sample x ~ N(x_hat, P_v) (eigen square root: P_v may be singular)
-        w, v = np.linalg.eigh(self.pose_covs)
-        a = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+        # x ~ N(x_hat, P_v) through a Cholesky factor that takes a singular P_v
         eps = self.rng.standard_normal((self.n_particles, 3))
-        self.poses = self.poses + np.einsum("nij,nj->ni", a, eps)
-        self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        if self.backend == "numba":
+            kernels.draw_poses(self.poses, self.pose_covs, eps)
+            return
+        self.poses = draw_poses(self.poses, self.pose_covs, eps)
         self.pose_covs = np.zeros_like(self.pose_covs)
 
     def _resample(self, idx: np.ndarray) -> None:

@@ -5,9 +5,9 @@ The scan's landmarks are distinct, so weighting and landmark updates run over al
 observations at once (``(K, N)`` arrays); only FastSLAM 2.0's proposal conditions
 observation by observation. The weighting's EKF terms are kept, so the mixture
 innovation of the scan (:attr:`KnownAssociation.last_innovation`, for NIS) is made
-only when asked for. On the compiled backend with the dense store, FastSLAM 1.0's
-weighting and landmark updates are one kernel of :mod:`filters.kernels` (FastSLAM 2.0
-keeps numpy: :attr:`filters.fastslam.FastSLAM.kernels_update_state`).
+only when asked for. On the compiled backend with the dense store the scan is a few
+kernels of :mod:`filters.kernels` (:meth:`KnownAssociation._update_known_compiled`;
+FastSLAM 2.0 overrides it with its proposal's).
 """
 
 from __future__ import annotations
@@ -88,9 +88,7 @@ class KnownAssociation:
             slot_of[j] = slot
         if keep.size:
             self.store.ensure(int(slot_of.max()))
-        if self.backend == "numba" and self.kernels_update_state and \
-                isinstance(self.store, DenseStore) and \
-                not self._weigh_sensor_model:
+        if self._compiled_known():
             self._update_known_compiled(z, lids, slot_of)
         else:
             lm = self.store.get_slots(slot_of)  # (K, N, ...)
@@ -101,6 +99,12 @@ class KnownAssociation:
         used[:, slot_of] = True
         self.last_association = lids.astype(np.int64)
         return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
+
+    def _compiled_known(self) -> bool:
+        """Whether the scan runs on the compiled kernels: the numba backend, the dense
+        store, and (FastSLAM 1.0) the weights from the EKF's Gaussian likelihood."""
+        return self.backend == "numba" and isinstance(self.store, DenseStore) and \
+            not self._weigh_sensor_model
 
     def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
                                ) -> None:

@@ -12,7 +12,8 @@ compiled with ``parallel=True`` runs them on numba's threads
 cached (``cache=True``).
 
 Modules: :mod:`~filters.kernels.association`, :mod:`~filters.kernels.landmarks`,
-:mod:`~filters.kernels.merge`, :mod:`~filters.kernels.motion`; what they share in
+:mod:`~filters.kernels.merge`, :mod:`~filters.kernels.motion`,
+:mod:`~filters.kernels.proposal`; what they share in
 ``filters.kernels._common``.
 """
 
@@ -27,13 +28,21 @@ from filters.kernels.association import first_free, ml_choose, prune_limit, slot
 from filters.kernels.landmarks import update_landmarks, weigh_known
 from filters.kernels.merge import merge_pairs
 from filters.kernels.motion import move
+from filters.kernels.proposal import (
+    condition_rows,
+    control_rates,
+    draw_poses,
+    predict_proposal,
+    weigh_propose,
+)
 
 if AVAILABLE:
     from filters.kernels.association import ml_choose_parallel, ml_choose_serial
     from filters.kernels.landmarks import slot_bounds
     from filters.kernels.merge import touched_boxes
 
-__all__ = ["AVAILABLE", "BACKENDS", "check_backend", "first_free", "merge_pairs",
-           "ml_choose", "move", "prune_limit", "set_threads", "slot_bounds",
+__all__ = ["AVAILABLE", "BACKENDS", "check_backend", "condition_rows", "control_rates",
+           "draw_poses", "first_free", "merge_pairs", "ml_choose", "move",
+           "predict_proposal", "prune_limit", "set_threads", "slot_bounds",
            "slot_candidates", "touched_boxes", "update_landmarks", "use_parallel",
-           "weigh_known", "ml_choose_parallel", "ml_choose_serial"]
+           "weigh_known", "weigh_propose", "ml_choose_parallel", "ml_choose_serial"]

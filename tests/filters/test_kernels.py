@@ -164,6 +164,86 @@ def test_merge_is_the_numpy_merge(store_cls):
     np.testing.assert_array_equal(removed[1], removed[0])
 
 
+@pytest.mark.parametrize("model,steer", [("carlike", 0.2), ("carlike", 1.5),
+                                          ("unicycle", 0.3)])
+def test_proposal_prediction_is_the_numpy_one(model, steer):
+    """``motion`` and ``sym(F_x P F_x^T + F_u Q F_u^T)`` from
+    :func:`~uhs_gym.models.vehicle.motion_jacobians`, steering inside and beyond the
+    limit."""
+    from dataclasses import replace
+
+    from uhs_gym.models.vehicle import VehicleParams, motion, motion_jacobians
+    vehicle = replace(VehicleParams(), model=model)
+    rng = np.random.default_rng(4)
+    n = 257
+    poses = np.column_stack([rng.normal(0, 5, n), rng.normal(0, 5, n),
+                             rng.uniform(-np.pi, np.pi, n)])
+    b = rng.normal(0, 0.1, (n, 3, 3))
+    pc = b @ np.swapaxes(b, -1, -2)
+    q = np.array([[0.09, 0.002], [0.002, 0.0012]])
+    u = np.array([2.5, steer])
+    got_p, got_c = kernels.predict_proposal(poses, pc, u, 0.025, vehicle, q)
+    fx, fu = motion_jacobians(poses, u, 0.025, vehicle)
+    ref_c = fx @ pc @ np.swapaxes(fx, -1, -2) + fu @ q @ np.swapaxes(fu, -1, -2)
+    ref_c = 0.5 * (ref_c + np.swapaxes(ref_c, -1, -2))
+    np.testing.assert_allclose(got_p, motion(poses, u, 0.025, vehicle), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got_c, ref_c, rtol=1e-12, atol=1e-15)
+    assert np.array_equal(got_c, np.swapaxes(got_c, -1, -2))
+
+
+def test_proposal_scan_is_the_sequential_ekf():
+    """FastSLAM 2.0's known-id scan: per observation ``log N(nu; 0, S)`` with the pose
+    term, then :meth:`RangeBearingEKF.condition_pose`, the next observation seeing the
+    conditioned proposal; ``log_p0`` for new landmarks."""
+    rng = np.random.default_rng(5)
+    poses, pc, means, covs, active, _, _ = _scene(rng, n=200, k=6, pose_cov=True)
+    store = DenseStore(200, capacity=6)
+    store.set_slots(np.arange(6), means=means, covs=covs, active=active)
+    z = np.array([[20.0, 0.4], [35.0, -1.0], [12.0, 2.5]])
+    slots = np.array([4, 0, 2])
+    is_new = ~active[slots]
+    kp, kc = poses.copy(), pc.copy()
+    add, innov = kernels.weigh_propose(z, slots, is_new, store.data, kp, kc, R, LOG_P0)
+    rp, rc, total = poses.copy(), pc.copy(), np.zeros(200)
+    for k, s in enumerate(slots):
+        old = ~is_new[k]
+        ekf = RangeBearingEKF(rp[old], means[s, old], covs[s, old], z[k], R,
+                              pose_cov=rc[old])
+        total[old] += ekf.loglik()
+        total[~old] += LOG_P0
+        np.testing.assert_allclose(innov[k, old], np.column_stack(
+            [ekf.nu0, ekf.nu1, ekf.s00, ekf.s01, ekf.s11]), rtol=1e-12, atol=1e-12)
+        rp[old], rc[old] = ekf.condition_pose(rp[old])
+    np.testing.assert_allclose(add, total, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(kp, rp, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(kc, rc, rtol=0, atol=1e-15)
+    # and the ML association's one-observation step, on a particle-major block
+    rows = np.flatnonzero(active[1])
+    cp, cc = poses.copy(), pc.copy()
+    lm = store.get_all(6)
+    kernels.condition_rows(z[0], rows, np.full(200, 1), lm.means, lm.covs, cp, cc, R)
+    ekf = RangeBearingEKF(poses[rows], means[1, rows], covs[1, rows], z[0], R,
+                          pose_cov=pc[rows])
+    ref_p, ref_c = ekf.condition_pose(poses[rows].copy())
+    np.testing.assert_allclose(cp[rows], ref_p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cc[rows], ref_c, rtol=0, atol=1e-15)
+    others = np.setdiff1d(np.arange(200), rows)
+    assert np.array_equal(cp[others], poses[others])
+
+
+def test_proposal_draw_is_the_numpy_draw():
+    from filters.pose_draw import draw_poses
+    rng = np.random.default_rng(6)
+    poses, pc, *_ = _scene(rng, n=300, k=6, pose_cov=True)
+    pc[:50, 2, :] = pc[:50, :, 2] = 0.0  # singular ones
+    eps = rng.standard_normal((300, 3))
+    ref = draw_poses(poses, pc, eps)
+    got, gc = poses.copy(), pc.copy()
+    kernels.draw_poses(got, gc, eps)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    assert not gc.any()
+
+
 def test_backend_is_checked():
     with pytest.raises(ValueError, match="backend must be one of"):
         FastSLAM1(backend="cuda")

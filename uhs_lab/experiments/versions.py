@@ -24,7 +24,7 @@ import hashlib
 from pathlib import Path
 
 #: bump when a change alters what a run computes (and regenerate the golden files)
-RESULTS_VERSION = 2
+RESULTS_VERSION = 3
 
 #: source whose change can change results: relative to the project root (folders
 #: recursively)
@@ -74,6 +74,11 @@ PUBLISHED: dict[str, str] = {
     # (loop_closure="select", default "join"), the stacking and pairing shared by both:
     # all 149 golden runs unchanged
     "65d1049de0d0": "07fc0ecca180",
+    # FastSLAM 2.0's proposal drawn through a pivoted Cholesky factor (filters/pose_draw.py)
+    # instead of an eigendecomposition, continuous in the covariance so the compiled and
+    # numpy paths draw the same poses, RESULTS_VERSION 3: the FastSLAM 2.0 and UHS runs
+    # (54 of the 149 golden runs) changed, regenerated; every other run unchanged
+    "39fa72d106cf": "39fa72d106cf",
 }
 
 

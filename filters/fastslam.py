@@ -211,7 +211,8 @@ class FastSLAM(KnownAssociation, MLAssociation, ParticleBelief, SLAMFilter):
 
     def _make_store(self) -> LandmarkStore:
         n = self.n_particles
-        return DenseStore(n) if self.store_kind == "dense" else TreeStore(n)
+        return DenseStore(n) if self.store_kind == "dense" else \
+            TreeStore(n, compiled=self.backend == "numba")
 
     def _reset(self, pose0: np.ndarray, cov0: np.ndarray) -> None:
         n = self.n_particles
@@ -500,16 +501,16 @@ class FastSLAM2(FastSLAM):
 
     def _compiled_known(self) -> bool:
         # its weights are the proposal's Gaussian ones with a sensor model too
-        return self.backend == "numba" and isinstance(self.store, DenseStore)
+        return self.backend == "numba"
 
     def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
                                ) -> None:
         """:meth:`_weigh_known`, :meth:`_finish_proposal` and the landmark updates from
-        the drawn poses, by the compiled kernels on the dense store (in place)."""
-        data = self.store.data
-        is_new = ~data.active[slot_of]  # (K, N)
+        the drawn poses, by the compiled kernels."""
+        data, slots = self._known_block(slot_of)
+        is_new = ~data.active[slots]  # (K, N)
         prior = self.logw.copy()
-        add, innov = kernels.weigh_propose(z, slot_of, is_new, data, self.poses,
+        add, innov = kernels.weigh_propose(z, slots, is_new, data, self.poses,
                                            self.pose_covs, self.sensor_noise_cov,
                                            self.log_p0)
         every = np.flatnonzero(~is_new.any(axis=1))
@@ -518,10 +519,11 @@ class FastSLAM2(FastSLAM):
         self.logw += add
         self._finish_proposal()
         ex = self.existence_model
-        kernels.update_landmarks(data, z, np.broadcast_to(slot_of[:, None], is_new.shape),
+        kernels.update_landmarks(data, z, np.broadcast_to(slots[:, None], is_new.shape),
                                  is_new, np.broadcast_to(lids[:, None], is_new.shape),
                                  self.poses, self.sensor_noise_cov, ex.logodds.hit,
                                  ex.logodds.maximum)
+        self._store_known_block(data, slot_of)
 
     def _pose_position_trace(self) -> np.ndarray:
         return self.pose_covs[:, 0, 0] + self.pose_covs[:, 1, 1]

@@ -16,7 +16,7 @@ import numpy as np
 
 from filters import kernels
 from filters.landmark_ekf import RangeBearingEKF
-from filters.landmark_store import DenseStore
+from filters.landmark_store import DenseStore, LandmarkBlock
 from filters.resampling import normalise_log_weights
 
 
@@ -101,21 +101,33 @@ class KnownAssociation:
         return np.broadcast_to(slot_of, (self.n_particles, keep.size)), n_new_obs
 
     def _compiled_known(self) -> bool:
-        """Whether the scan runs on the compiled kernels: the numba backend, the dense
-        store, and (FastSLAM 1.0) the weights from the EKF's Gaussian likelihood."""
-        return self.backend == "numba" and isinstance(self.store, DenseStore) and \
-            not self._weigh_sensor_model
+        """Whether the scan runs on the compiled kernels: the numba backend and (FastSLAM
+        1.0) the weights from the EKF's Gaussian likelihood."""
+        return self.backend == "numba" and not self._weigh_sensor_model
+
+    def _known_block(self, slot_of: np.ndarray) -> tuple[LandmarkBlock, np.ndarray]:
+        """The scan's landmarks for the kernels, slot-major: the dense store's own arrays
+        (written in place) and ``slot_of``, or the tree's ``K`` slots gathered (then
+        slots ``0..K-1``; :meth:`_store_known_block` writes them back)."""
+        if isinstance(self.store, DenseStore):
+            return self.store.data, slot_of
+        return self.store.get_slots(slot_of), np.arange(slot_of.size)
+
+    def _store_known_block(self, block: LandmarkBlock, slot_of: np.ndarray) -> None:
+        """The tree's gathered block back into it (one path-copying write)."""
+        if not isinstance(self.store, DenseStore):
+            self.store.set_slots(slot_of, **dict(block.items()))
 
     def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
                                ) -> None:
-        """:meth:`_update_known` by the compiled kernels on the dense store, in place
-        (FastSLAM 1.0, which weighs and updates its landmarks from the same poses: one
-        pass, :func:`filters.kernels.weigh_known`, does both; new landmarks after)."""
-        data = self.store.data
+        """:meth:`_update_known` by the compiled kernels (FastSLAM 1.0, which weighs and
+        updates its landmarks from the same poses: one pass,
+        :func:`filters.kernels.weigh_known`, does both; new landmarks after)."""
+        data, slots = self._known_block(slot_of)
         ex = self.existence_model
-        is_new = ~data.active[slot_of]  # (K, N)
+        is_new = ~data.active[slots]  # (K, N)
         prior = self.logw.copy()
-        add, innov = kernels.weigh_known(z, slot_of, is_new, data, self.poses,
+        add, innov = kernels.weigh_known(z, slots, is_new, data, self.poses,
                                          self.sensor_noise_cov, self.log_p0,
                                          ex.logodds.hit, ex.logodds.maximum)
         old = np.flatnonzero(~is_new.any(axis=1))
@@ -124,9 +136,10 @@ class KnownAssociation:
         self.logw += add
         if is_new.any():
             kernels.update_landmarks(
-                data, z, np.broadcast_to(slot_of[:, None], is_new.shape), is_new,
+                data, z, np.broadcast_to(slots[:, None], is_new.shape), is_new,
                 np.broadcast_to(lids[:, None], is_new.shape), self.poses,
                 self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum, new_only=True)
+        self._store_known_block(data, slot_of)
 
     @property
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:

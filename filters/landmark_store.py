@@ -30,6 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 FIELDS = ("means", "covs", "logodds", "active", "labels")
+#: each field's shape per landmark
+LANDMARK_SHAPES = {"means": (2,), "covs": (2, 2), "logodds": (), "active": (),
+                   "labels": ()}
 
 
 @dataclass
@@ -209,6 +212,14 @@ class DenseStore(LandmarkStore):
         return int(sum(v.nbytes for _, v in self.data.items()))
 
 
+def _distinct(ids: np.ndarray, size: int) -> np.ndarray:
+    """The distinct ids ``>= 0`` among ``ids`` (all below ``size``), sorted: a mask over
+    the pool, ``O(size)`` rather than a sort of ``ids``."""
+    mark = np.zeros(size, dtype=bool)
+    mark[ids[ids >= 0]] = True
+    return np.flatnonzero(mark)
+
+
 class TreeStore(LandmarkStore):
     """Persistent tree of landmark blocks shared among particles (path copying).
 
@@ -221,12 +232,17 @@ class TreeStore(LandmarkStore):
         n: particles.
         block: landmarks per leaf block.
         fanout: children per internal node.
+        compiled: :meth:`get_slots` and :meth:`set_slots` (every field) by the compiled
+            kernels of :mod:`filters.kernels.tree` (the same values; the pools' numbering
+            may differ).
     """
 
-    def __init__(self, n: int, capacity: int = 16, block: int = 4, fanout: int = 8) -> None:
+    def __init__(self, n: int, capacity: int = 16, block: int = 4, fanout: int = 8,
+                 compiled: bool = False) -> None:
         if block < 1 or fanout < 2:
             raise ValueError(f"block must be >= 1 and fanout >= 2, got {block}, {fanout}")
         self.n = n
+        self.compiled = bool(compiled)
         self.block = block
         self.fanout = fanout
         self.depth = 1  # internal levels above the leaves
@@ -269,6 +285,18 @@ class TreeStore(LandmarkStore):
         self._n_nodes = need
         return ids
 
+    def _reserve(self, leaves: int, nodes: int) -> None:
+        """Room in the pools for ``leaves`` and ``nodes`` more (the counts unchanged)."""
+        n_leaves, n_nodes = self._n_leaves, self._n_nodes
+        self._alloc_leaves(leaves)
+        self._alloc_nodes(nodes)
+        self._n_leaves, self._n_nodes = n_leaves, n_nodes
+
+    def _divisors(self) -> np.ndarray:
+        """Per internal level (root first), the divisor of a leaf index giving its child
+        digit: ``fanout**(depth - 1 - level)``."""
+        return self.fanout ** np.arange(self.depth - 1, -1, -1, dtype=np.int64)
+
     def _digits(self, slots: np.ndarray) -> list[np.ndarray]:
         """Child index per internal level (root first) for leaf ``slots // block``."""
         leaf = slots // self.block
@@ -305,6 +333,13 @@ class TreeStore(LandmarkStore):
     def get_slots(self, slots: np.ndarray) -> LandmarkBlock:
         slots = np.asarray(slots, dtype=np.int64)
         k = slots.size
+        if self.compiled:
+            from filters import kernels
+
+            out = LandmarkBlock.empty(k, self.n)
+            kernels.tree_gather(self.roots, self._nodes, self._divisors(), self.fanout,
+                                self.block, self._leaves, slots, out)
+            return out
         flat = np.repeat(slots, self.n)  # (K * N,): slot-major like the result
         leaf = self._leaf_ids(np.tile(self.roots, k), flat)
         off = flat % self.block
@@ -349,6 +384,11 @@ class TreeStore(LandmarkStore):
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
         n, k = self.n, slots.size
+        if self.compiled and k and set(values) == set(FIELDS):
+            self._write_compiled(slots, LandmarkBlock(**{
+                key: np.broadcast_to(v, (k, n) + LANDMARK_SHAPES[key])
+                for key, v in values.items()}))
+            return
         cols = np.arange(n)[None, :]
 
         def grouping(div: int) -> tuple[np.ndarray, np.ndarray]:
@@ -419,6 +459,21 @@ class TreeStore(LandmarkStore):
             child = new[group]
         self.roots[rows] = child
 
+    def _write_compiled(self, slots: np.ndarray, values: LandmarkBlock) -> None:
+        """:meth:`set_slots` of every field by :func:`filters.kernels.tree_write`, with
+        :meth:`_write`'s collection rule."""
+        from filters import kernels
+
+        pairs = slots.size * self.n
+        self.ensure(int(slots.max()))
+        if self._n_leaves + pairs > 2 * self._live_after_gc + 4 * self.n:
+            self.collect(headroom=pairs)
+        # at most a root per particle, a node per pair and level below it, a leaf per pair
+        self._reserve(pairs, self.n + pairs * (self.depth - 1))
+        self._n_nodes, self._n_leaves = kernels.tree_write(
+            self.roots, self._nodes, self._n_nodes, self._n_leaves, self._divisors(),
+            self.fanout, self.block, self._leaves, slots, values)
+
     def grow(self, capacity: int) -> None:
         while self.capacity < capacity:
             # a new root level: the old tree becomes child 0
@@ -439,11 +494,12 @@ class TreeStore(LandmarkStore):
         room for the writes until the next collection plus ``headroom`` blocks."""
         roots_before = self.roots
         live_nodes = []
-        frontier = np.unique(self.roots[self.roots >= 0])
-        for _ in range(self.depth):
+        frontier = _distinct(self.roots, self._nodes.shape[0])
+        for level in range(self.depth):
             live_nodes.append(frontier)
-            children = self._nodes[frontier].ravel()
-            frontier = np.unique(children[children >= 0])
+            pool = self._leaves.means.shape[0] if level == self.depth - 1 else \
+                self._nodes.shape[0]
+            frontier = _distinct(self._nodes[frontier].ravel(), pool)
         live_leaves = frontier
         node_map = np.full(self._nodes.shape[0], -1, dtype=np.int64)
         all_live = np.concatenate(live_nodes) if live_nodes else np.empty(0, np.int64)

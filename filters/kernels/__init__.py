@@ -13,7 +13,7 @@ cached (``cache=True``).
 
 Modules: :mod:`~filters.kernels.association`, :mod:`~filters.kernels.landmarks`,
 :mod:`~filters.kernels.merge`, :mod:`~filters.kernels.motion`,
-:mod:`~filters.kernels.proposal`; what they share in
+:mod:`~filters.kernels.proposal`, :mod:`~filters.kernels.tree`; what they share in
 ``filters.kernels._common``.
 """
 
@@ -35,6 +35,7 @@ from filters.kernels.proposal import (
     predict_proposal,
     weigh_propose,
 )
+from filters.kernels.tree import tree_gather, tree_write
 
 if AVAILABLE:
     from filters.kernels.association import ml_choose_parallel, ml_choose_serial
@@ -44,5 +45,6 @@ if AVAILABLE:
 __all__ = ["AVAILABLE", "BACKENDS", "check_backend", "condition_rows", "control_rates",
            "draw_poses", "first_free", "merge_pairs", "ml_choose", "move",
            "predict_proposal", "prune_limit", "set_threads", "slot_bounds",
-           "slot_candidates", "touched_boxes", "update_landmarks", "use_parallel",
+           "slot_candidates", "touched_boxes", "tree_gather", "tree_write",
+           "update_landmarks", "use_parallel",
            "weigh_known", "weigh_propose", "ml_choose_parallel", "ml_choose_serial"]

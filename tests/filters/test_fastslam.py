@@ -204,12 +204,17 @@ def test_resampled_particles_do_not_alias(store):
         assert not np.shares_memory(d[0], d[1])
 
 
-def test_store_random_operations_agree():
+@pytest.mark.parametrize("compiled", [False, True])
+def test_store_random_operations_agree(compiled):
+    """The tree (numpy, or its compiled ``get_slots``/``set_slots``) against the dense
+    store over random writes of pairs and of whole slots, resamplings and reads."""
+    if compiled:
+        pytest.importorskip("numba")
     rng = np.random.default_rng(0)
     n = 12
-    d, t = DenseStore(n), TreeStore(n, block=4, fanout=4)
-    for _ in range(300):
-        op = rng.integers(3)
+    d, t = DenseStore(n), TreeStore(n, block=4, fanout=4, compiled=compiled)
+    for _ in range(400):
+        op = rng.integers(5)
         if op == 0:
             rows = np.unique(rng.integers(0, n, rng.integers(1, n)))
             slots = rng.integers(0, 200, rows.size)
@@ -222,6 +227,22 @@ def test_store_random_operations_agree():
             idx = rng.integers(0, n, n)
             d.resample(idx)
             t.resample(idx)
+        elif op == 2:  # a scan's K slots of every particle, every field
+            k = int(rng.integers(1, 6))
+            slots = rng.choice(300, k, replace=False)
+            vals = dict(means=rng.normal(size=(k, n, 2)), covs=rng.normal(size=(k, n, 2, 2)),
+                        logodds=rng.normal(size=(k, n)), active=rng.random((k, n)) < 0.8,
+                        labels=rng.integers(0, 50, (k, n)))
+            for s in (d, t):
+                s.ensure(int(slots.max()))
+                s.set_slots(slots, **vals)
+        elif op == 3:
+            slots = rng.choice(300, int(rng.integers(1, 8)), replace=False)
+            for s in (d, t):
+                s.ensure(int(slots.max()))
+            a, b = d.get_slots(slots), t.get_slots(slots)
+            for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
+                np.testing.assert_array_equal(x, y, err_msg=k)
         else:
             slots = rng.integers(0, 200, n)
             for s in (d, t):
@@ -229,10 +250,15 @@ def test_store_random_operations_agree():
             a, b = d.get(slots), t.get(slots)
             for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
                 np.testing.assert_array_equal(x, y, err_msg=k)
-    a, b = d.get_all(200), t.get_all(200)
+    t.ensure(d.capacity - 1)
+    a, b = d.get_all(300), t.get_all(300)
     for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
         np.testing.assert_array_equal(x, y, err_msg=k)
     np.testing.assert_array_equal(d.get_particle(3, 150).means, t.get_particle(3, 150).means)
+    t.collect()  # what the compiled writes left reachable survives a collection
+    b = t.get_all(300)
+    for (k, x), (_, y) in zip(a.items(), b.items(), strict=True):
+        np.testing.assert_array_equal(x, y, err_msg=k)
 
 
 @pytest.mark.parametrize("store_cls", [DenseStore, TreeStore])

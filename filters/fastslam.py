@@ -507,7 +507,7 @@ class FastSLAM2(FastSLAM):
                                ) -> None:
         """:meth:`_weigh_known`, :meth:`_finish_proposal` and the landmark updates from
         the drawn poses, by the compiled kernels."""
-        data, slots = self._known_block(slot_of)
+        data, slots, flat = self._known_block(slot_of)
         is_new = ~data.active[slots]  # (K, N)
         prior = self.logw.copy()
         add, innov = kernels.weigh_propose(z, slots, is_new, data, self.poses,
@@ -523,7 +523,7 @@ class FastSLAM2(FastSLAM):
                                  is_new, np.broadcast_to(lids[:, None], is_new.shape),
                                  self.poses, self.sensor_noise_cov, ex.logodds.hit,
                                  ex.logodds.maximum)
-        self._store_known_block(data, slot_of)
+        self._store_known_block(data, flat)
 
     def _pose_position_trace(self) -> np.ndarray:
         return self.pose_covs[:, 0, 0] + self.pose_covs[:, 1, 1]

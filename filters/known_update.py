@@ -105,25 +105,29 @@ class KnownAssociation:
         1.0) the weights from the EKF's Gaussian likelihood."""
         return self.backend == "numba" and not self._weigh_sensor_model
 
-    def _known_block(self, slot_of: np.ndarray) -> tuple[LandmarkBlock, np.ndarray]:
-        """The scan's landmarks for the kernels, slot-major: the dense store's own arrays
-        (written in place) and ``slot_of``, or the tree's ``K`` slots gathered (then
-        slots ``0..K-1``; :meth:`_store_known_block` writes them back)."""
+    def _known_block(self, slot_of: np.ndarray
+                     ) -> tuple[LandmarkBlock, np.ndarray, np.ndarray | None]:
+        """The scan's landmarks for the kernels, slot-major, written in place: the dense
+        store's own arrays and ``slot_of``; or the tree's ``K`` slots made each
+        particle's own (:meth:`~filters.landmark_store.TreeStore.own_slots`) and
+        gathered from its pool, slots ``0..K-1``, with their positions in the pool (for
+        :meth:`_store_known_block`)."""
         if isinstance(self.store, DenseStore):
-            return self.store.data, slot_of
-        return self.store.get_slots(slot_of), np.arange(slot_of.size)
+            return self.store.data, slot_of, None
+        flat = self.store.own_slots(slot_of)
+        return kernels.pool_take(self.store.pool(), flat), np.arange(slot_of.size), flat
 
-    def _store_known_block(self, block: LandmarkBlock, slot_of: np.ndarray) -> None:
-        """The tree's gathered block back into it (one path-copying write)."""
-        if not isinstance(self.store, DenseStore):
-            self.store.set_slots(slot_of, **dict(block.items()))
+    def _store_known_block(self, block: LandmarkBlock, flat: np.ndarray | None) -> None:
+        """The tree's gathered block back into its pool (``flat``: where it came from)."""
+        if flat is not None:
+            kernels.pool_put(self.store.pool(), flat, block)
 
     def _update_known_compiled(self, z: np.ndarray, lids: np.ndarray, slot_of: np.ndarray
                                ) -> None:
         """:meth:`_update_known` by the compiled kernels (FastSLAM 1.0, which weighs and
         updates its landmarks from the same poses: one pass,
         :func:`filters.kernels.weigh_known`, does both; new landmarks after)."""
-        data, slots = self._known_block(slot_of)
+        data, slots, flat = self._known_block(slot_of)
         ex = self.existence_model
         is_new = ~data.active[slots]  # (K, N)
         prior = self.logw.copy()
@@ -139,7 +143,7 @@ class KnownAssociation:
                 data, z, np.broadcast_to(slots[:, None], is_new.shape), is_new,
                 np.broadcast_to(lids[:, None], is_new.shape), self.poses,
                 self.sensor_noise_cov, ex.logodds.hit, ex.logodds.maximum, new_only=True)
-        self._store_known_block(data, slot_of)
+        self._store_known_block(data, flat)
 
     @property
     def last_innovation(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -30,9 +30,6 @@ from dataclasses import dataclass
 import numpy as np
 
 FIELDS = ("means", "covs", "logodds", "active", "labels")
-#: each field's shape per landmark
-LANDMARK_SHAPES = {"means": (2,), "covs": (2, 2), "logodds": (), "active": (),
-                   "labels": ()}
 
 
 @dataclass
@@ -232,9 +229,9 @@ class TreeStore(LandmarkStore):
         n: particles.
         block: landmarks per leaf block.
         fanout: children per internal node.
-        compiled: :meth:`get_slots` and :meth:`set_slots` (every field) by the compiled
-            kernels of :mod:`filters.kernels.tree` (the same values; the pools' numbering
-            may differ).
+        compiled: :meth:`get_slots` and :meth:`set_slots` by the compiled kernels of
+            :mod:`filters.kernels.tree` (the same values; the pools' numbering may
+            differ), and :meth:`own_slots` available.
     """
 
     def __init__(self, n: int, capacity: int = 16, block: int = 4, fanout: int = 8,
@@ -384,10 +381,11 @@ class TreeStore(LandmarkStore):
     def set_slots(self, slots: np.ndarray, **values: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
         n, k = self.n, slots.size
-        if self.compiled and k and set(values) == set(FIELDS):
-            self._write_compiled(slots, LandmarkBlock(**{
-                key: np.broadcast_to(v, (k, n) + LANDMARK_SHAPES[key])
-                for key, v in values.items()}))
+        if self.compiled and k:
+            flat = self.own_slots(slots)
+            pool = self.pool()
+            for key, v in values.items():
+                getattr(pool, key)[flat] = v
             return
         cols = np.arange(n)[None, :]
 
@@ -459,20 +457,29 @@ class TreeStore(LandmarkStore):
             child = new[group]
         self.roots[rows] = child
 
-    def _write_compiled(self, slots: np.ndarray, values: LandmarkBlock) -> None:
-        """:meth:`set_slots` of every field by :func:`filters.kernels.tree_write`, with
-        :meth:`_write`'s collection rule."""
+    def own_slots(self, slots: np.ndarray) -> np.ndarray:
+        """Make slots ``slots`` (distinct) of every particle its own (compiled path
+        copying, :func:`filters.kernels.tree_own`, with :meth:`_write`'s collection
+        rule), to be written in place in :meth:`pool` until the next write or
+        collection: their positions there, ``(K, N)``."""
         from filters import kernels
 
+        slots = np.asarray(slots, dtype=np.int64)
         pairs = slots.size * self.n
         self.ensure(int(slots.max()))
         if self._n_leaves + pairs > 2 * self._live_after_gc + 4 * self.n:
             self.collect(headroom=pairs)
         # at most a root per particle, a node per pair and level below it, a leaf per pair
         self._reserve(pairs, self.n + pairs * (self.depth - 1))
-        self._n_nodes, self._n_leaves = kernels.tree_write(
+        flat, self._n_nodes, self._n_leaves = kernels.tree_own(
             self.roots, self._nodes, self._n_nodes, self._n_leaves, self._divisors(),
-            self.fanout, self.block, self._leaves, slots, values)
+            self.fanout, self.block, self._leaves, slots)
+        return flat
+
+    def pool(self) -> LandmarkBlock:
+        """The leaf pool's landmarks as flat views ``(blocks * block, ...)``, indexed by
+        :meth:`own_slots`' positions."""
+        return self._leaves.map(lambda v: v.reshape((-1,) + v.shape[2:]))
 
     def grow(self, capacity: int) -> None:
         while self.capacity < capacity:
@@ -506,25 +513,34 @@ class TreeStore(LandmarkStore):
         node_map[all_live] = np.arange(all_live.size)
         leaf_map = np.full(self._leaves.means.shape[0], -1, dtype=np.int64)
         leaf_map[live_leaves] = np.arange(live_leaves.size)
-        # rewrite pointers: internal levels point at nodes, the last level at leaves
-        new_nodes = np.full((2 * all_live.size + (4 * self.n + headroom) * self.depth + 16,
-                             self.fanout),
-                            -1, dtype=np.int64)
-        pos = 0
+        # rewrite pointers: internal levels point at nodes, the last level at leaves; the
+        # pools compacted in place (a pool's tail past its count is never read before it
+        # is written), grown only where the writes until the next collection (it runs
+        # when the pool passes 2 x live + 4 N) would not fit
+        if self.compiled:
+            from filters import kernels
+        remapped = []
         for level, ids in enumerate(live_nodes):
-            ch = self._nodes[ids]
             mapping = leaf_map if level == self.depth - 1 else node_map
-            new_nodes[pos: pos + ids.size] = np.where(ch >= 0, mapping[np.maximum(ch, 0)], -1)
-            pos += ids.size
-        self._nodes = new_nodes
+            if self.compiled:
+                remapped.append(kernels.remap_nodes(ids, self._nodes, mapping))
+                continue
+            ch = self._nodes[ids]
+            remapped.append(np.where(ch >= 0, mapping[np.maximum(ch, 0)], -1))
+        node_cap = 2 * all_live.size + (4 * self.n + headroom) * self.depth + 16
+        if node_cap > self._nodes.shape[0]:
+            self._nodes = np.full((node_cap, self.fanout), -1, dtype=np.int64)
+        if remapped:
+            self._nodes[: all_live.size] = np.concatenate(remapped)
         self._n_nodes = all_live.size
-        # keep room for the writes until the next collection (it runs when the pool
-        # passes 2 x live + 4 N), so the pool is not regrown in between
         cap = 2 * live_leaves.size + 4 * self.n + headroom + 16
-        leaves = _empty(cap, self.block)
-        for k, v in self._leaves.items():
-            getattr(leaves, k)[: live_leaves.size] = v[live_leaves]
-        self._leaves = leaves
+        if self.compiled and cap <= self._leaves.means.shape[0]:
+            kernels.compact_leaves(self._leaves, live_leaves)  # a leaf only moves down
+        else:  # numpy: a gather into a new pool beats one into itself
+            leaves = _empty(cap, self.block)
+            for k, v in self._leaves.items():
+                getattr(leaves, k)[: live_leaves.size] = v[live_leaves]
+            self._leaves = leaves
         self._n_leaves = live_leaves.size
         live_root = self.roots >= 0
         self.roots = np.full_like(self.roots, -1)

@@ -35,7 +35,14 @@ from filters.kernels.proposal import (
     predict_proposal,
     weigh_propose,
 )
-from filters.kernels.tree import tree_gather, tree_write
+from filters.kernels.tree import (
+    compact_leaves,
+    pool_put,
+    pool_take,
+    remap_nodes,
+    tree_gather,
+    tree_own,
+)
 
 if AVAILABLE:
     from filters.kernels.association import ml_choose_parallel, ml_choose_serial
@@ -45,6 +52,7 @@ if AVAILABLE:
 __all__ = ["AVAILABLE", "BACKENDS", "check_backend", "condition_rows", "control_rates",
            "draw_poses", "first_free", "merge_pairs", "ml_choose", "move",
            "predict_proposal", "prune_limit", "set_threads", "slot_bounds",
-           "slot_candidates", "touched_boxes", "tree_gather", "tree_write",
+           "slot_candidates", "touched_boxes", "tree_gather", "tree_own", "pool_put",
+           "pool_take", "compact_leaves", "remap_nodes",
            "update_landmarks", "use_parallel",
            "weigh_known", "weigh_propose", "ml_choose_parallel", "ml_choose_serial"]

@@ -62,11 +62,15 @@ def _mapped_filter(cls, n_landmarks: int, rng: np.random.Generator, **options):
 
 
 def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
-                     repeats: int = 3, window: int | None = None, **options) -> float:
+                     repeats: int = 3, window: int | None = None,
+                     resampling: dict | None = None, **options) -> float:
     """Best-of-``repeats`` seconds per ``predict`` + ``update`` with ``n_obs`` known
     observations of already-mapped landmarks, with ``n_landmarks`` in the map.
     ``window``: observe only a window of that many landmarks that slides by one every
     few steps (what a robot sees while it drives), instead of any landmark.
+    ``resampling``: a dict given the best repeat's seconds per step spent resampling the
+    landmark store (``"seconds"``) and the share of steps that resampled (``"share"``),
+    for a particle filter.
 
     The observations are made before the clock starts, from a true pose driven by the
     same controls, so only the filter is timed."""
@@ -89,12 +93,32 @@ def time_filter_step(cls, n_landmarks: int, n_obs: int = 5, steps: int = 200,
             pose = motion(pose, u, dt, vehicle)
             ids = np.unique(ids_all[k])
             scans.append((observe(pose, lms[ids]) + noise[k, : len(ids)], ids))
+        spent = _time_store_resampling(f) if resampling is not None else None
         t0 = time.perf_counter()
         for z, ids in scans:
             f.predict(u, dt)
             f.update(z, ids)
-        best = min(best, (time.perf_counter() - t0) / steps)
+        t = (time.perf_counter() - t0) / steps
+        if t < best and spent is not None:
+            resampling["seconds"], resampling["share"] = spent[0] / steps, spent[1] / steps
+        best = min(best, t)
     return best
+
+
+def _time_store_resampling(f) -> list:
+    """Wrap ``f.store.resample`` (this instance only) to add its seconds and calls to the
+    returned ``[seconds, calls]``."""
+    spent = [0.0, 0]
+    inner = f.store.resample
+
+    def timed(idx):
+        t0 = time.perf_counter()
+        inner(idx)
+        spent[0] += time.perf_counter() - t0
+        spent[1] += 1
+
+    f.store.resample = timed
+    return spent
 
 
 def bench_filters(sizes: list[int], steps: int, repeats: int) -> list[tuple[str, int, float]]:
@@ -197,12 +221,13 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
     with 5000 particles on ``dense_road``; the kernels' first-call compile time."""
     for cls in (FastSLAM1, FastSLAM2):
         for n in particles:
-            times = {}
+            times, resampled = {}, {}
             for backend in BACKENDS:
                 for store in ("dense", "tree"):
+                    resampled[backend, store] = {}
                     times[backend, store] = time_filter_step(
                         cls, n_landmarks, steps=steps, repeats=repeats, n_particles=n,
-                        store=store, backend=backend)
+                        store=store, backend=backend, resampling=resampled[backend, store])
             for backend in BACKENDS:
                 t = times[backend, "dense"]
                 us = 1e6 * t / (5 * n)
@@ -212,6 +237,11 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
                 print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<4d} {backend:<5} "
                       f"dense {1e3 * t:7.3f} ms/step {us:6.3f} us/particle/obs "
                       f"({ratio:.2f}x numba){note}", flush=True)
+                r = resampled[backend, "dense"]
+                print(f"filters  {cls.__name__:<10} N={n:<5d} M={n_landmarks:<4d} {backend:<5} "
+                      f"dense   of which the map's copy at resampling "
+                      f"{1e6 * r['seconds'] / (5 * n):6.3f} us/particle/obs "
+                      f"({100 * r['share']:.0f} % of the steps resampled)", flush=True)
             for backend in BACKENDS:
                 ratio = times[backend, "tree"] / times[backend, "dense"]
                 note = _target_text(ratio, TREE_VS_DENSE_TARGET, "x dense") \

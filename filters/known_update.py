@@ -35,24 +35,27 @@ class InnovationRows:
         parts = [e.nu0, e.nu1, e.s00, e.s01, e.s11]
         if self.rows is None:
             return [np.reshape(a, (1, -1)) for a in parts]
+        if len(self.rows) == len(parts[0]):  # every row (rows are distinct, sorted)
+            return parts
         return [a[self.rows] for a in parts]
 
 
 class KernelTerms:
-    """EKF terms ``(K, N, 5)`` from :func:`filters.kernels.weigh_known` in
-    :class:`~filters.landmark_ekf.RangeBearingEKF`'s attribute names."""
+    """EKF terms ``(5, K, N)`` from :func:`filters.kernels.weigh_known` in
+    :class:`~filters.landmark_ekf.RangeBearingEKF`'s attribute names (each ``(K, N)``,
+    contiguous)."""
 
     __slots__ = ("nu0", "nu1", "s00", "s01", "s11")
 
     def __init__(self, innov: np.ndarray) -> None:
-        self.nu0, self.nu1, self.s00, self.s01, self.s11 = np.moveaxis(innov, -1, 0)
+        self.nu0, self.nu1, self.s00, self.s01, self.s11 = innov
 
 
 def _mixture_innovation(terms: list[InnovationRows], logw: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
     """Stacked mixture innovation ``(2K,)`` and block-diagonal ``S (2K, 2K)``."""
     w = normalise_log_weights(logw)[1]
-    nu0, nu1, s00, s01, s11 = (np.concatenate(c) for c in
+    nu0, nu1, s00, s01, s11 = (c[0] if len(c) == 1 else np.concatenate(c) for c in
                                zip(*(t.components() for t in terms), strict=True))
     m0, m1 = nu0 @ w, nu1 @ w
     d0, d1 = nu0 - m0[:, None], nu1 - m1[:, None]

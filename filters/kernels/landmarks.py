@@ -74,7 +74,7 @@ def _weigh_known(z, slots, is_new, means, covs, logodds, poses, r00, r01, r11, l
     """FastSLAM 1.0's known-id scan in one pass (store slot-major, written in place):
     observation ``z[k]`` of slot ``slots[k]`` adds ``log N(nu; 0, S)`` to ``add[i]`` — or
     ``log_p0`` where ``is_new[k, i]`` — its terms ``(nu_0, nu_1, S_00, S_01, S_11)`` go to
-    ``innov[k, i]``, and the landmark takes its EKF update from the same terms (the
+    ``innov[:, k, i]``, and the landmark takes its EKF update from the same terms (the
     formulas of :class:`~filters.landmark_ekf.RangeBearingEKF`; log-odds up by ``hit``,
     clamped at ``maximum``). New landmarks are left to :func:`_update_landmarks`."""
     kk = slots.shape[0]
@@ -100,8 +100,8 @@ def _weigh_known(z, slots, is_new, means, covs, logodds, poses, r00, r01, r11, l
                     cc, r00, r01, r11)
                 det = s00 * s11 - s01 * s01
                 m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
-                innov[k, i, 0], innov[k, i, 1] = nu0, nu1
-                innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
+                innov[0, k, i], innov[1, k, i] = nu0, nu1
+                innov[2, k, i], innov[3, k, i], innov[4, k, i] = s00, s01, s11
                 add[i] += -0.5 * (m2 + math.log(det)) - LOG_2PI
                 m0, m1, c00, c01, c11 = posterior(mx, my, a, b, cc, nu0, nu1, p00, p01, p10,
                                                   p11, s00, s01, s11)
@@ -153,10 +153,10 @@ def update_landmarks(data, z, slots, is_new, new_labels, poses, sensor_cov, hit,
 def weigh_known(z, slots, is_new, data, poses, sensor_cov, log_p0, hit: float,
                 maximum: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_weigh_known` on a slot-major store's block ``data`` (updated in place):
-    ``(add (N,), innov (K, N, 5))`` (``innov`` undefined where ``is_new``)."""
+    ``(add (N,), innov (5, K, N))`` (``innov`` undefined where ``is_new``)."""
     n = poses.shape[0]
     add = np.empty(n)
-    innov = np.empty((len(slots), n, 5))
+    innov = np.empty((5, len(slots), n))
     fn = weigh_known_parallel if use_parallel(n) else weigh_known_serial
     fn(np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
        np.ascontiguousarray(is_new), data.means, data.covs, data.logodds, poses,

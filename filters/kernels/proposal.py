@@ -128,7 +128,7 @@ def _weigh_propose(z, slots, is_new, means, covs, poses, pcovs, r00, r01, r11, l
     """FastSLAM 2.0's known-id scan (store slot-major): per particle, observation
     ``z[k]`` of slot ``slots[k]`` adds ``log N(nu; 0, S)`` to ``add[i]`` (``S`` with the
     proposal's pose term; ``log_p0`` where ``is_new[k, i]``), writes ``(nu_0, nu_1,
-    S_00, S_01, S_11)`` to ``innov[k, i]`` and conditions the proposal the next
+    S_00, S_01, S_11)`` to ``innov[:, k, i]`` and conditions the proposal the next
     observation sees."""
     kk = slots.shape[0]
     for i in numba.prange(poses.shape[0]):
@@ -143,8 +143,8 @@ def _weigh_propose(z, slots, is_new, means, covs, poses, pcovs, r00, r01, r11, l
                 covs[s, i, 1, 1], z[k, 0], z[k, 1], poses, pcovs, r00, r01, r11)
             m2 = (s11 * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + s00 * nu1 * nu1) / det
             total += -0.5 * (m2 + math.log(det)) - LOG_2PI
-            innov[k, i, 0], innov[k, i, 1] = nu0, nu1
-            innov[k, i, 2], innov[k, i, 3], innov[k, i, 4] = s00, s01, s11
+            innov[0, k, i], innov[1, k, i] = nu0, nu1
+            innov[2, k, i], innov[3, k, i], innov[4, k, i] = s00, s01, s11
         add[i] = total
 
 
@@ -225,10 +225,10 @@ def predict_proposal(poses: np.ndarray, pose_covs: np.ndarray, u: np.ndarray, dt
 def weigh_propose(z, slots, is_new, data, poses, pose_covs, sensor_cov, log_p0
                   ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_weigh_propose` on a slot-major store's block ``data``, the proposals
-    ``poses``, ``pose_covs`` conditioned in place: ``(add (N,), innov (K, N, 5))``
+    ``poses``, ``pose_covs`` conditioned in place: ``(add (N,), innov (5, K, N))``
     (``innov`` undefined where ``is_new``)."""
     n = poses.shape[0]
-    add, innov = np.empty(n), np.empty((len(slots), n, 5))
+    add, innov = np.empty(n), np.empty((5, len(slots), n))
     fn = weigh_propose_parallel if use_parallel(n) else weigh_propose_serial
     fn(np.ascontiguousarray(z, dtype=np.float64), np.ascontiguousarray(slots, dtype=np.int64),
        np.ascontiguousarray(is_new), data.means, data.covs, poses, pose_covs,

@@ -211,7 +211,7 @@ def test_proposal_scan_is_the_sequential_ekf():
                               pose_cov=rc[old])
         total[old] += ekf.loglik()
         total[~old] += LOG_P0
-        np.testing.assert_allclose(innov[k, old], np.column_stack(
+        np.testing.assert_allclose(innov[:, k, old].T, np.column_stack(
             [ekf.nu0, ekf.nu1, ekf.s00, ekf.s01, ekf.s11]), rtol=1e-12, atol=1e-12)
         rp[old], rc[old] = ekf.condition_pose(rp[old])
     np.testing.assert_allclose(add, total, rtol=1e-12, atol=1e-12)

@@ -79,6 +79,9 @@ PUBLISHED: dict[str, str] = {
     # numpy paths draw the same poses, RESULTS_VERSION 3: the FastSLAM 2.0 and UHS runs
     # (54 of the 149 golden runs) changed, regenerated; every other run unchanged
     "39fa72d106cf": "39fa72d106cf",
+    # the compiled tree store (own_slots, in-place collection) and the kernels'
+    # innovation planes (#44): all 149 golden runs unchanged
+    "39b732b3de23": "39fa72d106cf",
 }
 
 

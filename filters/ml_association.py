@@ -158,7 +158,8 @@ class MLAssociation:
             zi, pose, self._association_pose_cov(), sub.means,
             sub.covs, sub.active, used.T, cols, js, self.sensor_noise_cov, reach,
             self.log_p0, self.new_landmark_nis, self.new_landmark == "gate",
-            self._prune_limit, self.prune_association)
+            self._prune_limit, self.prune_association,
+            slot_trace=self._bounds.trace[cols] if self.prune_association else None)
         is_new = choice < 0
         slots = np.full(choice.shape, -1, dtype=np.int64)
         slots[~is_new] = cols[choice[~is_new]]

@@ -84,8 +84,8 @@ def _slot_candidates(z0, z1, poses, pose_covs, has_pose_cov, lo, hi, trace, r00,
 
 
 def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used, cols, js,  # noqa: C901
-               r00, r01, r11, reach, log_p0, gate_nis, gate, d2_limit, prune, block,
-               choice, logw_add):
+               slot_trace, r00, r01, r11, reach, log_p0, gate_nis, gate, d2_limit, prune,
+               block, choice, logw_add):
     """Maximum-likelihood association of one observation ``(z0, z1)`` in every particle,
     over candidate slots ``cols (K,)`` held slot-major — ``means (K, N, 2)``, ``covs
     (K, N, 2, 2)``, ``active (K, N)`` — of which only ``js`` (indices into ``cols``) are
@@ -99,7 +99,11 @@ def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used
     by the exact range bound of :meth:`~filters.fastslam.FastSLAM._certain_losers`, the
     candidates that cannot be chosen: those whose normalised innovation is certainly
     above ``d2_limit`` (a bound on ``nu^T S^-1 nu`` from its range or bearing part
-    alone). Candidates in the outer loop, particles in blocks
+    alone), first by a ring: ``slot_trace (K,)`` bounds each slot's active covariance
+    traces, so ``S_rr`` is at most ``slot_trace + R_rr + max tr P_xy`` for all its
+    particles and a particle whose squared distance lies outside the ring of ranges
+    within ``sqrt(d2_limit S_rr)`` of ``z0`` loses, without a square root or a division
+    (``inf`` turns the ring off). Candidates in the outer loop, particles in blocks
     of ``block`` inside: each candidate's particles are contiguous in memory."""
     n = poses.shape[0]
     k = js.shape[0]
@@ -112,18 +116,27 @@ def _ml_choose(z0, z1, poses, pose_covs, has_pose_cov, means, covs, active, used
         # the observation's direction from each particle, for the bearing bound
         ux = np.empty(stop - start)
         uy = np.empty(stop - start)
+        max_txy = 0.0
         for i in range(start, stop):
             ux[i - start] = math.cos(poses[i, 2] + z1)
             uy[i - start] = math.sin(poses[i, 2] + z1)
+            if has_pose_cov:
+                max_txy = max(max_txy, pose_covs[i, 0, 0] + pose_covs[i, 1, 1])
         for jj in range(k):
             j = js[jj]
             c = cols[j]
+            # the ring, its bounds widened by relative margins far above rounding
+            w = math.sqrt(d2_limit * (slot_trace[j] + r00 + max_txy)) * (1.0 + 1e-9) + 1e-9
+            ring_lo = (z0 - w) * (z0 - w) * (1.0 - 1e-9) if z0 > w else -1.0
+            ring_hi = (z0 + w) * (z0 + w) * (1.0 + 1e-9)
             for i in range(start, stop):
                 if not active[j, i] or used[c, i]:
                     continue
                 dx = means[j, i, 0] - poses[i, 0]
                 dy = means[j, i, 1] - poses[i, 1]
                 q = dx * dx + dy * dy
+                if prune and (q < ring_lo or q > ring_hi):
+                    continue
                 dist = math.sqrt(q)
                 if dist > reach * (1.0 - 1e-12):
                     # the reach test on np.hypot's distance
@@ -236,9 +249,12 @@ def slot_candidates(zi, poses, pose_covs, lo, hi, trace, sensor_cov, d2_limit) -
 
 
 def ml_choose(zi, poses, pose_covs, means, covs, active, used, cols, js, sensor_cov, reach,
-              log_p0, gate_nis, gate, d2_limit, prune=True) -> tuple[np.ndarray, np.ndarray]:
+              log_p0, gate_nis, gate, d2_limit, prune=True, slot_trace=None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_ml_choose` over all particles (arrays slot-major, ``used (C, N)``;
-    ``d2_limit`` from :func:`prune_limit`): ``(choice (N,), logw_add (N,))``."""
+    ``d2_limit`` from :func:`prune_limit`; ``slot_trace (K,)``: a bound on each slot's
+    active covariance traces, such as :class:`filters.landmark_store.SlotBounds`', or
+    ``None``): ``(choice (N,), logw_add (N,))``."""
     n = poses.shape[0]
     choice = np.empty(n, dtype=np.int64)
     logw_add = np.empty(n)
@@ -248,7 +264,9 @@ def ml_choose(zi, poses, pose_covs, means, covs, active, used, cols, js, sensor_
     fn = ml_choose_parallel if parallel else ml_choose_serial
     block = max(256, -(-n // numba.get_num_threads())) if parallel else n
     fn(float(zi[0]), float(zi[1]), poses, pc, has_cov, means, covs, active, used,
-       cols.astype(np.int64), js.astype(np.int64), float(sensor_cov[0, 0]),
+       cols.astype(np.int64), js.astype(np.int64),
+       np.full(cols.size, np.inf) if slot_trace is None else
+       np.ascontiguousarray(slot_trace, dtype=np.float64), float(sensor_cov[0, 0]),
        float(sensor_cov[0, 1]), float(sensor_cov[1, 1]), float(reach), float(log_p0),
        float(gate_nis), bool(gate), float(d2_limit), bool(prune), max(block, 1), choice,
        logw_add)

@@ -66,12 +66,19 @@ def _numpy_choice(poses, pc, means, covs, active, used, z, gate, nis=9.21):
     return np.where(choice == k, -1, choice), logw
 
 
-def _kernel_choice(poses, pc, means, covs, active, used, z, gate, js=None, prune=True):
+def _slot_traces(covs, active):
+    """Each slot's largest active covariance trace (``-inf`` where none is active)."""
+    return np.where(active, covs[..., 0, 0] + covs[..., 1, 1], -np.inf).max(axis=1)
+
+
+def _kernel_choice(poses, pc, means, covs, active, used, z, gate, js=None, prune=True,
+                   ring=True):
     k = means.shape[0]
     js = np.arange(k) if js is None else js
     limit = kernels.prune_limit(LOG_P0, 9.21, gate, LOG_DET_R)
     return kernels.ml_choose(z, poses, pc, means, covs, active, used, np.arange(k), js, R,
-                             math.inf, LOG_P0, 9.21, gate, limit, prune)
+                             math.inf, LOG_P0, 9.21, gate, limit, prune,
+                             slot_trace=_slot_traces(covs, active) if ring else None)
 
 
 @pytest.mark.parametrize("pose_cov", [False, True], ids=["fastslam1", "fastslam2"])
@@ -85,10 +92,30 @@ def test_ml_choose_is_the_ekf_maximum_likelihood(gate, pose_cov):
     scene = _scene(rng, pose_cov=pose_cov)
     ref_choice, ref_logw = _numpy_choice(*scene, gate)
     assert (ref_choice >= 0).sum() > 50 and (ref_choice < 0).sum() > 5  # both outcomes
-    for prune in (True, False):
-        choice, logw = _kernel_choice(*scene, gate, prune=prune)
+    unpruned = _kernel_choice(*scene, gate, prune=False)
+    for prune, ring in ((True, True), (True, False), (False, False)):
+        choice, logw = _kernel_choice(*scene, gate, prune=prune, ring=ring)
         np.testing.assert_array_equal(choice, ref_choice)
         np.testing.assert_allclose(logw, ref_logw, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(logw, unpruned[1])  # the pruning: bit for bit
+
+
+def test_the_range_ring_prunes_only_certain_losers():
+    """The ring of ranges (a slot's largest trace bounds every particle's ``S_rr``):
+    the choice with it is the unpruned one bit for bit, and a ring from traces too
+    small (a wrong bound) changes it — so the ring does prune, and the test can fail."""
+    rng = np.random.default_rng(9)
+    poses, pc, means, covs, active, used, z = _scene(rng, pose_cov=True)
+    full = _kernel_choice(poses, pc, means, covs, active, used, z, False, prune=False)
+    ringed = _kernel_choice(poses, pc, means, covs, active, used, z, False)
+    for a, b in zip(ringed, full, strict=True):
+        np.testing.assert_array_equal(a, b)
+    limit = kernels.prune_limit(LOG_P0, 9.21, False, LOG_DET_R)
+    wrong = kernels.ml_choose(z, poses, pc, means, covs, active, used,
+                              np.arange(means.shape[0]), np.arange(means.shape[0]), R,
+                              math.inf, LOG_P0, 9.21, False, limit, True,
+                              slot_trace=np.full(means.shape[0], -0.9 * R[0, 0]))
+    assert not np.array_equal(wrong[0], full[0])  # the test can fail
 
 
 @pytest.mark.parametrize("pose_cov", [False, True], ids=["fastslam1", "fastslam2"])
@@ -124,7 +151,8 @@ def test_ml_choose_does_not_depend_on_the_particle_blocks():
                       (kernels.ml_choose_parallel, 77)):
         choice, logw = np.empty(1000, dtype=np.int64), np.empty(1000)
         fn(z[0], z[1], poses, pc, True, means, covs, active, used,
-           np.arange(means.shape[0]), np.arange(means.shape[0]), R[0, 0], R[0, 1],
+           np.arange(means.shape[0]), np.arange(means.shape[0]),
+           _slot_traces(covs, active), R[0, 0], R[0, 1],
            R[1, 1], math.inf, LOG_P0, 9.21, False, limit, True, block, choice, logw)
         out.append((choice, logw))
     assert (out[0][0] >= 0).any()

@@ -82,6 +82,9 @@ PUBLISHED: dict[str, str] = {
     # the compiled tree store (own_slots, in-place collection) and the kernels'
     # innovation planes (#44): all 149 golden runs unchanged
     "39b732b3de23": "39fa72d106cf",
+    # the compiled ML association's range ring (a slot's largest trace bounds S_rr), an
+    # exact pruning (#44): all 149 golden runs unchanged
+    "ef3735008d50": "39fa72d106cf",
 }
 
 

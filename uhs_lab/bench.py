@@ -179,6 +179,34 @@ def _target_text(value: float, target: float | None, unit: str) -> str:
     return f"  [target <= {target:g} {unit}: {'met' if value <= target else 'NOT met'}]"
 
 
+def transcendental_floor_us(n: int = 5000, repeats: int = 200) -> float:
+    """Microseconds per particle-observation that the known-id update's transcendental
+    functions alone cost on this machine: one ``sqrt``, ``atan2``, angle wrap and
+    ``log`` each, compiled with IEEE arithmetic (as the kernels are), best of
+    ``repeats`` passes over ``n`` elements — a floor under
+    :data:`PARTICLE_TARGETS`' figures that no reordering of the kernels removes."""
+    import numba
+
+    from filters.kernels._common import wrap
+
+    @numba.njit(fastmath=False)
+    def terms(dx, dy, h, out):
+        for i in range(dx.shape[0]):
+            q = dx[i] * dx[i] + dy[i] * dy[i]
+            out[i] = math.sqrt(q) + wrap(0.3 - math.atan2(dy[i], dx[i]) + h[i]) + math.log(q)
+
+    rng = np.random.default_rng(0)
+    dx, dy, h = rng.normal(3.0, 1.0, n), rng.normal(size=n), rng.normal(size=n)
+    out = np.empty(n)
+    terms(dx, dy, h, out)
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        terms(dx, dy, h, out)
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / n
+
+
 def kernel_compile_seconds() -> tuple[float, float]:
     """Seconds a new process takes to run a few ML and known-id steps of FastSLAM 1.0
     and 2.0 on the compiled backend, with an empty numba cache (every kernel compiled)
@@ -282,6 +310,8 @@ def bench_particles(particles: list[int], n_landmarks: int, steps: int,
         note = _target_text(ms, FS2_5000_TARGET_MS, "ms") if backend == "numba" else ""
         print(f"filters  FastSLAM2  N=5000 dense_road {backend:<5} {ms:8.2f} ms/step (env + "
               f"filter + belief, {steps_road} steps){note}", flush=True)
+    print(f"filters  floor: sqrt + atan2 + wrap + log alone {transcendental_floor_us():.3f} "
+          f"us/particle/obs (compiled, IEEE)", flush=True)
     cold, warm = kernel_compile_seconds()
     print(f"filters  compiled kernels: first call in a new process {cold:.1f} s with an empty "
           f"numba cache, {warm:.1f} s with the cache it left", flush=True)

@@ -66,6 +66,8 @@ def test_bench_particles_prints_both_backends_and_the_targets():
                    for line in lines), out.stdout
         assert any("dense_road" in line and f" {backend} " in line for line in lines)
     assert sum("[target" in line for line in lines) >= 4  # tree time, memory, road
+    assert any("of which the map's copy at resampling" in line for line in lines)
+    assert any(line.startswith("filters  floor: sqrt + atan2") for line in lines)
     assert "compiled kernels: first call in a new process" in lines[-1]
 
 

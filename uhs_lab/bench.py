@@ -187,7 +187,7 @@ def transcendental_floor_us(n: int = 5000, repeats: int = 200) -> float:
     :data:`PARTICLE_TARGETS`' figures that no reordering of the kernels removes."""
     import numba
 
-    from filters.kernels._common import wrap
+    from filters.kernels import wrap
 
     @numba.njit(fastmath=False)
     def terms(dx, dy, h, out):

@@ -23,6 +23,7 @@ from filters.kernels._common import (
     check_backend,
     set_threads,
     use_parallel,
+    wrap,
 )
 from filters.kernels.association import first_free, ml_choose, prune_limit, slot_candidates
 from filters.kernels.landmarks import update_landmarks, weigh_known
@@ -54,5 +55,5 @@ __all__ = ["AVAILABLE", "BACKENDS", "check_backend", "condition_rows", "control_
            "predict_proposal", "prune_limit", "set_threads", "slot_bounds",
            "slot_candidates", "touched_boxes", "tree_gather", "tree_own", "pool_put",
            "pool_take", "compact_leaves", "remap_nodes",
-           "update_landmarks", "use_parallel",
+           "update_landmarks", "use_parallel", "wrap",
            "weigh_known", "weigh_propose", "ml_choose_parallel", "ml_choose_serial"]

@@ -85,6 +85,8 @@ PUBLISHED: dict[str, str] = {
     # the compiled ML association's range ring (a slot's largest trace bounds S_rr), an
     # exact pruning (#44): all 149 golden runs unchanged
     "ef3735008d50": "39fa72d106cf",
+    # the kernels' angle wrap exported (filters.kernels.wrap), no other change
+    "0671a8eee6b1": "39fa72d106cf",
 }
 
 

@@ -21,8 +21,9 @@ import numpy as np
 
 from filters import kernels
 from filters.association import distances
-from filters.landmark_store import LandmarkBlock, LandmarkStore, SlotBounds
+from filters.landmark_store import LandmarkBlock, LandmarkStore
 from filters.logodds import LogOdds
+from filters.slot_bounds import SlotBounds
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.sensor import inverse_observe_jacobians, observe
 

@@ -42,7 +42,6 @@ from filters.landmark_store import (
     DenseStore,
     LandmarkBlock,
     LandmarkStore,
-    SlotBounds,
     TreeStore,
 )
 from filters.logodds import LogOdds
@@ -56,6 +55,7 @@ from filters.resampling import (
     normalise_log_weights,
     resample_indices,
 )
+from filters.slot_bounds import SlotBounds
 from uhs_gym.geometry import wrap_angle
 from uhs_gym.models.noise import Gaussian
 from uhs_gym.models.sensor import (

@@ -6,7 +6,7 @@ landmarks within the sensor's reach that no earlier observation of the scan took
 starts a new landmark when that likelihood is below ``p0`` (rule ``"likelihood"``) or
 no landmark lies in the gate (rule ``"gate"``). Only candidates that can win are
 evaluated: the scan's candidate columns come from the slots' bounds
-(:class:`~filters.landmark_store.SlotBounds`), and bounds on the normalised innovation
+(:class:`~filters.slot_bounds.SlotBounds`), and bounds on the normalised innovation
 from its range part (numpy: per particle; compiled: per slot over all particles, and
 per particle with the bearing part too) drop candidates certain to lose — exactly: the
 tests compare every run with the association that evaluates every slot in reach.

@@ -253,7 +253,7 @@ def ml_choose(zi, poses, pose_covs, means, covs, active, used, cols, js, sensor_
               ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_ml_choose` over all particles (arrays slot-major, ``used (C, N)``;
     ``d2_limit`` from :func:`prune_limit`; ``slot_trace (K,)``: a bound on each slot's
-    active covariance traces, such as :class:`filters.landmark_store.SlotBounds`', or
+    active covariance traces, such as :class:`filters.slot_bounds.SlotBounds`', or
     ``None``): ``(choice (N,), logw_add (N,))``."""
     n = poses.shape[0]
     choice = np.empty(n, dtype=np.int64)

@@ -112,7 +112,7 @@ def _weigh_known(z, slots, is_new, means, covs, logodds, poses, r00, r01, r11, l
 
 
 def _slot_bounds(means, covs, active, slots, lo, hi, trace):
-    """:meth:`filters.landmark_store.SlotBounds.refresh` for ``slots`` of a slot-major
+    """:meth:`filters.slot_bounds.SlotBounds.refresh` for ``slots`` of a slot-major
     store: the box of the active means over the particles and their largest covariance
     trace (an empty box, ``-inf``, where none is active)."""
     n = means.shape[1]

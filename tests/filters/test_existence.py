@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from filters.existence import Existence, inv2
-from filters.landmark_store import DenseStore, SlotBounds
+from filters.landmark_store import DenseStore
+from filters.slot_bounds import SlotBounds
 from uhs_gym.models.sensor import inverse_observe_jacobians, observe
 
 

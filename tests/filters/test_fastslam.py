@@ -12,8 +12,9 @@ import uhs_gym
 from agents import WaypointController
 from filters import FastSLAM1, FastSLAM2, SLAMBelief
 from filters.fastslam import gauss_loglik
-from filters.landmark_store import DenseStore, SlotBounds, TreeStore
+from filters.landmark_store import DenseStore, TreeStore
 from filters.resampling import effective_sample_size, resample_indices
+from filters.slot_bounds import SlotBounds
 from tests.support import monte_carlo
 from uhs_gym.metrics import map_metrics
 from uhs_gym.models import observe

@@ -14,7 +14,8 @@ from filters import FastSLAM1, FastSLAM2, kernels
 from filters.association import max_likelihood
 from filters.existence import Existence
 from filters.landmark_ekf import RangeBearingEKF
-from filters.landmark_store import DenseStore, SlotBounds, TreeStore
+from filters.landmark_store import DenseStore, TreeStore
+from filters.slot_bounds import SlotBounds
 from uhs_gym.models.sensor import inverse_observe
 from uhs_lab import make_slam_env, run_episode
 

@@ -87,6 +87,8 @@ PUBLISHED: dict[str, str] = {
     "ef3735008d50": "39fa72d106cf",
     # the kernels' angle wrap exported (filters.kernels.wrap), no other change
     "0671a8eee6b1": "39fa72d106cf",
+    # SlotBounds in its own module (filters/slot_bounds.py): all 149 golden runs unchanged
+    "c02d4312364f": "39fa72d106cf",
 }
 
 

@@ -5,9 +5,10 @@ The scan's landmarks are distinct, so weighting and landmark updates run over al
 observations at once (``(K, N)`` arrays); only FastSLAM 2.0's proposal conditions
 observation by observation. The weighting's EKF terms are kept, so the mixture
 innovation of the scan (:attr:`KnownAssociation.last_innovation`, for NIS) is made
-only when asked for. On the compiled backend with the dense store the scan is a few
-kernels of :mod:`filters.kernels` (:meth:`KnownAssociation._update_known_compiled`;
-FastSLAM 2.0 overrides it with its proposal's).
+only when asked for. On the compiled backend the scan is a few kernels of
+:mod:`filters.kernels` (:meth:`KnownAssociation._update_known_compiled`; FastSLAM 2.0
+overrides it with its proposal's), on the dense store's arrays in place or on the tree's
+slots gathered from its leaf pool and put back.
 """
 
 from __future__ import annotations

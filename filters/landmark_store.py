@@ -465,6 +465,8 @@ class TreeStore(LandmarkStore):
         from filters import kernels
 
         slots = np.asarray(slots, dtype=np.int64)
+        if not slots.size:
+            return np.zeros((0, self.n), dtype=np.int64)
         pairs = slots.size * self.n
         self.ensure(int(slots.max()))
         if self._n_leaves + pairs > 2 * self._live_after_gc + 4 * self.n:

@@ -273,6 +273,26 @@ def test_proposal_draw_is_the_numpy_draw():
     assert not gc.any()
 
 
+@pytest.mark.parametrize("store", ["dense", "tree"])
+@pytest.mark.parametrize("cls", [FastSLAM1, FastSLAM2])
+def test_scans_without_known_observations_on_both_backends(cls, store):
+    """An empty scan, a scan of rejected ids and a real one give the same filter on
+    both backends and stores (the compiled tree once failed on an empty scan)."""
+    out = []
+    for backend in ("numba", "numpy"):
+        f = cls(n_particles=20, store=store, backend=backend)
+        f.reset(np.zeros(3), np.zeros((3, 3)), seed=3)
+        for z, ids in ((np.zeros((0, 2)), np.zeros(0, dtype=int)),
+                       (np.array([[5.0, 0.1]]), np.array([-1])),
+                       (np.array([[5.0, 0.1], [7.0, -0.4]]), np.array([3, 8]))):
+            f.predict(np.array([1.0, 0.05]), 0.1)
+            f.update(z, ids)
+        b = f.belief()
+        out.append((b.pose_mean, b.landmark_means))
+    np.testing.assert_allclose(out[0][0], out[1][0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[0][1], out[1][1], rtol=0, atol=1e-12)
+
+
 def test_backend_is_checked():
     with pytest.raises(ValueError, match="backend must be one of"):
         FastSLAM1(backend="cuda")

@@ -89,6 +89,8 @@ PUBLISHED: dict[str, str] = {
     "0671a8eee6b1": "39fa72d106cf",
     # SlotBounds in its own module (filters/slot_bounds.py): all 149 golden runs unchanged
     "c02d4312364f": "39fa72d106cf",
+    # the compiled tree takes an empty scan (own_slots of no slot): golden runs unchanged
+    "9f58ef89bcd2": "39fa72d106cf",
 }
 
 

@@ -5,8 +5,10 @@ Replays a ``nearby_landmarks`` configuration (its run spec: the same filter, opt
 route and seeds; every filter told the true noise) over the first ``--steps`` steps
 under five worlds (and, on request, a sixth):
 
-* ``mixture``: the experiment's — the exponential + Gaussian mixture of §5.1.1 on the
-  odometry and on the laser;
+* ``mixture``: the study's first edition's — its one-sided exponential + Gaussian
+  mixture (``ONE_SIDED``) on the odometry and on the laser (the second edition's
+  corridor runs the zero-mean mixture on the odometry only: ``mixture_symmetric``'s
+  motion noise and a Gaussian laser);
 * ``mixture_motion`` / ``mixture_laser``: the mixture on one of them, the env's default
   Gaussian on the other;
 * ``same_covariance``: zero-mean Gaussian noise with the mixture's covariance on both
@@ -69,7 +71,7 @@ from uhs_lab import run_episode
 from uhs_lab.experiments import EXPERIMENTS
 from uhs_lab.experiments.runner import build_env
 from uhs_lab.experiments.store import ResultsStore
-from uhs_lab.experiments.studies.options import MIXTURE, MIXTURE_R
+from uhs_lab.experiments.studies.options import ONE_SIDED, ONE_SIDED_R
 
 WORLDS = ("mixture", "mixture_motion", "mixture_laser", "same_covariance", "default",
           "mixture_symmetric")
@@ -79,7 +81,7 @@ STEER_LIMIT = math.radians(30.0)  #: the car's steering limit (VehicleParams.max
 
 def world_noise(world: str) -> dict:
     """The env's noise keyword arguments of ``world`` (one of :data:`WORLDS`)."""
-    motion, laser = MIXTURE.build(), MIXTURE_R.build()
+    motion, laser = ONE_SIDED.build(), ONE_SIDED_R.build()
     same = {"motion_noise": Gaussian(sigma=np.sqrt(np.diag(motion.cov))),
             "sensor_noise": Gaussian(sigma=np.sqrt(np.diag(laser.cov)))}
     table = {"mixture": {"motion_noise": motion, "sensor_noise": laser},
@@ -95,8 +97,8 @@ def world_noise(world: str) -> dict:
 
 def steering_outlier_share(n: int = 1_000_000, seed: int = 0) -> float:
     """Share of odometry readings whose steering error (about its mean, which the
-    filters are told) exceeds the car's 30° steering limit, under the mixture."""
-    m = MIXTURE.build()
+    filters are told) exceeds the car's 30° steering limit, under the one-sided mixture."""
+    m = ONE_SIDED.build()
     err = m.sample(np.random.default_rng(seed), n)[:, 1] - m.mean[1]
     return float(np.mean(np.abs(err) > STEER_LIMIT))
 

@@ -217,7 +217,7 @@ def test_only_computes_the_configurations_named_by_prefix(tmp_path, monkeypatch)
     assert cli.main(["experiment", "loop_closing", "--scale", "small", "--out",
                      str(tmp_path), "--quiet", "--only", "ukf"]) == 0
     labels = {r["label"] for r in read_table(tmp_path) if r["experiment"] == "loop_closing"}
-    assert labels == {"ukf"}
+    assert labels == {"ukf", "ukf/merwe"}  # a prefix names its variants too
 
 
 def test_only_prefixes_match_whole_label_parts():
@@ -442,8 +442,8 @@ def test_plan_cli_runs_nothing_and_names_a_bad_prefix(tmp_path, capsys):
     assert cli.main(["experiment", "loop_closing", "double_loop", "--plan", "--out",
                      str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "loop_closing: 120 of 120 planned runs to compute" in out
-    assert "total: 330 runs to compute, cost unknown" in out  # not "0.0 CPU-hours"
+    assert "loop_closing: 210 of 210 planned runs to compute" in out
+    assert "total: 510 runs to compute, cost unknown" in out  # not "0.0 CPU-hours"
     assert "claim: §5.2.1" in out and not (tmp_path / "results.csv").exists()
     with pytest.raises(SystemExit) as exit_:
         cli.main(["experiment", "loop_closing", "--plan", "--only", "nope", "--out",

@@ -103,3 +103,63 @@ def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
                 # the reduced run covers its first tens of seconds of data at 5 Hz GPS
                 assert len(d["time"]) > 50 and np.all(np.isfinite(d["position_error"]))
             assert r["dead_reckoning_rmse"] > 0 and r["steps"] > 1000
+
+
+#: the thesis' simulated studies (not the project's real-data claims)
+THESIS_STUDIES = sorted(n for n, e in EXPERIMENTS.items() if e.kind != "real_data")
+
+
+def _rule(spec):
+    """The sigma-point rule a UKF-SLAM / UHS spec sets (None: the package's default)."""
+    opts = spec.filter_options
+    return (opts.get("sigma_points") if spec.filter == "ukf"
+            else opts.get("global_options", {}).get("sigma_points"))
+
+
+@pytest.mark.parametrize("name", THESIS_STUDIES)
+def test_the_thesis_filters_run_as_the_thesis_writes_them(name):
+    """Second edition (#47): every UKF-SLAM and UHS configuration of a thesis study runs
+    Stirling's interpolation (cdkf) unless it is the named ``merwe`` variant, which runs
+    the package's default; a ``select`` variant closes loops by selection."""
+    specs = [s for s in EXPERIMENTS[name].specs(1, "full") if s.filter in ("ukf", "uhs")]
+    assert specs, name
+    for s in specs:
+        parts = s.label.split("/")
+        if "merwe" in parts:
+            assert _rule(s) is None, s.label
+        else:
+            assert _rule(s) == "cdkf", s.label
+        assert (s.filter_options.get("loop_closure") == "select") == ("select" in parts)
+    # every study's faithful UHS has its Merwe variant, except where a run costs
+    # CPU-hours (the particle sweep; the corridor with unknown association)
+    labels = {s.label for s in specs}
+    if name != "particle_sweep":
+        assert any(lab.endswith("/merwe") for lab in labels), name
+
+
+def test_the_second_editions_noise_fields_and_particles():
+    """Zero-mean mixture in §5.1.1 with the one-sided one as a named variant; the
+    corridor's mixture on the motion only; 200 particles in §5.4.1; one field per seed
+    where a claim is about a kind of field; the selection rule in the loop-closure
+    studies."""
+    def specs(name):
+        return EXPERIMENTS[name].specs(2, "full")
+
+    for s in specs("gaussian_vs_nongaussian"):
+        if s.tags["noise"] == "gaussian":
+            assert s.motion_noise is None and s.sensor_noise is None
+        else:
+            assert s.motion_noise.kind == s.sensor_noise.kind == "mixture"
+            zero_mean = s.tags["noise"] == "mixture"
+            assert s.motion_noise.symmetric is s.sensor_noise.symmetric is (zero_mean or None)
+            assert np.allclose(s.motion_noise.build().mean, 0.0) is zero_mean
+    for s in specs("nearby_landmarks"):
+        assert s.motion_noise.symmetric is True and np.allclose(s.motion_noise.build().mean, 0)
+        assert s.sensor_noise.kind == "gaussian"
+    assert {s.n_particles for s in specs("landmark_distribution") if s.filter != "ekf"} == {200}
+    for name in ("landmark_distribution", "loop_size", "loop_size_extension"):
+        assert all(s.env_kwargs["scenario_seed"] == s.seed for s in specs(name)), name
+    for name in ("double_loop", "loop_closing", "gaussian_vs_nongaussian"):
+        assert all("scenario_seed" not in s.env_kwargs for s in specs(name)), name
+    for name in ("loop_closing", "double_loop", "map_evolution"):
+        assert any(s.label.endswith("/select") for s in specs(name)), name

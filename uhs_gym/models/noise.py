@@ -109,8 +109,9 @@ class Gaussian(NoiseModel):
 class Mixture(NoiseModel):
     """Gaussian plus, with probability ``weight``, an exponential term ``Exp(exp_scale)``.
 
-    One-sided by default (the noise is biased, as in thesis §5.1.1); ``symmetric=True``
-    gives the exponential term a random sign.
+    One-sided by default (the noise is biased: its mean is ``weight * exp_scale``);
+    ``symmetric=True`` gives the exponential term a random sign (zero mean, as the
+    thesis assumes of every noise, §4.4.4: the study's §5.1.1 mixture).
     """
 
     sigma: np.ndarray = field()

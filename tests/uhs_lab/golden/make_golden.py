@@ -2,10 +2,13 @@
 
     python tests/golden/make_golden.py keys     # spec_keys.json: every experiment's spec keys
     python tests/golden/make_golden.py runs     # runs.json: one seed of every small-scale spec
+    python tests/golden/make_golden.py new-runs # runs.json: the specs it lacks added, the
+                                                # pinned ones kept, those no spec has dropped
 
 Run ``keys`` only when an experiment's definition changes on purpose, and ``runs`` only with
 a bump of :data:`uhs_lab.experiments.store.RESULTS_VERSION` (the results changed on purpose):
 the tests compare today's code with these files, so regenerating them hides a regression.
+``new-runs`` after ``keys`` pins new configurations without touching the pinned runs.
 """
 
 from __future__ import annotations
@@ -48,7 +51,9 @@ def summarise(row: dict, arrays: dict) -> dict:
     return out
 
 
-def make_runs() -> dict:
+def make_runs(pinned: dict | None = None) -> dict:
+    """One seed of every small-scale spec; with ``pinned``, its runs are kept and only the
+    specs it lacks are computed."""
     from threadpoolctl import threadpool_limits
 
     from uhs_lab.experiments import EXPERIMENTS, execute, experiment_specs
@@ -57,6 +62,9 @@ def make_runs() -> dict:
     with threadpool_limits(limits=1):
         for name in EXPERIMENTS:
             for spec in experiment_specs(name, runs=1, scale="small"):
+                if pinned is not None and spec.key() in pinned:
+                    runs[spec.key()] = pinned[spec.key()]
+                    continue
                 row, arrays = execute(spec)
                 if row["status"] != "ok":
                     print(f"{name} {spec.label}: {row.get('error')}", file=sys.stderr)
@@ -70,6 +78,8 @@ if __name__ == "__main__":
     what = sys.argv[1:] or ["keys", "runs"]
     if "keys" in what:
         (HERE / "spec_keys.json").write_text(json.dumps(make_keys(), indent=0) + "\n")
-    if "runs" in what:
-        (HERE / "runs.json").write_text(json.dumps(make_runs(), indent=1, sort_keys=True)
-                                        + "\n")
+    if "runs" in what or "new-runs" in what:
+        pinned = (json.loads((HERE / "runs.json").read_text()) if "new-runs" in what
+                  else None)
+        (HERE / "runs.json").write_text(json.dumps(make_runs(pinned), indent=1,
+                                                   sort_keys=True) + "\n")

@@ -5,7 +5,14 @@ from __future__ import annotations
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
-from uhs_lab.experiments.studies.options import notes, particles, specs_of, steps, with_smoother
+from uhs_lab.experiments.studies.options import (
+    notes,
+    particles,
+    specs_of,
+    steps,
+    thesis_filter,
+    with_smoother,
+)
 from uhs_lab.experiments.verdicts import (
     Judgement,
     Rows,
@@ -24,14 +31,18 @@ EKF, UKF, ISAM2 = Config("ekf"), Config("ukf"), Config("isam2")
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
     """§5.4.2.2's double loop (two laps): UHS and FastSLAM 1.0/2.0 with 500 particles,
-    EKF/UKF-SLAM, known ids for every filter."""
+    EKF/UKF-SLAM, known ids for every filter. UHS and UKF-SLAM with Stirling's sigma
+    points, each with the scaled Merwe rule as variant ``merwe``; UHS also closing loops
+    by the thesis' selection (``select``) and without the small-sample factor
+    (``nospread``)."""
     kw = dict(scenario="double_loop", max_steps=steps(scale, None, 600))
     n = particles(scale, 500)
-    entries = [(UHS, dict(n_particles=n, **kw)),
-               (UHS_NOSPREAD, dict(n_particles=n, filter_options={"spread_correction": False},
-                                   **kw)),
+    entries = [*thesis_filter(UHS, dict(n_particles=n, **kw), select=True),
+               *thesis_filter(UHS_NOSPREAD, dict(
+                   n_particles=n, filter_options={"spread_correction": False}, **kw),
+                   merwe=False),
                (FASTSLAM1, dict(n_particles=n, **kw)), (FASTSLAM2, dict(n_particles=n, **kw)),
-               (EKF, kw), (UKF, kw)]
+               (EKF, kw), *thesis_filter(UKF, kw)]
     return specs_of(NAME, runs, with_smoother(entries, ISAM2, **kw))
 
 

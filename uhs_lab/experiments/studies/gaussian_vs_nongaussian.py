@@ -10,18 +10,27 @@ from uhs_lab.experiments.studies.options import (
     ALL_FILTERS,
     MIXTURE,
     MIXTURE_R,
+    ONE_SIDED,
+    ONE_SIDED_R,
     notes,
     particles,
     specs_of,
     steps,
+    thesis_filter,
     with_smoother,
 )
 from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, mean_of
 
 NAME = "gaussian_vs_nongaussian"
-#: the worlds: (noise, what the filters are told, its label setting)
+#: the worlds: (noise, what the filters are told, its label setting). ``mixture`` is
+#: zero-mean (the thesis'); ``one_sided`` the first edition's biased mixture, a named
+#: robustness variant
 WORLDS = (("gaussian", "nominal", ("gaussian",)), ("mixture", "nominal", ("mixture", "nominal")),
-          ("mixture", "true", ("mixture", "true")))
+          ("mixture", "true", ("mixture", "true")),
+          ("one_sided", "nominal", ("one_sided", "nominal")),
+          ("one_sided", "true", ("one_sided", "true")))
+NOISE = {"gaussian": {}, "mixture": {"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R},
+         "one_sided": {"motion_noise": ONE_SIDED, "sensor_noise": ONE_SIDED_R}}
 CONFIGS = {(noise, model): {f: Config(f, setting=setting) for f in (*ALL_FILTERS, "isam2")}
            for noise, model, setting in WORLDS}
 GAUSSIAN = CONFIGS["gaussian", "nominal"]
@@ -30,20 +39,20 @@ TRUE = CONFIGS["mixture", "true"]
 
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
-    """Every filter in a Gaussian world, and in the mixture world twice: told the
-    nominal Gaussian (the thesis' mis-specified EKF) and told the true noise models
-    (``matched="true"``: true moments for the Gaussian filters, true densities for the
-    particle filters) — the same information for every filter in each case."""
+    """Every filter in a Gaussian world, and in each mixture world (zero-mean, and the
+    one-sided variant) twice: told the nominal Gaussian (the thesis' mis-specified EKF)
+    and told the true noise models (``matched="true"``: true moments for the Gaussian
+    filters, true densities for the particle filters) — the same information for every
+    filter in each case. UKF-SLAM and UHS with Stirling's sigma points, and with the
+    scaled Merwe rule as variant ``merwe``."""
     entries = []
     n = particles(scale, 100)
     for noise, model, _ in WORLDS:
-        world = {"motion_noise": MIXTURE, "sensor_noise": MIXTURE_R} if noise == "mixture" \
-            else {}
         kw = dict(scenario="loop", max_steps=steps(scale, None, 600), matched=model,
-                  tags={"noise": noise, "model": model}, **world)
+                  tags={"noise": noise, "model": model}, **NOISE[noise])
         for f in ALL_FILTERS:
-            entries.append((CONFIGS[noise, model][f],
-                            dict(n_particles=None if f in ("ekf", "ukf") else n, **kw)))
+            entries += thesis_filter(CONFIGS[noise, model][f],
+                                     dict(n_particles=None if f in ("ekf", "ukf") else n, **kw))
         with_smoother(entries, CONFIGS[noise, model]["isam2"], **kw)
     return specs_of(NAME, runs, entries)
 

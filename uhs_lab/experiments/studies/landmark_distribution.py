@@ -12,6 +12,7 @@ from uhs_lab.experiments.studies.options import (
     particles,
     specs_of,
     steps,
+    thesis_filter,
 )
 from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value, mean_of
 
@@ -19,24 +20,28 @@ NAME = "landmark_distribution"
 FIELDS = ("uniform", "random")
 FILTERS = ("ekf", "fastslam1", "fastslam2", "hybrid", "uhs")
 CONFIGS = {(s, f): Config(f, group=s) for s in FIELDS for f in FILTERS}
+#: the particle filters' count, the thesis' (§5.4.1: "200 particles are used")
+PARTICLES = 200
 
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
     """The uniform grid and the random field on the same route (§5.4.1-5.4.2), unknown
-    association for every filter (ML for FastSLAM, NN for the hybrids, NN for EKF), 100
-    particles."""
+    association for every filter (ML for FastSLAM, NN for the hybrids, NN for EKF), the
+    thesis' 200 particles (§5.4.1), each seed's own field (the grid is the same for
+    every seed; the random field is drawn from the seed). UHS with Stirling's sigma
+    points, and with the scaled Merwe rule as variant ``merwe``."""
     entries = []
     for scen in FIELDS:
         for f in FILTERS:
             opts = {"association": SIM_ASSOCIATION[f]}
             if f == "ekf":
                 opts.update(NO_TRACK_MANAGEMENT)
-            entries.append((CONFIGS[scen, f], dict(
+            entries += thesis_filter(CONFIGS[scen, f], dict(
                 scenario=scen, filter_options=opts,
-                n_particles=None if f == "ekf" else particles(scale, 100),
+                n_particles=None if f == "ekf" else particles(scale, PARTICLES),
                 env_kwargs={"expose_ids": False}, max_steps=steps(scale, None, 300),
-                tags={"field": scen})))
-    return specs_of(NAME, runs, entries)
+                tags={"field": scen}))
+    return specs_of(NAME, runs, entries, field_per_seed=True)
 
 
 def judge_errors(rows: Rows) -> Judgement:

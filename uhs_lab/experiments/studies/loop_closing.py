@@ -5,7 +5,14 @@ from __future__ import annotations
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
-from uhs_lab.experiments.studies.options import particles, specs_of, steps, with_smoother
+from uhs_lab.experiments.studies.options import (
+    notes,
+    particles,
+    specs_of,
+    steps,
+    thesis_filter,
+    with_smoother,
+)
 from uhs_lab.experiments.verdicts import Judgement, Rows, consistent
 
 NAME = "loop_closing"
@@ -17,12 +24,16 @@ ISAM2 = Config("isam2")
 
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
+    """UHS (200) and UKF-SLAM with Stirling's sigma points, each with the scaled Merwe
+    rule as variant ``merwe``; UHS also closing loops by the thesis' selection
+    (``select``) and without the small-sample factor (``nospread``); iSAM2."""
     n = particles(scale, 200)
     kw = dict(scenario="loop", max_steps=steps(scale, None, 600))
-    entries = [(UHS, dict(n_particles=n, **kw)),
-               (UHS_NOSPREAD, dict(n_particles=n, filter_options={"spread_correction": False},
-                                   **kw)),
-               (UKF, kw)]
+    entries = [*thesis_filter(UHS, dict(n_particles=n, **kw), select=True),
+               *thesis_filter(UHS_NOSPREAD, dict(
+                   n_particles=n, filter_options={"spread_correction": False}, **kw),
+                   merwe=False),
+               *thesis_filter(UKF, kw)]
     return specs_of(NAME, runs, with_smoother(entries, ISAM2, **kw))
 
 
@@ -35,5 +46,6 @@ def judge(rows: Rows) -> Judgement:
 
 EXPERIMENT = Experiment(
     NAME, "5.2.1", "loop closing: NEES/NIS and sigma bounds over time", specs, runs=30,
+    notes=notes(NAME),
     claims=(Claim("§5.2.1: UHS stays consistent through loop closure (NEES and NIS, Figs "
                   "5.18-5.19)", judge, needs=(UHS,)),))

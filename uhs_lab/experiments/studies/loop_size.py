@@ -5,7 +5,15 @@ from __future__ import annotations
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
-from uhs_lab.experiments.studies.options import notes, particles, specs_of, steps, with_smoother
+from uhs_lab.experiments.studies.options import (
+    MERWE,
+    notes,
+    particles,
+    specs_of,
+    steps,
+    stirling,
+    with_smoother,
+)
 from uhs_lab.experiments.verdicts import (
     Judgement,
     Rows,
@@ -23,10 +31,13 @@ AREAS = (600.0, 800.0, 1000.0, 1200.0, 1500.0, 2000.0)
 SIDES = (60.0, 100.0, 200.0)
 #: the largest area each filter stays consistent up to, the thesis' Fig. 5.21
 THESIS_AREA = {"fastslam1": 200, "hybrid": 500, "uhs": 1000}
-#: the filter variants of both sweeps: (filter, ablation, its options)
-VARIANTS = (("fastslam1", (), {}), ("fastslam2", (), {}), ("hybrid", (), {}), ("uhs", (), {}),
+#: the filter variants of both sweeps: (filter, ablation, its options). UHS with
+#: Stirling's sigma points (the thesis'), and with the scaled Merwe rule (``merwe``)
+VARIANTS = (("fastslam1", (), {}), ("fastslam2", (), {}), ("hybrid", (), {}),
+            ("uhs", (), stirling("uhs")),
             ("hybrid", ("nospread",), {"spread_correction": False}),
-            ("uhs", ("nospread",), {"spread_correction": False}))
+            ("uhs", ("nospread",), stirling("uhs", {"spread_correction": False})),
+            ("uhs", (MERWE,), {}))
 #: each variant's name in the claims' text
 VARIANT_NAMES = {(f, v): "/".join((f, *v)) for f, v, _ in VARIANTS}
 
@@ -38,7 +49,7 @@ def config(f: str, value: float, variant: tuple[str, ...] = ()) -> Config:
 
 def sweep(name: str, runs: int, scale: str, scenario: str, key: str, values) -> list[RunSpec]:
     """Every :data:`VARIANTS` entry (100 particles) and iSAM2 at each ``key`` value of
-    ``scenario`` (labels ``filter/value[/nospread]``)."""
+    ``scenario`` (labels ``filter/value[/variant]``), each seed in its own field."""
     entries = []
     for f, variant, opts in VARIANTS:
         for v in values:
@@ -49,7 +60,7 @@ def sweep(name: str, runs: int, scale: str, scenario: str, key: str, values) -> 
     for v in values:
         with_smoother(entries, config("isam2", v), scenario=scenario, scenario_kwargs={key: v},
                       max_steps=steps(scale, None, 300), tags={key: v})
-    return specs_of(name, runs, entries)
+    return specs_of(name, runs, entries, field_per_seed=True)
 
 
 def values_in(rows: Rows, key: str) -> list[int]:

@@ -11,6 +11,7 @@ from uhs_lab.experiments.studies.options import (
     particles,
     specs_of,
     steps,
+    thesis_filter,
     with_smoother,
 )
 from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value
@@ -22,13 +23,16 @@ CONFIGS = {(s, f): Config(f, group=s) for s in FIELDS for f in (*ALL_FILTERS, "i
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
     """§5.3: the domestic map with 300 particles (the thesis: RMSE ≈0.35 m, ≈0.02 rad)
-    and the few-landmark clusters of Fig. 5.23, every filter with known ids."""
+    and the few-landmark clusters of Fig. 5.23, every filter with known ids. UKF-SLAM and
+    UHS with Stirling's sigma points, each with the scaled Merwe rule as variant
+    ``merwe``; UHS also closing loops by the thesis' selection (``select``, §5.3.3)."""
     entries = []
     for scen in FIELDS:
         kw = dict(scenario=scen, max_steps=steps(scale, None, 300), tags={"field": scen})
         for f in ALL_FILTERS:
-            entries.append((CONFIGS[scen, f], dict(
-                n_particles=None if f in ("ekf", "ukf") else particles(scale, 300), **kw)))
+            entries += thesis_filter(CONFIGS[scen, f], dict(
+                n_particles=None if f in ("ekf", "ukf") else particles(scale, 300), **kw),
+                select=True)
         if scen == "clusters" or scale == "small":  # see the notes: the domestic map's
             with_smoother(entries, CONFIGS[scen, "isam2"], **kw)  # iSAM2 run is too costly
     return specs_of(NAME, runs, entries)

@@ -6,14 +6,15 @@ from uhs_lab.experiments.claims import Claim, Experiment, all_of
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
+    LASER_GAUSSIAN,
     MIXTURE,
-    MIXTURE_R,
     NO_TRACK_MANAGEMENT,
     SIM_ASSOCIATION,
     notes,
     particles,
     specs_of,
     steps,
+    thesis_filter,
 )
 from uhs_lab.experiments.verdicts import compare, equivalent
 
@@ -29,10 +30,12 @@ CONFIGS = {(a, f, n): Config(f, n, group=a) for a in ASSOCIATIONS for f, n in RU
 
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
-    """The thesis' corridor (1,800 landmarks, ~4.5 km) under its non-Gaussian noise,
-    every filter told the true noise models, the thesis' particle counts; the whole set
-    twice: unknown association for every filter (ML for the particle filters, NN for the
-    hybrids' fusion, NN for EKF-SLAM) and known ids for every filter."""
+    """The thesis' corridor (1,800 landmarks, ~4.5 km) under its non-Gaussian motion
+    noise (the zero-mean mixture; the laser Gaussian), every filter told the true noise
+    models, the thesis' particle counts; the whole set twice: unknown association for
+    every filter (ML for the particle filters, NN for the hybrids' fusion, NN for
+    EKF-SLAM) and known ids for every filter. UHS with Stirling's sigma points; with the
+    scaled Merwe rule (``merwe``) under known ids only (a run costs CPU-minutes)."""
     # the route winds in lanes inside the thesis' box (Figs 5.4a, 5.5a): stated, so the
     # runs on the road that ran away in x (before 2026-12-18) are never read as these
     road = {"n_landmarks": 1800 if scale == "full" else 200, "width": 500.0,
@@ -47,12 +50,13 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
                 opts["association"] = SIM_ASSOCIATION[f]
                 if f == "ekf":
                     opts.update(NO_TRACK_MANAGEMENT)
-            entries.append((CONFIGS[assoc, f, n], dict(
+            entries += thesis_filter(CONFIGS[assoc, f, n], dict(
                 scenario="corridor", scenario_kwargs=dict(road),
                 env_kwargs={"expose_ids": False} if assoc == "unknown" else {},
-                motion_noise=MIXTURE, sensor_noise=MIXTURE_R, matched="true",
+                motion_noise=MIXTURE, sensor_noise=LASER_GAUSSIAN, matched="true",
                 filter_options=opts, n_particles=particles(scale, n) if n else None,
-                max_steps=steps(scale, None, 500), tags={"association": assoc})))
+                max_steps=steps(scale, None, 500), tags={"association": assoc}),
+                merwe=assoc == "known")
     # no iSAM2 yardstick: on the whole corridor it would cost CPU-hours a run (notes)
     return specs_of(NAME, runs, entries)
 

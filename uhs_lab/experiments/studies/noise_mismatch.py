@@ -5,7 +5,14 @@ from __future__ import annotations
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
-from uhs_lab.experiments.studies.options import cheap_seeds, notes, particles, specs_of, steps
+from uhs_lab.experiments.studies.options import (
+    cheap_seeds,
+    notes,
+    particles,
+    specs_of,
+    steps,
+    thesis_filter,
+)
 from uhs_lab.experiments.verdicts import Judgement, Rows, compare, equivalent, join
 
 NAME = "noise_mismatch"
@@ -18,15 +25,15 @@ CONFIGS = {(v, f, n): Config(f, n, group=v) for v in VARIANTS for f, n in RUNS}
 def specs(runs: int, scale: str) -> list[RunSpec]:
     """The whole dense road (432 landmarks), each noise extreme; FastSLAM 1.0 (the
     motion-proposal FastSLAM the sample-impoverishment claim is about) with 200 and 5000
-    particles, FastSLAM 2.0 beside it (200), HybridSLAM and UHS with 200."""
+    particles, FastSLAM 2.0 beside it (200), HybridSLAM and UHS with 200 (UHS with
+    Stirling's sigma points, and with the scaled Merwe rule as variant ``merwe``)."""
     cheap, costly = [], []
     for v in VARIANTS:
         for f, n in RUNS:
-            entry = (CONFIGS[v, f, n], dict(
+            (costly if n == 5000 else cheap).extend(thesis_filter(CONFIGS[v, f, n], dict(
                 scenario="dense_road", scenario_kwargs={"noise": v},
                 env_kwargs={"max_detections": 32}, max_steps=steps(scale, None, 400),
-                n_particles=particles(scale, n), tags={"variant": v}))
-            (costly if n == 5000 else cheap).append(entry)
+                n_particles=particles(scale, n), tags={"variant": v})))
     # the rule's seeds per configuration: a 200-particle run costs seconds, a
     # 5000-particle one minutes (``runs``)
     return specs_of(NAME, cheap_seeds(runs, scale), cheap) + specs_of(NAME, runs, costly)

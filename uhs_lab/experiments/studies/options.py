@@ -4,6 +4,7 @@ what they do, and the helpers that turn configurations into specs."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from importlib import resources
 from typing import Any
 
@@ -11,12 +12,35 @@ import filters
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import NoiseSpec, RunSpec
 
-#: §5.1.1's "mixture of exponential and Gaussian" noise, as the project reads it (one-sided):
-#: on the motion (v_e [m/s], steering [rad]) and on the laser (range [m], bearing [rad])
+#: §5.1.1's "mixture of exponential and Gaussian" noise, zero-mean like every noise of the
+#: thesis (§4.4.4: "white, zero-mean, and independent"): the exponential term takes a
+#: random sign. On the motion (v_e [m/s], steering [rad]) and on the laser (range [m],
+#: bearing [rad]); the weight and the exponential scale (3 sigma) are the project's, the
+#: thesis states neither.
 MIXTURE = NoiseSpec("mixture", (0.3, math.radians(3.0)), weight=0.3,
-                    exp_scale=(0.9, math.radians(9.0)))
+                    exp_scale=(0.9, math.radians(9.0)), symmetric=True)
 MIXTURE_R = NoiseSpec("mixture", (0.1, math.radians(1.0)), weight=0.3,
-                      exp_scale=(0.3, math.radians(3.0)))
+                      exp_scale=(0.3, math.radians(3.0)), symmetric=True)
+#: the study's first edition's mixture, one-sided: a bias (mean 0.27 m/s and 2.7 deg on the
+#: motion, 0.09 m and 0.9 deg on the laser) the thesis does not state; kept as a named
+#: robustness variant (``one_sided``) of §5.1.1
+ONE_SIDED = NoiseSpec("mixture", MIXTURE.sigma, weight=MIXTURE.weight,
+                      exp_scale=MIXTURE.exp_scale)
+ONE_SIDED_R = NoiseSpec("mixture", MIXTURE_R.sigma, weight=MIXTURE_R.weight,
+                        exp_scale=MIXTURE_R.exp_scale)
+#: the mixture's Gaussian part alone, on the laser: §5.1.2 names the motion noise only
+#: as non-Gaussian
+LASER_GAUSSIAN = NoiseSpec("gaussian", MIXTURE_R.sigma)
+
+#: the thesis' sigma-point rule for UHS and its UKF-SLAM: Stirling's interpolation (§4.5,
+#: §5.3.1), the central-difference rule of :mod:`filters.sigma_points`
+STIRLING = "cdkf"
+#: the label variants of the thesis' filters run otherwise: the scaled Merwe rule (the
+#: package's default), and UHS closing loops by the thesis' selection (§5.2, §5.3.3:
+#: ``loop_closure="select"``) instead of map joining (§3.4, the package's default)
+MERWE, SELECT = "merwe", "select"
+#: the filters whose sigma-point rule the study sets
+SIGMA_POINT_FILTERS = ("ukf", "uhs")
 
 #: every filter of the thesis' comparison (FastSLAM 1.0 is the thesis' FastSLAM)
 ALL_FILTERS = ("ekf", "ukf", "fastslam1", "fastslam2", "hybrid", "uhs")
@@ -84,11 +108,55 @@ def notes(name: str) -> str:
 Entry = tuple[Config, dict[str, Any]]
 
 
-def specs_of(name: str, runs: int, entries: list[Entry]) -> list[RunSpec]:
+def specs_of(name: str, runs: int, entries: list[Entry], *,
+             field_per_seed: bool = False) -> list[RunSpec]:
     """One spec per entry and seed ``0 .. runs-1``; an entry is a configuration (its
-    label and filter) and the other :class:`RunSpec` fields of its runs."""
-    return [RunSpec(experiment=name, label=config.label, filter=config.filter, seed=seed, **kw)
-            for config, kw in entries for seed in range(runs)]
+    label and filter) and the other :class:`RunSpec` fields of its runs. With
+    ``field_per_seed`` each seed drives through its own landmark field (the env's
+    ``scenario_seed`` is the run's seed), not seed 0's for every run."""
+    def env(kw: dict[str, Any], seed: int) -> dict[str, Any]:
+        if not field_per_seed:
+            return kw
+        return {**kw, "env_kwargs": {**kw.get("env_kwargs", {}), "scenario_seed": seed}}
+
+    return [RunSpec(experiment=name, label=config.label, filter=config.filter, seed=seed,
+                    **env(kw, seed)) for config, kw in entries for seed in range(runs)]
+
+
+def stirling(f: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Filter ``f``'s ``options`` with the thesis' sigma-point rule (:data:`STIRLING`) set
+    where ``f`` has one (UKF-SLAM's own, UHS's global UKF's); other filters' unchanged."""
+    opts = dict(options or {})
+    if f == "ukf":
+        opts["sigma_points"] = STIRLING
+    elif f == "uhs":
+        opts["global_options"] = {**opts.get("global_options", {}), "sigma_points": STIRLING}
+    return opts
+
+
+def variant(config: Config, name: str) -> Config:
+    """``config`` with the label variant ``name`` appended (``uhs/200`` -> ``uhs/200/merwe``)."""
+    return replace(config, variant=(*config.variant, name))
+
+
+def thesis_filter(config: Config, kw: dict[str, Any], *, merwe: bool = True,
+                  select: bool = False) -> list[Entry]:
+    """The entries of ``config`` run as the thesis writes it: UKF-SLAM and UHS with
+    Stirling's sigma points (:func:`stirling`), and their named variants — ``merwe`` (the
+    scaled Merwe rule) unless ``merwe=False``, and for UHS with ``select`` the thesis'
+    loop-closure rule (``select``: Stirling's points, selection instead of joining).
+    Another filter: ``config`` with ``kw`` alone. ``kw`` as an entry's."""
+    f = config.filter
+    if f not in SIGMA_POINT_FILTERS:
+        return [(config, kw)]
+    base = kw.get("filter_options", {})
+    entries = [(config, {**kw, "filter_options": stirling(f, base)})]
+    if merwe:
+        entries.append((variant(config, MERWE), {**kw, "filter_options": dict(base)}))
+    if select and f == "uhs":
+        entries.append((variant(config, SELECT), {**kw, "filter_options": stirling(
+            f, {**base, "loop_closure": "select"})}))
+    return entries
 
 
 def with_smoother(entries: list[Entry], config: Config, **kw: Any) -> list[Entry]:

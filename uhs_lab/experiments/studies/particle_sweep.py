@@ -5,7 +5,7 @@ from __future__ import annotations
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
-from uhs_lab.experiments.studies.options import notes, specs_of, steps
+from uhs_lab.experiments.studies.options import notes, specs_of, steps, stirling
 from uhs_lab.experiments.verdicts import Judgement, Rows, join, knee_below, knee_interval
 
 NAME = "particle_sweep"
@@ -23,10 +23,11 @@ CURVES = {f: Config(f) for f in FILTERS}
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
     """The thesis' road of §5.1.3 (432 landmarks) with the default motion and laser noise
-    (the thesis does not state this run's noise), particle counts 1..5000."""
+    (the thesis does not state this run's noise), particle counts 1..5000; UHS with
+    Stirling's sigma points (no Merwe variant: UHS's sweep costs CPU-hours)."""
     ns = SWEEP if scale == "full" else SMALL_SWEEP
     entries = [(Config(f, n), dict(
-        scenario="dense_road", scenario_kwargs={"noise": "default"},
+        scenario="dense_road", scenario_kwargs={"noise": "default"}, filter_options=stirling(f),
         env_kwargs={"max_detections": 32}, max_steps=steps(scale, None, 300), n_particles=n,
         tags={"particles": n})) for f in FILTERS for n in ns]
     # no iSAM2 yardstick: on the whole road it costs about a CPU-hour a run (notes)

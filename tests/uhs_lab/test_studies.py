@@ -73,6 +73,7 @@ def test_every_claim_reads_only_configurations_the_experiment_runs(name):
 
 
 @pytest.mark.integration
+@pytest.mark.timeout(600)  # every configuration of every study, small: about a minute
 def test_every_experiment_runs_small_and_reports(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # datasets are found from the project, not the cwd
     names = [n for n in EXPERIMENTS if not n.startswith("real_") or _has_data(n)]

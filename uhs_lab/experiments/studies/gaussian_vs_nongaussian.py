@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import claim, not_comparable
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
     ALL_FILTERS,
+    MERWE,
     MIXTURE,
     MIXTURE_R,
     ONE_SIDED,
@@ -17,9 +19,10 @@ from uhs_lab.experiments.studies.options import (
     specs_of,
     steps,
     thesis_filter,
+    variant,
     with_smoother,
 )
-from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, mean_of
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare
 
 NAME = "gaussian_vs_nongaussian"
 #: the worlds: (noise, what the filters are told, its label setting). ``mixture`` is
@@ -57,16 +60,36 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
     return specs_of(NAME, runs, entries)
 
 
+ONE_SIDED_NOMINAL = CONFIGS["one_sided", "nominal"]
+ONE_SIDED_TRUE = CONFIGS["one_sided", "true"]
+
+
 def judge_ekf(rows: Rows) -> Judgement:
-    j = compare(rows, GAUSSIAN["ekf"], NOMINAL["ekf"])
-    e, g = mean_of(rows, NOMINAL["ekf"]), mean_of(rows, GAUSSIAN["ekf"])
-    return Judgement(f"EKF RMSE {g:.3f} m (Gaussian) vs {e:.3f} m (mixture, nominal model; "
-                     f"thesis: an offset of about 10 m); {j.measured}", j.verdict, j.detail)
+    """Second edition: "fragile" is EKF-SLAM's RMSE under the zero-mean mixture, told the
+    nominal Gaussian, above its RMSE in the Gaussian world (paired); the thesis' "offset
+    about 10 m" is under a road and noise it does not state — not comparable, reported
+    beside with the one-sided (biased) mixture's result."""
+    return claim([("EKF-SLAM above its Gaussian-world RMSE",
+                   compare(rows, GAUSSIAN["ekf"], NOMINAL["ekf"]))],
+                 beside=[("the thesis' ≈10 m", not_comparable(
+                     rows, NOMINAL["ekf"], GAUSSIAN["ekf"], 10.0,
+                     why="the thesis' road and noise magnitudes are not stated")),
+                     ("one-sided mixture", compare(rows, GAUSSIAN["ekf"],
+                                                   ONE_SIDED_NOMINAL["ekf"]))])
 
 
-def judge_uhs_beats_gaussian_filters(world: dict[str, Config]):
+def judge_uhs_beats_gaussian_filters(world: dict[str, Config], one_sided: dict[str, Config]):
+    """UHS (Stirling) below EKF-SLAM and UKF-SLAM (Stirling), paired: the decisive parts;
+    the Merwe rule's UHS and UKF and the one-sided mixture's world beside."""
     def judge(rows: Rows) -> Judgement:
-        return join([("", compare(rows, world["uhs"], world[other])) for other in ("ekf", "ukf")])
+        uhs = world["uhs"]
+        return claim(
+            [(f"vs {other}", compare(rows, uhs, world[other])) for other in ("ekf", "ukf")],
+            beside=[("Merwe rule: UHS vs UKF-SLAM", compare(
+                        rows, variant(uhs, MERWE), variant(world["ukf"], MERWE))),
+                    *((f"one-sided mixture: vs {other}",
+                       compare(rows, one_sided["uhs"], one_sided[other]))
+                      for other in ("ekf", "ukf"))])
 
     return judge
 
@@ -78,8 +101,9 @@ EXPERIMENT = Experiment(
         Claim("EKF-SLAM is fragile under non-Gaussian (exponential + Gaussian) noise when it "
               "assumes Gaussian noise", judge_ekf, needs=(GAUSSIAN["ekf"], NOMINAL["ekf"])),
         Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every filter "
-              "told the true noise", judge_uhs_beats_gaussian_filters(TRUE),
+              "told the true noise", judge_uhs_beats_gaussian_filters(TRUE, ONE_SIDED_TRUE),
               needs=tuple(TRUE[f] for f in ("uhs", "ekf", "ukf"))),
         Claim("UHS copes with the non-Gaussian noise better than EKF/UKF-SLAM, every filter "
-              "told the nominal Gaussian", judge_uhs_beats_gaussian_filters(NOMINAL),
+              "told the nominal Gaussian",
+              judge_uhs_beats_gaussian_filters(NOMINAL, ONE_SIDED_NOMINAL),
               needs=tuple(NOMINAL[f] for f in ("uhs", "ekf", "ukf")))))

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import at_most, claim
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
+    MERWE,
     NO_TRACK_MANAGEMENT,
     SIM_ASSOCIATION,
     notes,
@@ -13,13 +15,16 @@ from uhs_lab.experiments.studies.options import (
     specs_of,
     steps,
     thesis_filter,
+    variant,
 )
-from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value, mean_of
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare, mean_of
 
 NAME = "landmark_distribution"
 FIELDS = ("uniform", "random")
 FILTERS = ("ekf", "fastslam1", "fastslam2", "hybrid", "uhs")
 CONFIGS = {(s, f): Config(f, group=s) for s in FIELDS for f in FILTERS}
+#: the thesis' error range of UHS's landmark estimates [m] per field (±, per axis)
+THESIS_ERROR = {"uniform": 0.30, "random": 0.40}
 #: the particle filters' count, the thesis' (§5.4.1: "200 particles are used")
 PARTICLES = 200
 
@@ -45,10 +50,16 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 
 def judge_errors(rows: Rows) -> Judgement:
-    """The thesis' error figures of UHS: ±0.30 m (uniform, §5.4.1), ±0.40 m (random,
-    Fig. 5.40), read as the map RMSE (the thesis quotes one landmark's spread)."""
-    return join([("", matches_value(rows, CONFIGS["uniform", "uhs"], 0.30, key="map_rmse")),
-                 ("", matches_value(rows, CONFIGS["random", "uhs"], 0.40, key="map_rmse"))])
+    """The thesis' error figures of UHS: "within" ±0.30 m (uniform, §5.4.1) and ±0.40 m
+    (random, Fig. 5.40) — one landmark's per-axis error range — judged one-sided as an
+    upper bound on the whole map's RMSE (a stricter reading: a filter better than the
+    figure holds). The Merwe rule beside."""
+    def bound(cfg, limit):
+        return at_most(rows, cfg, limit, key="map_rmse", claim="within")
+
+    return claim([(f, bound(CONFIGS[f, "uhs"], lim)) for f, lim in THESIS_ERROR.items()],
+                 beside=[(f"{f}, Merwe rule", bound(variant(CONFIGS[f, "uhs"], MERWE), lim))
+                         for f, lim in THESIS_ERROR.items()])
 
 
 AMBIGUITY = ("fastslam1", "fastslam2", "hybrid", "uhs")
@@ -62,9 +73,9 @@ def judge_ambiguity(rows: Rows) -> Judgement:
             if r.get("map_in_2sigma") is not None else r for r in rows]  # the caller's stay
     shares = ", ".join(f"{f} {100 * mean_of(rows, CONFIGS['random', f], 'map_out_2sigma'):.0f} %"
                        for f in AMBIGUITY)
-    parts = join([("", compare(rows, CONFIGS["random", a], CONFIGS["random", b],
-                               key="map_out_2sigma"))
-                  for a, b in (("uhs", "hybrid"), ("hybrid", "fastslam1"))])
+    parts = claim([(f"{a} below {b}", compare(rows, CONFIGS["random", a], CONFIGS["random", b],
+                                              key="map_out_2sigma"))
+                   for a, b in (("uhs", "hybrid"), ("hybrid", "fastslam1"))])
     return Judgement(f"outside 2σ: {shares} (thesis 60 / 30 / 15 % FastSLAM / HS / UHS); "
                      f"{parts.measured}", parts.verdict, parts.detail)
 

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import claim, nees_ratio
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
+    MERWE,
+    SELECT,
     notes,
     particles,
     specs_of,
     steps,
     thesis_filter,
+    variant,
     with_smoother,
 )
 from uhs_lab.experiments.verdicts import Judgement, Rows, consistent
@@ -21,6 +25,9 @@ UHS = Config("uhs", 200)
 UHS_NOSPREAD = Config("uhs", 200, variant="nospread")
 UKF = Config("ukf")
 ISAM2 = Config("isam2")
+#: UHS as the thesis writes it (Stirling's points, loops closed by selection), and the
+#: variants run beside it
+UHS_SELECT, UHS_MERWE = variant(UHS, SELECT), variant(UHS, MERWE)
 
 
 def specs(runs: int, scale: str) -> list[RunSpec]:
@@ -38,14 +45,20 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 
 def judge(rows: Rows) -> Judgement:
-    j = consistent(rows, UHS)
-    off = consistent(rows, UHS_NOSPREAD)
-    return Judgement(f"{j.measured}; without the small-sample factor: {off.measured}",
-                     j.verdict, j.detail)
+    """Second edition: UHS as the thesis writes it is consistent — its per-seed mean NEES
+    within 10 % of the iSAM2 smoother's (paired; only where iSAM2 passes its own band).
+    Beside: map joining (the principled variant), the Merwe rule, no small-sample
+    factor, UKF-SLAM, and the first edition's band rule."""
+    return claim([("UHS (Stirling, selection)", nees_ratio(rows, UHS_SELECT, ISAM2))], beside=[
+        ("UHS with map joining", nees_ratio(rows, UHS, ISAM2)),
+        ("UHS, Merwe rule", nees_ratio(rows, UHS_MERWE, ISAM2)),
+        ("UHS without the small-sample factor", nees_ratio(rows, UHS_NOSPREAD, ISAM2)),
+        ("UKF-SLAM", nees_ratio(rows, UKF, ISAM2)),
+        ("the first edition's band rule", consistent(rows, UHS_SELECT))])
 
 
 EXPERIMENT = Experiment(
     NAME, "5.2.1", "loop closing: NEES/NIS and sigma bounds over time", specs, runs=30,
     notes=notes(NAME),
     claims=(Claim("§5.2.1: UHS stays consistent through loop closure (NEES and NIS, Figs "
-                  "5.18-5.19)", judge, needs=(UHS,)),))
+                  "5.18-5.19)", judge, needs=(UHS_SELECT, ISAM2)),))

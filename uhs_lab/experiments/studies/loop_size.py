@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import nees_ratio
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
     MERWE,
+    SELECT,
     notes,
     particles,
     specs_of,
@@ -19,9 +23,7 @@ from uhs_lab.experiments.verdicts import (
     Rows,
     Verdict,
     compare,
-    consistent,
     join,
-    verdict_of,
 )
 
 #: the thesis' loop-size field (§5.2.2): areas [m²]; the thesis' 100-500 m² are too small
@@ -32,12 +34,15 @@ SIDES = (60.0, 100.0, 200.0)
 #: the largest area each filter stays consistent up to, the thesis' Fig. 5.21
 THESIS_AREA = {"fastslam1": 200, "hybrid": 500, "uhs": 1000}
 #: the filter variants of both sweeps: (filter, ablation, its options). UHS with
-#: Stirling's sigma points (the thesis'), and with the scaled Merwe rule (``merwe``)
+#: Stirling's sigma points (the thesis'), closing loops by the thesis' selection
+#: (``select``, §5.2: the faithful configuration) or by map joining (the principled
+#: variant, the package's default), and with the scaled Merwe rule (``merwe``)
 VARIANTS = (("fastslam1", (), {}), ("fastslam2", (), {}), ("hybrid", (), {}),
             ("uhs", (), stirling("uhs")),
             ("hybrid", ("nospread",), {"spread_correction": False}),
             ("uhs", ("nospread",), stirling("uhs", {"spread_correction": False})),
-            ("uhs", (MERWE,), {}))
+            ("uhs", (MERWE,), {}),
+            ("uhs", (SELECT,), stirling("uhs", {"loop_closure": "select"})))
 #: each variant's name in the claims' text
 VARIANT_NAMES = {(f, v): "/".join((f, *v)) for f, v, _ in VARIANTS}
 
@@ -67,45 +72,79 @@ def values_in(rows: Rows, key: str) -> list[int]:
     return sorted({int(r[key]) for r in rows if r.get(key)})
 
 
-def largest_consistent(rows: Rows, f: str, variant: tuple[str, ...], key: str) -> int:
-    """The largest swept value up to which the variant is consistent at every value (0:
-    not even at the first)."""
-    largest = 0
+def consistent_up_to(rows: Rows, f: str, variant: tuple[str, ...], key: str
+                     ) -> tuple[int, float, str]:
+    """The largest swept value up to which the variant is consistent, as an interval:
+    ``(lo, hi, why)``. Consistent at a value: its per-seed mean NEES within 10 % of the
+    iSAM2 smoother's there (:func:`~uhs_lab.experiments.rule2.nees_ratio`, judged only
+    where iSAM2 passes its own band). ``lo``: consistent at every value up to it (0: not
+    even at the first); ``hi`` equals ``lo`` where the next value *does not hold* or
+    none is left, else ``inf`` (that value is inconclusive or not comparable: ``why``)."""
+    lo = 0
     for v in values_in(rows, key):
-        if consistent(rows, config(f, v, variant)).verdict is not Verdict.HOLDS:
-            break
-        largest = v
-    return largest
+        j = nees_ratio(rows, config(f, v, variant), config("isam2", v))
+        if j.verdict is Verdict.HOLDS:
+            lo = v
+            continue
+        if j.verdict is Verdict.DOES_NOT_HOLD:
+            return lo, lo, ""
+        return lo, math.inf, f"{j.text} at {v}"
+    return lo, lo, ""
 
 
-def _largest(rows: Rows, key: str) -> dict[str, int]:
-    return {VARIANT_NAMES[f, v]: largest_consistent(rows, f, v, key) for f, v, _ in VARIANTS}
+def _interval(lo: int, hi: float) -> str:
+    return f"{lo or 'none'}" if hi == lo else f"at least {lo or 'none'}"
+
+
+def _larger(rows: Rows, key: str, unit: str, thesis: dict[str, int] | None = None
+            ) -> Judgement:
+    """UHS (Stirling, selection: the faithful configuration) consistent up to a larger
+    value than HybridSLAM and FastSLAM 1.0: *holds* when its interval lies above both
+    others', *does not hold* when one of them lies above UHS's, a tie or an overlap
+    *inconclusive*; every variant's interval reported."""
+    got = {name: consistent_up_to(rows, f, v, key) for (f, v), name in VARIANT_NAMES.items()}
+    faithful = got[VARIANT_NAMES["uhs", (SELECT,)]]
+    rivals = [got["hybrid"], got["fastslam1"]]
+    if faithful[0] > max(hi for _, hi, _ in rivals):
+        verdict, detail = Verdict.HOLDS, ""
+    elif faithful[1] < max(lo for lo, _, _ in rivals):
+        verdict, detail = Verdict.DOES_NOT_HOLD, ""
+    else:
+        tie = all(lo == hi for lo, hi, _ in (faithful, *rivals))
+        verdict, detail = Verdict.INCONCLUSIVE, "tied" if tie else "the intervals overlap"
+    txt = ", ".join(f"{name} {_interval(lo, hi)}" + (f" ({why})" if why else "")
+                    for name, (lo, hi, why) in got.items())
+    ref = ", ".join(f"{100 * r['nees_in_band']:.0f} %" for r in _isam2_shares(rows))
+    text = (f"consistent (NEES within 10 % of iSAM2's) at every {key} up to [{unit}]: {txt}; "
+            f"iSAM2 in its own band: {ref or '—'} at {values_in(rows, key)}")
+    if thesis:
+        text += "; thesis: " + ", ".join(f"{f} {a}" for f, a in thesis.items())
+    return Judgement(text, verdict, detail)
+
+
+def _isam2_shares(rows: Rows) -> list[dict]:
+    seen, out = set(), []
+    for r in rows:
+        if r.get("filter") == "isam2" and r.get("nees_in_band") is not None \
+                and r["label"] not in seen:
+            seen.add(r["label"])
+            out.append(r)
+    return sorted(out, key=lambda r: float(r["label"].split("/")[1]))
 
 
 def judge_area(rows: Rows) -> Judgement:
     """Thesis §5.2.2 / Fig. 5.21: UHS stays consistent up to a larger area than HS and
-    FastSLAM. *Consistent* at an area: :func:`consistent` (the N-run NEES band rule on
-    >= 90 % of steps). *holds* when UHS's largest consistent area exceeds both others',
-    *does not hold* otherwise (ties included: the claim is "larger"); the hybrids
-    without the small-sample factor are reported beside."""
-    largest = _largest(rows, "area")
-    txt = ", ".join(f"{f} {a or 'none'}" for f, a in largest.items())
-    thesis = ", ".join(f"{f} {a}" for f, a in THESIS_AREA.items())
-    ok = largest["uhs"] > max(largest["hybrid"], largest["fastslam1"])
-    return Judgement(f"consistent at every area up to [m²]: {txt} (areas "
-                     f"{values_in(rows, 'area')}; thesis: {thesis})", verdict_of(ok))
+    FastSLAM (second edition: :func:`_larger`; the thesis' thresholds beside)."""
+    return _larger(rows, "area", "m²", THESIS_AREA)
 
 
 def judge_area_rmse(rows: Rows) -> Judgement:
-    return join([(f"{a} m²", compare(rows, config("uhs", a), config("fastslam1", a)))
+    return join([(f"{a} m²", compare(rows, config("uhs", a, (SELECT,)), config("fastslam1", a)))
                  for a in values_in(rows, "area")])
 
 
 def judge_side(rows: Rows) -> Judgement:
-    largest = _largest(rows, "side")
-    txt = ", ".join(f"{f} {a or 'none'}" for f, a in largest.items())
-    ok = largest["uhs"] > max(largest["hybrid"], largest["fastslam1"])
-    return Judgement(f"consistent at every side up to [m]: {txt}", verdict_of(ok))
+    return _larger(rows, "side", "m")
 
 
 def loop_size_specs(runs: int, scale: str) -> list[RunSpec]:
@@ -123,8 +162,8 @@ def extension_specs(runs: int, scale: str) -> list[RunSpec]:
                  SIDES if scale == "full" else SIDES[:1])
 
 
-#: what both claims of consistency read: every variant at every value
-NEEDS = tuple(dict.fromkeys(Config(f) for f, _, _ in VARIANTS))
+#: what both claims of consistency read: every variant and iSAM2 at every value
+NEEDS = (*dict.fromkeys(Config(f) for f, _, _ in VARIANTS), Config("isam2"))
 
 LOOP_SIZE = Experiment(
     "loop_size", "5.2.2", "consistency vs loop area at 1 landmark per m² (Fig. 5.21), 100 "

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import claim, not_comparable
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
     ALL_FILTERS,
+    SELECT,
     notes,
     particles,
     specs_of,
     steps,
     thesis_filter,
+    variant,
     with_smoother,
 )
-from uhs_lab.experiments.verdicts import Judgement, Rows, compare, join, matches_value
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare
 
 NAME = "map_evolution"
 FIELDS = ("domestic", "clusters")
@@ -38,18 +41,34 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
     return specs_of(NAME, runs, entries)
 
 
+#: UHS as the thesis writes it (Stirling's points, loops closed by selection, §5.3.3)
+FAITHFUL = {s: variant(CONFIGS[s, "uhs"], SELECT) for s in FIELDS}
+
+
 def judge_domestic(rows: Rows) -> Judgement:
-    uhs = CONFIGS["domestic", "uhs"]
-    return join([("", matches_value(rows, uhs, 0.35)),
-                 ("", matches_value(rows, uhs, 0.02, key="orientation_rmse", unit="rad"))])
+    """Second edition: the thesis' figures (≈0.35 m, ≈0.02 rad) are under noise it does
+    not state — not comparable; UHS reported relative to EKF-SLAM (both figures), and
+    the principled variant (map joining) beside."""
+    uhs, ekf = FAITHFUL["domestic"], CONFIGS["domestic", "ekf"]
+    return claim([("position RMSE", not_comparable(rows, uhs, ekf, 0.35)),
+                  ("heading RMSE", not_comparable(rows, uhs, ekf, 0.02,
+                                                  key="orientation_rmse"))],
+                 beside=[("UHS with map joining", not_comparable(
+                     rows, CONFIGS["domestic", "uhs"], ekf, 0.35))])
 
 
 CLUSTER_RIVALS = ("ekf", "ukf", "fastslam1", "hybrid")
 
 
 def judge_clusters(rows: Rows) -> Judgement:
-    return join([("", compare(rows, CONFIGS["clusters", "uhs"], CONFIGS["clusters", other]))
-                 for other in CLUSTER_RIVALS])
+    """UHS (the faithful configuration) below each rival the thesis names (paired);
+    map joining beside."""
+    return claim([(f"vs {other}", compare(rows, FAITHFUL["clusters"],
+                                          CONFIGS["clusters", other]))
+                  for other in CLUSTER_RIVALS],
+                 beside=[(f"UHS with map joining vs {other}", compare(
+                     rows, CONFIGS["clusters", "uhs"], CONFIGS["clusters", other]))
+                     for other in CLUSTER_RIVALS])
 
 
 EXPERIMENT = Experiment(
@@ -57,7 +76,9 @@ EXPERIMENT = Experiment(
     "particles), known ids", specs, notes=notes(NAME), runs=30, reference_columns=("field",),
     claims=(
         Claim("§5.3: on the domestic map UHS with 300 particles reaches an RMSE of ≈0.35 m "
-              "and ≈0.02 rad", judge_domestic, needs=(CONFIGS["domestic", "uhs"],)),
+              "and ≈0.02 rad", judge_domestic,
+              needs=(FAITHFUL["domestic"], CONFIGS["domestic", "ekf"])),
         Claim("§5.3 (Fig. 5.23): with a few clustered landmarks UHS is more accurate than "
               "EKF/UKF-SLAM, FastSLAM and HS", judge_clusters,
-              needs=tuple(CONFIGS["clusters", f] for f in ("uhs", *CLUSTER_RIVALS)))))
+              needs=(FAITHFUL["clusters"],
+                     *(CONFIGS["clusters", f] for f in CLUSTER_RIVALS)))))

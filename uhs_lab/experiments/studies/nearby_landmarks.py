@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from uhs_lab.experiments.claims import Claim, Experiment, all_of
+from uhs_lab.experiments import rule2
+from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
     LASER_GAUSSIAN,
+    MERWE,
     MIXTURE,
     NO_TRACK_MANAGEMENT,
     SIM_ASSOCIATION,
@@ -15,8 +17,9 @@ from uhs_lab.experiments.studies.options import (
     specs_of,
     steps,
     thesis_filter,
+    variant,
 )
-from uhs_lab.experiments.verdicts import compare, equivalent
+from uhs_lab.experiments.verdicts import Judgement, Rows, compare, equivalent
 
 NAME = "nearby_landmarks"
 ASSOCIATIONS = ("unknown", "known")
@@ -62,18 +65,25 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 
 def claim(text: str, assoc: str) -> Claim:
-    """"Matches" is an equivalence within 10 % of FastSLAM(1000)'s RMSE (two one-sided
-    tests), against the thesis' FastSLAM (1.0) and FastSLAM 2.0; "EKF fails" is EKF's
-    RMSE above UHS's (paired). Each part decided on its own configurations."""
+    """Second edition: "matches" is an equivalence within 10 % of FastSLAM 1.0 (1000)'s
+    RMSE (two one-sided tests; the thesis' FastSLAM, Appendix B), "EKF fails" EKF's RMSE
+    above UHS's (paired): the decisive parts. FastSLAM 2.0 (1000), outside the thesis'
+    comparison, and UHS with the Merwe rule are reported beside."""
     uhs, ekf = CONFIGS[assoc, "uhs", 100], CONFIGS[assoc, "ekf", None]
-    parts = [Claim(f"matches FastSLAM {v} (1000)",
-                   lambda rows, b=CONFIGS[assoc, f, 1000]: equivalent(rows, uhs, b, margin=0.10),
-                   needs=(uhs, CONFIGS[assoc, f, 1000]))
-             for v, f in (("1.0", "fastslam1"), ("2.0", "fastslam2"))
-             if (assoc, f, 1000) not in NOT_RUN]
-    parts.append(Claim("EKF-SLAM fails (above UHS)", lambda rows: compare(rows, uhs, ekf),
-                       needs=(uhs, ekf)))
-    return all_of(text, *parts)
+    fs1, fs2 = CONFIGS[assoc, "fastslam1", 1000], CONFIGS[assoc, "fastslam2", 1000]
+    merwe = variant(uhs, MERWE)
+
+    def judge(rows: Rows) -> Judgement:
+        beside = [("matches FastSLAM 2.0 (1000)", equivalent(rows, uhs, fs2, margin=0.10))]
+        if any(r.get("label") == merwe.label for r in rows):
+            beside.append(("UHS with the Merwe rule matches FastSLAM 1.0 (1000)",
+                           equivalent(rows, merwe, fs1, margin=0.10)))
+        return rule2.claim([("matches FastSLAM 1.0 (1000)", equivalent(rows, uhs, fs1,
+                                                                       margin=0.10)),
+                            ("EKF-SLAM fails (above UHS)", compare(rows, uhs, ekf))],
+                           beside=beside)
+
+    return Claim(text, judge, needs=(uhs, fs1, ekf))
 
 
 EXPERIMENT = Experiment(

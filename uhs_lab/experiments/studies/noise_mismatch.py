@@ -4,14 +4,17 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import claim
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import (
+    MERWE,
     cheap_seeds,
     notes,
     particles,
     specs_of,
     steps,
     thesis_filter,
+    variant,
 )
 from uhs_lab.experiments.verdicts import Judgement, Rows, compare, equivalent, join
 
@@ -40,9 +43,17 @@ def specs(runs: int, scale: str) -> list[RunSpec]:
 
 
 def judge_mismatch(rows: Rows) -> Judgement:
-    """UHS(200) below FastSLAM 1.0(200) in both extremes (paired), FastSLAM 2.0 beside."""
-    return join([(v, compare(rows, CONFIGS[v, "uhs", 200], CONFIGS[v, f, 200]))
-                 for v in VARIANTS for f in ("fastslam1", "fastslam2")])
+    """Second edition: UHS(200) below FastSLAM 1.0(200) in both extremes (paired: the
+    decisive parts, the thesis' FastSLAM); FastSLAM 2.0 and the Merwe rule beside."""
+    return claim([(f"{v}: vs fastslam1", compare(rows, CONFIGS[v, "uhs", 200],
+                                                 CONFIGS[v, "fastslam1", 200]))
+                  for v in VARIANTS],
+                 beside=[*((f"{v}: vs fastslam2", compare(rows, CONFIGS[v, "uhs", 200],
+                                                          CONFIGS[v, "fastslam2", 200]))
+                           for v in VARIANTS),
+                         *((f"{v}: Merwe rule vs fastslam1", compare(
+                             rows, variant(CONFIGS[v, "uhs", 200], MERWE),
+                             CONFIGS[v, "fastslam1", 200])) for v in VARIANTS)])
 
 
 def judge_mismatch_large(rows: Rows) -> Judgement:
@@ -57,7 +68,7 @@ EXPERIMENT = Experiment(
         Claim("§5.1.3: UHS copes with both noise extremes better than FastSLAM with the same "
               "particles (200)", judge_mismatch,
               needs=tuple(CONFIGS[v, f, 200] for v in VARIANTS
-                          for f in ("uhs", "fastslam1", "fastslam2"))),
+                          for f in ("uhs", "fastslam1"))),
         Claim("§5.1.3: UHS with 200 particles matches FastSLAM with 5000 (within 10 %)",
               judge_mismatch_large,
               needs=tuple(CONFIGS[v, f, n] for v in VARIANTS

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.labels import Config
+from uhs_lab.experiments.rule2 import claim, knee_below_or_tie
 from uhs_lab.experiments.spec import RunSpec
 from uhs_lab.experiments.studies.options import notes, specs_of, steps, stirling
-from uhs_lab.experiments.verdicts import Judgement, Rows, join, knee_below, knee_interval
+from uhs_lab.experiments.verdicts import Judgement, Rows, knee, knee_below, knee_interval
 
 NAME = "particle_sweep"
 #: particle counts of the sweep, log-spaced from 1 to 5000 (the thesis: 20 counts from 1
@@ -49,16 +50,23 @@ def judge_knees(rows: Rows) -> Judgement:
         thesis = THESIS_KNEE.get(f)
         knees.append(f"{f} {k:g} [{lo:g}, {hi:g}]" + (f" (thesis ≈{thesis})" if thesis else ""))
     uhs = curve(rows, "uhs")
-    parts = join([(f"UHS vs {other}", knee_below(rows, uhs, curve(rows, other), KNEE_WITHIN))
-                  for other in ("hybrid", "fastslam1")])
+    parts = claim([(f"UHS vs {other}", tie_inconclusive(rows, uhs, curve(rows, other)))
+                   for other in ("hybrid", "fastslam1")])
     return Judgement(f"knee (smallest N within {100 * KNEE_WITHIN:.0f} % of the N={max(SWEEP)} "
                      "RMSE from there on; 95 % bootstrap interval): " + ", ".join(knees) + "; "
                      + parts.measured, parts.verdict, parts.detail)
 
 
+def tie_inconclusive(rows: Rows, a: dict[int, str], b: dict[int, str]) -> Judgement:
+    """"``a``'s knee below ``b``'s" (:func:`knee_below`), a tie *inconclusive* (second
+    edition)."""
+    return knee_below_or_tie(knee_below(rows, a, b, KNEE_WITHIN),
+                             knee(rows, a, KNEE_WITHIN), knee(rows, b, KNEE_WITHIN))
+
+
 def judge_hybrid_knee(rows: Rows) -> Judgement:
     """HybridSLAM's knee below FastSLAM 1.0's (the thesis: ≈700 vs ≈1000)."""
-    return knee_below(rows, curve(rows, "hybrid"), curve(rows, "fastslam1"), KNEE_WITHIN)
+    return tie_inconclusive(rows, curve(rows, "hybrid"), curve(rows, "fastslam1"))
 
 
 EXPERIMENT = Experiment(

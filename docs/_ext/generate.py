@@ -84,10 +84,13 @@ def filter_table() -> str:
 
 
 def verdict_rule() -> str:
+    from uhs_lab.experiments.rule2 import VERDICT_RULE as SECOND
     from uhs_lab.experiments.verdicts import CONSISTENT_SHARE, VERDICT_RULE
 
-    return (VERDICT_RULE + "\n\n"
-            f"Consistency threshold: `CONSISTENT_SHARE = {CONSISTENT_SHARE}`.\n")
+    return (SECOND + "\n\n"
+            f"Band threshold: `CONSISTENT_SHARE = {CONSISTENT_SHARE}`.\n\n"
+            "The first edition's rule (the committed `examples/results/thesis_ch5/REPORT.md` "
+            "was judged by it): " + VERDICT_RULE.removeprefix("**Verdict rule** ") + "\n")
 
 
 def experiments() -> str:
@@ -106,7 +109,9 @@ def results_summary() -> str:
     section)."""
     root = GENERATED.parents[1] / "examples" / "results"
     parts = []
-    for folder in ("thesis_ch5", "real_data"):
+    for folder in ("thesis_ch5_2nd", "thesis_ch5", "real_data"):
+        if not (root / folder / "REPORT.md").exists():
+            continue
         text = (root / folder / "REPORT.md").read_text()
         summary = text.split("## Summary of claims", 1)[1].strip()
         parts += [f"### `examples/results/{folder}/REPORT.md`", "", summary, ""]

@@ -126,9 +126,10 @@ def test_infinite_nees_is_never_dropped_from_the_reported_mean():
 
 
 def test_a_report_without_traces_keeps_what_it_drew_from_them(tmp_path):
-    """A clone has the table, the figures and ``digest.json``, not the traces: the report
-    is the same (NEES-band shares from the digest, trace figures kept) with the absence
-    said; a share recorded for other runs is not reused."""
+    """A clone has the table, the figures, the compact traces and ``digest.json``, not the
+    full traces: the report is the same (NEES-band shares recomputed from the compact
+    traces, trace figures kept) with the absence said; without the compact traces the
+    digest's shares are used, but not one recorded for other runs."""
     import shutil
 
     from uhs_lab.experiments.digest import read_digest, write_digest
@@ -145,8 +146,10 @@ def test_a_report_without_traces_keeps_what_it_drew_from_them(tmp_path):
                    compute=False)  # restores the table's runs, without traces
     second = write_report(tmp_path).read_text()
     absent = [line for line in second.splitlines() if line.startswith("**Traces absent**")]
-    assert len(absent) == 1 and "from `digest.json`" in absent[0]
+    assert len(absent) == 1 and "compact traces" in absent[0]
     assert second.replace(absent[0] + "\n\n", "") == first
+    (tmp_path / "traces" / "loop_closing.npz").unlink()  # the digest's shares, the same
+    assert write_report(tmp_path).read_text() == second
     assert all((tmp_path / f).exists() for f in digest["trace_figures"])
     # a share recorded for other runs (the runs' hash differs) is shown as missing
     lab = sorted(digest["nees_in_band"])[0]

@@ -12,21 +12,22 @@ from pathlib import Path
 import numpy as np
 
 from uhs_gym.metrics import monte_carlo_summary
+from uhs_lab.experiments import compact
 from uhs_lab.experiments.claims import Claim, Experiment
 from uhs_lab.experiments.digest import read_digest, recorded_share, share_record, write_digest
 from uhs_lab.experiments.figures import draw_figures, table_figures
+from uhs_lab.experiments.rule2 import REFERENCE_FAILS, VERDICT_RULE, WORSE_THAN_FIGURE
 from uhs_lab.experiments.store import ResultsStore, code_version, set_aside
 from uhs_lab.experiments.studies import EXPERIMENTS
 from uhs_lab.experiments.sweep import read_coverage, read_table
 from uhs_lab.experiments.traces import (
     WORLD_KEYS,
     natural,
-    nees_in_band,
     scrub_traces,
     without_traces,
     world_key,
 )
-from uhs_lab.experiments.verdicts import VERDICT_RULE, Judgement, Verdict
+from uhs_lab.experiments.verdicts import Judgement, Verdict
 
 
 def _nees_cell(rows: list[dict]) -> str:
@@ -211,20 +212,32 @@ def _judged(claim: Claim, rows: list[dict], incomplete: dict, waiting: list[str]
         return f"not judged ({type(exc).__name__}: {exc})", "—"
 
 
-def _band_shares(out: Path, sub: list[dict], earlier: dict
+def _band_shares(out: Path, name: str, sub: list[dict], earlier: dict
                  ) -> tuple[dict[str, float], list[dict], dict]:
-    """The NEES-band share per label (from the traces, else from the digest's ``earlier``
-    entry of the same runs), the runs without traces, and the new digest entry."""
-    in_band = nees_in_band(out, sub)
+    """The NEES-band share per label — from the compact traces (:mod:`.compact`: made
+    from the full traces where those are here, and written to ``OUT/traces/``; else the
+    committed ones), else from the digest's ``earlier`` entry of the same runs — the runs
+    without full traces, and the new digest entry."""
+    usable = {str(r.get("entry") or r["key"]) for r in sub if r.get("status") == "ok"}
+    full = compact.build_compact(out, sub)
+    runs = {e: c for e, c in {**compact.read_compact(out, name), **full}.items()
+            if e in usable}
+    if full:
+        compact.write_compact(out, name, runs)
+    in_band = compact.nees_in_band(sub, runs)
     absent = without_traces(out, sub)
+    from_digest = False
     for lab in dict.fromkeys(r["label"] for r in absent):
         share = recorded_share(earlier, lab, sub)
-        if share is not None:
+        if lab not in in_band and share is not None:
             in_band[lab] = share
+            from_digest = True
+    source = ("computed by the report from the compact traces (traces/), made from the "
+              "runs' traces" if full else "computed by the report from the committed "
+              "compact traces (traces/)")
     record = {"nees_in_band": {lab: share_record(v, lab, sub)
                                for lab, v in sorted(in_band.items())},
-              "source": earlier.get("source", "") if absent else
-              "computed from the runs' traces by the report"}
+              "source": earlier.get("source", "") if from_digest else source}
     return in_band, absent, record
 
 
@@ -242,8 +255,9 @@ def _absent_text(absent: list[dict], sub: list[dict], in_band: dict[str, float],
     return (f"**Traces absent** for {len(absent)} of {n_ok} runs ({shown}): their rows "
             "come from the committed `results.csv`, their traces were not committed. "
             + (f"NEES-in-band shares: {len(recorded)} of these {len(with_nees)} "
-               "configurations from `digest.json` (computed from the same runs when their "
-               f"traces were present), {len(with_nees) - len(recorded)} shown as —. "
+               "configurations from their committed compact traces (`traces/`) or "
+               "`digest.json` (computed from the same runs when their traces were "
+               f"present), {len(with_nees) - len(recorded)} shown as —. "
                if with_nees else "")
             + (f"Figures over time and maps: the {len(kept)} drawn from the traces "
                "before, not redrawn (they show the runs of that time)."
@@ -271,8 +285,9 @@ def code_versions_text(sub: list[dict], current: str) -> str:
 PREAMBLE = (
     "Each number is a Monte Carlo mean ± the half-width of its 95 % confidence "
     "interval over the runs (seeds) of that configuration. *NEES in band*: the share "
-    "of steps at which the pose NEES averaged over the runs lies inside its 95 % "
-    "chi-square band (3 dof; about 95 % for a consistent filter). *mean NEES* is ∞ "
+    "of scans (every 0.2 s) at which the pose NEES averaged over the runs lies inside "
+    "its 95 % chi-square band (3 dof; about 95 % for a consistent filter), computed "
+    "from the compact traces committed in `traces/`. *mean NEES* is ∞ "
     "when some step's NEES was infinite (a singular pose covariance), with the share "
     "of such steps and the mean over the finite ones beside it. *NIS/dof*: the "
     "normalised innovation squared per degree of freedom over the run (1 for a "
@@ -349,7 +364,7 @@ def _experiment_section(out: Path, name: str, exp: Experiment | None, sub: list[
         return (lines + [f"**Not run**: none of its {coverage[name]['planned']} planned runs "
                          "is stored."] + table + [""], judged, None)
     scrub_traces(out, sub)  # unreadable traces are set aside: those runs have none
-    in_band, absent, record = _band_shares(out, sub, earlier)
+    in_band, absent, record = _band_shares(out, name, sub, earlier)
     reference = exp.reference_columns if exp else WORLD_KEYS
     lines += _runs_table(sub, in_band, reference) + ["", code_versions_text(sub, current)]
     lines += _trajectory_table(sub)
@@ -416,6 +431,49 @@ def _rows(out: Path) -> tuple[list[dict], list[str]]:
                   "`experiment` call writes `results.csv` again.", ""]
 
 
+#: the kinds of verdict the summary counts, in its order: (kind, what it says)
+SUMMARY_KINDS = (
+    ("holds", "hold"),
+    ("worse", "do not hold: worse than the thesis"),
+    ("reference", "not comparable: the consistency reference (iSAM2) fails its own band"),
+    ("unstated, above", "not comparable: a figure under a set-up the thesis does not state, "
+     "measured above it"),
+    ("unstated, below", "not comparable: a figure under a set-up the thesis does not state, "
+     "measured below it (better)"),
+    ("inconclusive", "inconclusive"),
+    ("other", "not judged here (not run, interim or smoke test)"))
+
+
+def verdict_kind(shown: str) -> str:
+    """The summary's kind (:data:`SUMMARY_KINDS`) of a claim's shown verdict."""
+    text = shown.replace("*", "")
+    if text.startswith(Verdict.HOLDS.value):
+        return "holds"
+    if text.startswith(Verdict.DOES_NOT_HOLD.value):
+        return "worse"
+    if text.startswith(Verdict.NOT_COMPARABLE.value):
+        if REFERENCE_FAILS in text:
+            return "reference"
+        return "unstated, above" if WORSE_THAN_FIGURE in text else "unstated, below"
+    if text.startswith(Verdict.INCONCLUSIVE.value):
+        return "inconclusive"
+    return "other"
+
+
+def summary(verdicts: list[tuple[str, str, str]]) -> list[str]:
+    """The summary: the claims' counts by kind, then each kind's claims."""
+    by: dict[str, list[tuple[str, str, str]]] = defaultdict(list)
+    for v in verdicts:
+        by[verdict_kind(v[2])].append(v)
+    counts = ", ".join(f"{len(by[k])} {what}" for k, what in SUMMARY_KINDS if by[k])
+    lines = ["## Summary of claims", "", f"{len(verdicts)} claims: {counts}.", ""]
+    for k, what in SUMMARY_KINDS:
+        if by[k]:
+            lines += [f"**{what[0].upper() + what[1:]}** ({len(by[k])}):", ""]
+            lines += [f"* {n}: {t} — {v}" for n, t, v in by[k]] + [""]
+    return lines
+
+
 def write_report(out: str | Path) -> Path:
     """Figures and ``REPORT.md`` for every experiment found in ``out/results.csv``."""
     out = Path(out)
@@ -438,7 +496,7 @@ def write_report(out: str | Path) -> Path:
         verdicts += judged
         if record is not None:
             new_digest[name] = record
-    lines += ["## Summary of claims", ""] + [f"* {n}: {t} — {v}" for n, t, v in verdicts]
+    lines += summary(verdicts)
     write_digest(out, new_digest)
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")

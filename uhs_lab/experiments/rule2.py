@@ -45,6 +45,38 @@ from uhs_lab.experiments.verdicts import (
 
 #: the power the seeds-needed figures aim at
 POWER = 0.80
+#: a not-comparable figure's detail: the measured error below / above the thesis' figure
+BETTER_THAN_FIGURE = "measured below the thesis' figure"
+WORSE_THAN_FIGURE = "measured above the thesis' figure"
+#: a not-comparable consistency judgement's detail: the reference fails its own band
+REFERENCE_FAILS = "the reference does not pass its own band"
+
+
+#: the rule in words, as the report prints it
+VERDICT_RULE = (
+    "**Verdict rule, second edition** (#47; every thesis claim). \"A beats B\": the paired "
+    "per-seed difference (the same seed drives the same world) with its 95 % t interval "
+    "— *holds* when it excludes zero in the claimed direction, *does not hold* when it "
+    "excludes zero the other way, else *inconclusive* with the seeds at which an effect "
+    "of the measured size is detected with 80 % power. \"A matches B\": two one-sided "
+    "tests (90 % interval) within the claim's margin. \"Within X\", \"reaches X\" and "
+    "\"about X\" where the thesis' X is a bound: one-sided (95 %), so a filter better than "
+    "the figure *holds*. An absolute figure under a set-up the thesis does not state "
+    "(its noise) is *not comparable*: reported relative to EKF-SLAM on the same seeds, no "
+    "verdict. \"Consistent\": the paired per-seed ratio of mean pose NEES to the iSAM2 "
+    "smoother's within ±10 % (two one-sided tests), judged only where the smoother "
+    "passes its own band (in band on >= 90 % of the scans; else *not comparable*), the "
+    "band shares beside it. A claim's verdict comes from its decisive parts — what the "
+    "thesis states — and names the part that decided it; comparators outside the "
+    "thesis (FastSLAM 2.0 where the thesis' FastSLAM is 1.0), the principled variants "
+    "(UHS with map joining, the scaled Merwe rule, no small-sample factor) and the "
+    "first edition's band rule are reported beside it and never decide it. A tie is "
+    "*inconclusive*. UHS as the thesis writes it: Stirling's sigma points (the "
+    "central-difference rule), and in the loop-closure claims (§5.2-5.4.2.2) the "
+    "thesis' selection rule. A configuration with failed runs or non-finite values is "
+    "*not run*; no verdict comes from a point estimate, and a smoke test (`--scale "
+    "small`) gives none. The real-data claims (the project's own) keep their one-sided "
+    "factor tests.")
 
 
 def seeds_for_power(sd: float, gap: float, *, alpha: float = 0.05, power: float = POWER,
@@ -143,7 +175,8 @@ def not_comparable(rows: Rows, label: Label, reference: Label, figure: float,
     if d.size >= 2:
         half = float(student_t.ppf(0.975, d.size - 1)) * float(d.std(ddof=1)) / math.sqrt(d.size)
         text += f" (paired difference {d.mean():+.3f} ± {half:.3f})"
-    return Judgement(text, Verdict.NOT_COMPARABLE)
+    side = BETTER_THAN_FIGURE if a.mean() < figure else WORSE_THAN_FIGURE
+    return Judgement(text, Verdict.NOT_COMPARABLE, side)
 
 
 def nees_ratio(rows: Rows, label: Label, reference: Label, margin: float = 0.10,
@@ -172,8 +205,7 @@ def nees_ratio(rows: Rows, label: Label, reference: Label, margin: float = 0.10,
             f"{math.exp(m + half90):.3f}], {n} seeds, margin {100 * margin:.0f} %); "
             f"in band: {lab} {fmt[lab]}, {ref} {fmt[ref]}")
     if shares[ref] is None or shares[ref] < CONSISTENT_SHARE:
-        return Judgement(text, Verdict.NOT_COMPARABLE,
-                         f"the reference {ref} does not pass its own band")
+        return Judgement(text, Verdict.NOT_COMPARABLE, f"{REFERENCE_FAILS} ({ref})")
     band = math.log1p(margin)
     if abs(m) + half90 < band:
         return Judgement(text, Verdict.HOLDS)
@@ -245,5 +277,6 @@ def band_pass_rate(n_runs: int, steps: int, rho: float, *, dof: int = 3,
     return float(np.mean(shares >= share)), float(shares.mean())
 
 
-__all__ = ["POWER", "at_least", "at_most", "band_pass_rate", "claim", "knee_below_or_tie",
-           "nees_ratio", "not_comparable", "seeds_for_power"]
+__all__ = ["BETTER_THAN_FIGURE", "POWER", "REFERENCE_FAILS", "VERDICT_RULE",
+           "WORSE_THAN_FIGURE", "at_least", "at_most", "band_pass_rate", "claim",
+           "knee_below_or_tie", "nees_ratio", "not_comparable", "seeds_for_power"]

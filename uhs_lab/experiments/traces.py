@@ -1,5 +1,5 @@
 """Reading a results folder's runs: their trace files, the traces of a configuration,
-the NEES-in-band share drawn from them, and the world a run drives through."""
+and the world a run drives through (the NEES-in-band shares: :mod:`.compact`)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-
-from uhs_gym.metrics import chi2_band
 
 
 def trace_file(out: Path, row: dict) -> Path:
@@ -64,24 +62,6 @@ def scrub_traces(out: Path, rows) -> list[str]:
 def without_traces(out: Path, rows) -> list[dict]:
     """The usable runs whose traces are not in ``out/runs/`` (restored from the table)."""
     return [r for r in rows if r.get("status") == "ok" and not trace_file(out, r).exists()]
-
-
-def nees_in_band(out: Path, rows) -> dict[str, float]:
-    """Per label whose usable runs all have their traces: the share of steps (after the
-    first scan) at which the Monte Carlo average pose NEES lies inside its 95 % chi-square
-    band (3 dof, ``runs`` runs)."""
-    share = {}
-    partial = {r["label"] for r in without_traces(out, rows)}
-    for lab, series in traces(out, rows, "nees").items():
-        if lab in partial:
-            continue
-        n = min(len(s) for s in series)
-        if n <= 8:
-            continue
-        m = np.mean([s[8:n] for s in series], axis=0)
-        lo, hi = chi2_band(3, len(series))
-        share[lab] = float(np.mean((m >= lo) & (m <= hi)))
-    return share
 
 
 #: the table columns beside the scenario that name the world a run drives through (its

@@ -86,7 +86,8 @@ def combine(parts: Iterable[Judgement]) -> Judgement:
         return Judgement("", Verdict.DOES_NOT_HOLD)
     first = next((p for p in parts if p.verdict is Verdict.INCONCLUSIVE), None)
     if first is None and Verdict.NOT_COMPARABLE in verdicts:
-        return Judgement("", Verdict.NOT_COMPARABLE)
+        nc = next(p for p in parts if p.verdict is Verdict.NOT_COMPARABLE)
+        return Judgement("", Verdict.NOT_COMPARABLE, nc.detail)
     return Judgement("", Verdict.INCONCLUSIVE, first.detail if first else "")
 
 

@@ -28,6 +28,7 @@ def test_a_compact_trace_keeps_the_scans_in_the_stated_types():
     assert c["nees"].dtype == np.float32 and np.array_equal(c["nees"],
                                                              arrays["nees"][k].astype(np.float32))
     assert c["position_sigma"].dtype == np.float16
+    assert len(c["position_error"]) == len(k[::compact.CURVE_EVERY])  # the curves: each second
     assert np.allclose(c["position_sigma"], np.sqrt(0.13), rtol=1e-3)
     assert np.allclose(c["heading_sigma"], 0.1, rtol=1e-3)
     assert compact.compact_run({"time": t}) is None  # a replay: no true pose, no NEES

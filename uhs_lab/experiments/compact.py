@@ -2,11 +2,11 @@
 computed from, small enough to commit (#47).
 
 A run's full traces (``runs/*.npz``, every control step, float64, about 1 MB for a loop)
-are not committed. Its compact trace keeps the steps at which the laser fired (every
-:data:`SCAN_PERIOD` s of simulated time) and, per such step, the pose NEES (float32: the
-consistency verdicts read it) and the position / heading error and sigma (float16: for
-curves, not verdicts). One compressed ``.npz`` per experiment under ``OUT/traces/``, each
-run's arrays named by its store entry (``ENTRY.nees``, ...).
+are not committed. Its compact trace keeps the pose NEES (float32: the consistency
+verdicts read it) at every step at which the laser fired (every :data:`SCAN_PERIOD` s of
+simulated time), and the position / heading error and sigma (float16: for curves, not
+verdicts) at every :data:`CURVE_EVERY`-th scan. One compressed ``.npz`` per experiment
+under ``OUT/traces/``, each run's arrays named by its store entry (``ENTRY.nees``, ...).
 
 The report computes every NEES-in-band share from the compact traces (built from the full
 traces when those are present, read from ``OUT/traces/`` otherwise), so a fresh clone
@@ -29,6 +29,8 @@ SCAN_PERIOD = 0.2
 COMPACT_DIR = "traces"
 #: the committed compact traces' budget for the whole study [MB]
 BUDGET_MB = 40.0
+#: the curves' fields are kept at every this many scans (1 s)
+CURVE_EVERY = 5
 #: the compact fields and their storage types
 FIELDS = {"nees": np.float32, "position_error": np.float16, "orientation_error": np.float16,
           "position_sigma": np.float16, "heading_sigma": np.float16}
@@ -47,11 +49,12 @@ def compact_run(arrays: dict[str, np.ndarray], period: float = SCAN_PERIOD
     if "nees" not in arrays or "time" not in arrays:
         return None
     k = scan_steps(arrays["time"], period)
+    c = k[::CURVE_EVERY]
     out = {"nees": arrays["nees"][k],
-           "position_error": arrays["position_error"][k],
-           "orientation_error": arrays["orientation_error"][k]}
+           "position_error": arrays["position_error"][c],
+           "orientation_error": arrays["orientation_error"][c]}
     if "pose_cov" in arrays:
-        cov = arrays["pose_cov"][k]
+        cov = arrays["pose_cov"][c]
         out["position_sigma"] = np.sqrt(cov[:, 0, 0] + cov[:, 1, 1])
         out["heading_sigma"] = np.sqrt(cov[:, 2, 2])
     return {name: np.asarray(v).astype(FIELDS[name]) for name, v in out.items()}
@@ -139,6 +142,21 @@ def nees_in_band(rows: list[dict], runs: dict[str, dict[str, np.ndarray]]
     return share
 
 
+def scan_correlation(series: list[np.ndarray]) -> float:
+    """The error's correlation from one scan to the next, estimated from NEES series of
+    consistent runs: the lag-1 autocorrelation of the NEES, averaged over the runs, is
+    rho^2 for a Gaussian AR(1) error with coefficient rho (returns rho, in [0, 1))."""
+    acf = []
+    for s in series:
+        v = np.asarray(s, dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size > 2 and v.std() > 0:
+            acf.append(np.corrcoef(v[:-1], v[1:])[0, 1])
+    if not acf:
+        return float("nan")
+    return float(np.sqrt(np.clip(np.mean(acf), 0.0, 0.9999)))
+
+
 def size_mb(out: Path) -> float:
     """The compact traces' size in ``out`` [MB]."""
     folder = Path(out) / COMPACT_DIR
@@ -146,6 +164,6 @@ def size_mb(out: Path) -> float:
         else 0.0
 
 
-__all__ = ["BUDGET_MB", "COMPACT_DIR", "FIELDS", "SCAN_PERIOD", "build_compact",
-           "compact_path", "compact_run", "nees_in_band", "read_compact", "scan_steps",
-           "size_mb", "write_compact"]
+__all__ = ["BUDGET_MB", "COMPACT_DIR", "CURVE_EVERY", "FIELDS", "SCAN_PERIOD", "build_compact",
+           "compact_path", "compact_run", "nees_in_band", "read_compact", "scan_correlation",
+           "scan_steps", "size_mb", "write_compact"]

@@ -238,7 +238,35 @@ def _band_shares(out: Path, name: str, sub: list[dict], earlier: dict
     record = {"nees_in_band": {lab: share_record(v, lab, sub)
                                for lab, v in sorted(in_band.items())},
               "source": earlier.get("source", "") if from_digest else source}
+    cal = _band_calibration(sub, runs) or (earlier.get("band_calibration") if from_digest
+                                           else None)
+    if cal:
+        record["band_calibration"] = cal
     return in_band, absent, record
+
+
+def _band_calibration(sub: list[dict], runs: dict) -> dict | None:
+    """How often a consistent filter passes the band rule here: the scan-to-scan
+    correlation of the iSAM2 reference's runs (the first reference configuration with
+    compact traces) and :func:`~uhs_lab.experiments.rule2.band_pass_rate` for its runs
+    and scans."""
+    from uhs_lab.experiments.rule2 import band_pass_rate
+
+    for lab in sorted(dict.fromkeys(r["label"] for r in sub if r.get("filter") == "isam2"),
+                      key=natural):
+        series = [runs[e]["nees"] for e in (str(r.get("entry") or r["key"]) for r in sub
+                                             if r["label"] == lab and r.get("status") == "ok")
+                  if e in runs]
+        if len(series) < 2:
+            continue
+        rho = compact.scan_correlation(series)
+        if not math.isfinite(rho):
+            continue
+        scans = min(len(s) for s in series)
+        rate, share = band_pass_rate(len(series), scans, rho, trials=200)
+        return {"reference": lab, "rho": round(rho, 4), "runs": len(series), "scans": scans,
+                "pass_rate": rate, "mean_share": round(share, 4)}
+    return None
 
 
 def _absent_text(absent: list[dict], sub: list[dict], in_band: dict[str, float],
@@ -367,6 +395,13 @@ def _experiment_section(out: Path, name: str, exp: Experiment | None, sub: list[
     in_band, absent, record = _band_shares(out, name, sub, earlier)
     reference = exp.reference_columns if exp else WORLD_KEYS
     lines += _runs_table(sub, in_band, reference) + ["", code_versions_text(sub, current)]
+    if cal := record.get("band_calibration"):
+        lines += ["", f"*Band rule calibration*: the scan-to-scan correlation of "
+                  f"{cal['reference']}'s errors is {cal['rho']:.3f} (from its NEES); a "
+                  f"consistent filter with it, {cal['runs']} runs of {cal['scans']} scans, "
+                  f"is in its band on {100 * cal['mean_share']:.1f} % of the scans on "
+                  f"average and passes the first edition's rule (>= 90 %) in "
+                  f"{100 * cal['pass_rate']:.0f} % of 200 simulated trials."]
     lines += _trajectory_table(sub)
     lines += _dataset_summary(sub)
     errors = [r for r in sub if r.get("status") == "error"]

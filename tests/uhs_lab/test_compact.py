@@ -76,3 +76,16 @@ def test_every_committed_share_is_recomputed_from_the_committed_compact_traces()
             checked += 1
     assert checked > 0
     assert compact.size_mb(STUDY) <= compact.BUDGET_MB
+
+
+def test_the_scan_correlation_recovers_an_ar1_errors_coefficient():
+    """The band rule's calibration reads rho from NEES series: on the NEES of AR(1)
+    Gaussian errors (3 dof) it returns their coefficient, and about 0 on white ones."""
+    rng = np.random.default_rng(0)
+    for rho in (0.0, 0.9, 0.97):
+        e = np.empty((30, 3000, 3))
+        e[:, 0] = rng.standard_normal((30, 3))
+        for t in range(1, 3000):
+            e[:, t] = rho * e[:, t - 1] + np.sqrt(1 - rho**2) * rng.standard_normal((30, 3))
+        got = compact.scan_correlation(list((e**2).sum(-1)))
+        assert abs(got - rho) < (0.15 if rho == 0 else 0.02), (rho, got)

@@ -143,18 +143,26 @@ def nees_in_band(rows: list[dict], runs: dict[str, dict[str, np.ndarray]]
 
 
 def scan_correlation(series: list[np.ndarray]) -> float:
-    """The error's correlation from one scan to the next, estimated from NEES series of
-    consistent runs: the lag-1 autocorrelation of the NEES, averaged over the runs, is
-    rho^2 for a Gaussian AR(1) error with coefficient rho (returns rho, in [0, 1))."""
-    acf = []
-    for s in series:
-        v = np.asarray(s, dtype=float)
-        v = v[np.isfinite(v)]
-        if v.size > 2 and v.std() > 0:
-            acf.append(np.corrcoef(v[:-1], v[1:])[0, 1])
-    if not acf:
+    """The coefficient rho of the AR(1) error, scan to scan, with the runs' correlation
+    time: the NEES autocorrelation averaged over the runs, summed over its lags while
+    positive (the integrated time ``tau = 1 + 2 sum acf``, at most a quarter of the run),
+    and matched to a Gaussian AR(1) error's, whose NEES autocorrelation is rho^(2k):
+    ``rho^2 = (tau - 1) / (tau + 1)``. (A fit to the first lag alone misses the slow part
+    of a filter's error, which dominates how often a band rule fails.)"""
+    clean = [np.asarray(s, dtype=float) for s in series]
+    clean = [v[np.isfinite(v)] for v in clean]
+    clean = [v - v.mean() for v in clean if v.size > 8 and v.std() > 0]
+    if not clean:
         return float("nan")
-    return float(np.sqrt(np.clip(np.mean(acf), 0.0, 0.9999)))
+    n = min(v.size for v in clean)
+    tau = 1.0
+    for k in range(1, n // 4):
+        acf = float(np.mean([np.dot(v[:-k], v[k:]) / np.dot(v, v) * v.size / (v.size - k)
+                             for v in clean]))
+        if acf <= 0:
+            break
+        tau += 2.0 * acf
+    return float(np.sqrt(min((tau - 1.0) / (tau + 1.0), 0.9999)))
 
 
 def size_mb(out: Path) -> float:

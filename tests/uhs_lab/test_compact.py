@@ -5,7 +5,6 @@ recomputed from the committed compact traces, within the study's size budget."""
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from uhs_gym.metrics import chi2_band
 from uhs_lab.experiments import compact, read_table, run_experiment
@@ -57,8 +56,6 @@ def test_the_report_computes_its_shares_from_the_compact_traces(tmp_path):
     assert compact.nees_in_band(read_table(tmp_path), runs) == shares
 
 
-@pytest.mark.skipif(not (STUDY / "digest.json").exists(),
-                    reason="the second edition's results are not committed yet")
 def test_every_committed_share_is_recomputed_from_the_committed_compact_traces():
     rows = read_table(STUDY)
     digest = read_digest(STUDY)

@@ -44,7 +44,9 @@ def test_compare_says_holds_does_not_hold_or_inconclusive_with_seeds_needed():
     assert verdict.startswith("inconclusive (") and "seeds would be needed" in verdict
     m = float(np.mean(-0.02 + noise))
     need = int(verdict.split("(")[1].split()[0])
-    assert need == pytest.approx((1.96 * np.std(noise, ddof=1) / abs(m)) ** 2, rel=0.3)
+    # at 80 % power: ((z_0.975 + z_0.8) sd / |mean|)^2 (the first edition's omitted z_0.8)
+    assert need == pytest.approx(((1.96 + 0.8416) * np.std(noise, ddof=1) / abs(m)) ** 2,
+                                 rel=0.3)
     assert need > 10  # not significant with the 10 seeds we have
     holds, fails = Judgement("", Verdict.HOLDS), Judgement("", Verdict.DOES_NOT_HOLD)
     unsure = Judgement("", Verdict.INCONCLUSIVE, "40 seeds would be needed")

@@ -16,6 +16,7 @@ from enum import Enum
 from typing import Protocol
 
 import numpy as np
+from scipy.stats import norm
 from scipy.stats import t as student_t
 
 from uhs_gym.metrics import monte_carlo_summary
@@ -154,17 +155,24 @@ def not_run(rows: Rows, labels: Iterable[Label], key: str) -> Judgement | None:
     return Judgement("not run — " + "; ".join(why), Verdict.NOT_RUN) if why else None
 
 
+#: the power at which the seeds-needed figures detect an effect of the measured size
+#: (80 %: the second edition's; the first edition's figures were the ≈50 %-power ones)
+SEEDS_POWER = 0.80
+
+
 def _seeds_needed(n: int, sd: float, gap: float, z: float) -> float:
-    """Seeds at which an effect (or margin) ``gap`` reaches significance with the spread
-    ``sd``: ``(z sd / gap)^2``, at least one more than ``n`` (``n`` was not enough)."""
-    return max(n + 1, math.ceil((z * sd / gap) ** 2)) if gap else math.inf
+    """Seeds at which an effect (or margin) ``gap`` reaches significance at the level of
+    ``z`` with :data:`SEEDS_POWER` power, with the spread ``sd``:
+    ``((z + z_power) sd / gap)^2``, at least one more than ``n`` (``n`` was not enough)."""
+    z_power = float(norm.ppf(SEEDS_POWER))
+    return max(n + 1, math.ceil(((z + z_power) * sd / gap) ** 2)) if gap else math.inf
 
 
 def compare(rows: Rows, a: Label, b: Label, key: str = "position_rmse") -> Judgement:
     """"``a`` is below ``b``" from the paired 95 % interval of ``a - b``: *holds* when it
     lies below zero, *does not hold* when it lies above zero, else *inconclusive* with the
     number of seeds at which an effect of the measured size would reach significance
-    (``(1.96 sd / |mean|)^2``)."""
+    with 80 % power (``((1.96 + 0.84) sd / |mean|)^2``)."""
     if missing := not_run(rows, (a, b), key):
         return missing
     m, h = paired_difference(rows, a, b, key)
@@ -178,7 +186,7 @@ def compare(rows: Rows, a: Label, b: Label, key: str = "position_rmse") -> Judge
     n = paired(rows, a, b, key).size  # the seeds both sides have
     sd = h * math.sqrt(n) / float(student_t.ppf(0.975, n - 1))  # the t interval's sd
     need = _seeds_needed(n, sd, abs(m), 1.96)
-    return Judgement(text, Verdict.INCONCLUSIVE, f"{need} seeds would be needed"
+    return Judgement(text, Verdict.INCONCLUSIVE, f"{need} seeds would be needed at 80 % power"
                      if math.isfinite(need) else "no effect measured")
 
 
@@ -199,7 +207,7 @@ def tost(d: np.ndarray, band: float) -> tuple[Verdict, str, float]:
     if abs(m) >= band:
         return Verdict.INCONCLUSIVE, "the measured difference is at the margin", t90 * se
     need = _seeds_needed(n, sd, band - abs(m), 1.645)
-    return Verdict.INCONCLUSIVE, f"{need} seeds would be needed", t90 * se
+    return Verdict.INCONCLUSIVE, f"{need} seeds would be needed at 80 % power", t90 * se
 
 
 def equivalent(rows: Rows, a: Label, b: Label, margin: float = 0.10,
@@ -269,7 +277,7 @@ def within_factor(rows: Rows, subjects: Sequence[Label], references: Sequence[La
         else:
             sd = hw * math.sqrt(v.size) / float(student_t.ppf(0.975, v.size - 1))
             need = _seeds_needed(v.size, sd, abs(limit - m), 1.96)
-            j = Judgement("", Verdict.INCONCLUSIVE, f"{need} seeds would be needed"
+            j = Judgement("", Verdict.INCONCLUSIVE, f"{need} seeds would be needed at 80 % power"
                           if math.isfinite(need) else "at the limit")
         parts.append(j)
         texts.append(f"{s} {m:.3f} ± {hw:.3f} m ({v.size} seeds): {j.text}")
